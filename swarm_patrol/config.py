@@ -1,0 +1,258 @@
+"""Validated, frozen configuration of the patrol world (DESIGN sections 2-7 and 10).
+
+One flat dataclass, :class:`EnvConfig`, holds every option of the environment: the
+world and map, the drone's ranges and lattice, the camera, the penalty function k, the
+temporal mask and the swarm options. Every field is checked in ``__post_init__`` with a
+message that names the field, its value and what is allowed, and the whole config
+round-trips through JSON so that every run records exactly what produced it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping
+from typing import Any
+
+#: Margin, in degrees, by which ``phi_min_deg`` must exceed the half vertical field of view
+#: at ``f_min``. Without it the far footprint corners run off towards the horizon.
+TILT_MARGIN_DEG = 1.0
+
+MODES = ("static", "dynamic")
+REWARDS = ("individual", "difference")
+TEMPORAL_UPDATES = ("resolution", "paper")
+
+
+def _positive(name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _finite(name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+
+
+def _integer(name: str, value: int, minimum: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__} {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+
+
+def _range(lo_name: str, lo: float, hi_name: str, hi: float) -> None:
+    if not lo < hi:
+        raise ValueError(
+            f"{lo_name} must be < {hi_name} (a non-empty range), got {lo_name}={lo!r}, "
+            f"{hi_name}={hi!r}"
+        )
+
+
+def _choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Every option of the swarm patrol environment, with the defaults of DESIGN section 10.
+
+    Lengths are in metres, the focal length and sensor size in millimetres (only their
+    ratio matters), angles in degrees. Tuples are given as tuples or lists.
+    """
+
+    n_drones: int = 1
+    """Number of drones N sharing one map (1 reproduces the paper)."""
+    mode: str = "static"
+    """"static": the map never changes; "dynamic": observed cells lose relevance (eq. 21)."""
+    max_cycles: int | None = None
+    """Steps per episode; None means 200 in static mode and 1000 in dynamic mode."""
+
+    width: float = 100.0
+    """W: extent of the area along x, metres."""
+    height: float = 100.0
+    """H: extent of the area along y, metres."""
+    map_shape: tuple[int, int] = (100, 100)
+    """(m, n): rows and columns of random relevance maps (a given map brings its own)."""
+
+    z_min: float = 2.0
+    """Lowest altitude, metres (> 0)."""
+    z_max: float = 30.0
+    """Highest altitude, metres."""
+    phi_min_deg: float = 35.0
+    """Smallest camera tilt, degrees from the horizontal (90 is nadir)."""
+    f_min: float = 4.0
+    """Shortest focal length, mm."""
+    f_max: float = 12.0
+    """Longest focal length, mm."""
+    sensor_width: float = 6.4
+    """s_w, mm (the image's horizontal side, across the heading)."""
+    sensor_height: float = 4.8
+    """s_h, mm (the image's vertical side, along the heading)."""
+    lattice_size: int = 32
+    """K: values per state parameter; sets every action's step size and the initial states."""
+
+    k_corners: tuple[float, float, float, float] = (16.0, 64.0, 256.0, 1024.0)
+    """a0 <= a1 <= a2 <= a3 (m^2): the corners of the double-ramp penalty k (paper Fig. 3)."""
+    reward_scale: float = 1.0
+    """Reward = scale x (CTOR(s') - CTOR(s)); 1 is the paper's eq. 20."""
+    reward: str = "individual"
+    """"individual" (eq. 20) or "difference" (credit only for cells no other drone sees)."""
+
+    temporal_update: str = "resolution"
+    """"resolution" (default, weighted by k) or "paper" (eq. 21 as written)."""
+    mask_floor: float = 0.1
+    """Value an observed cell's temporal mask drops to (eq. 21's 0.1)."""
+    mask_recovery: float = 0.02
+    """delta: per-step recovery of unobserved cells towards 1."""
+
+    obs_size: int = 64
+    """Side of the square observation crop, pixels."""
+    obs_pixel: float | None = None
+    """Metres per observation pixel; None means one map cell (the smaller cell side)."""
+    observe_others: bool = False
+    """Add a third observation channel with the other drones' footprints."""
+    min_separation: float = 0.0
+    """Minimum 3-D distance between drones, metres; moves that would break it are blocked.
+    0 disables the check."""
+
+    def __post_init__(self) -> None:
+        # Normalise list-valued fields (JSON gives lists) so equality and hashing work.
+        object.__setattr__(self, "map_shape", tuple(self.map_shape))
+        object.__setattr__(self, "k_corners", tuple(self.k_corners))
+        self._validate()
+
+    def _validate(self) -> None:
+        _integer("n_drones", self.n_drones, 1)
+        _choice("mode", self.mode, MODES)
+        if self.max_cycles is not None:
+            _integer("max_cycles", self.max_cycles, 1)
+        _positive("width", self.width)
+        _positive("height", self.height)
+        if len(self.map_shape) != 2:
+            raise ValueError(f"map_shape must be (rows, cols), got {self.map_shape!r}")
+        for i, side in enumerate(self.map_shape):
+            _integer(f"map_shape[{i}]", side, 1)
+        for name in ("z_min", "z_max", "f_min", "f_max", "sensor_width", "sensor_height"):
+            _positive(name, getattr(self, name))
+        _range("z_min", self.z_min, "z_max", self.z_max)
+        _range("f_min", self.f_min, "f_max", self.f_max)
+        _finite("phi_min_deg", self.phi_min_deg)
+        if not self.phi_min_deg < 90.0:
+            raise ValueError(
+                f"phi_min_deg must be < 90 (the tilt range is [phi_min, 90] degrees), "
+                f"got {self.phi_min_deg!r}"
+            )
+        limit = self.half_vertical_fov_deg + TILT_MARGIN_DEG
+        if not self.phi_min_deg > limit:
+            raise ValueError(
+                f"phi_min_deg={self.phi_min_deg!r} lets the image's far corners reach the "
+                f"horizon: it must exceed the half vertical field of view at f_min "
+                f"({self.half_vertical_fov_deg:.3f} deg for sensor_height="
+                f"{self.sensor_height!r} mm, f_min={self.f_min!r} mm) by "
+                f"{TILT_MARGIN_DEG} deg, i.e. be > {limit:.3f}"
+            )
+        _integer("lattice_size", self.lattice_size, 2)
+        if len(self.k_corners) != 4:
+            raise ValueError(f"k_corners must be 4 areas (a0, a1, a2, a3), got {self.k_corners!r}")
+        for i, a in enumerate(self.k_corners):
+            _finite(f"k_corners[{i}]", a)
+            if a < 0:
+                raise ValueError(f"k_corners[{i}] must be >= 0, got {a!r}")
+        a0, a1, a2, a3 = self.k_corners
+        if not (a0 <= a1 <= a2 <= a3) or not a0 < a3:
+            raise ValueError(
+                f"k_corners must satisfy a0 <= a1 <= a2 <= a3 with a0 < a3, got {self.k_corners!r}"
+            )
+        _positive("reward_scale", self.reward_scale)
+        _choice("reward", self.reward, REWARDS)
+        _choice("temporal_update", self.temporal_update, TEMPORAL_UPDATES)
+        _finite("mask_floor", self.mask_floor)
+        if not 0.0 <= self.mask_floor < 1.0:
+            raise ValueError(f"mask_floor must be in [0, 1), got {self.mask_floor!r}")
+        _finite("mask_recovery", self.mask_recovery)
+        if not 0.0 <= self.mask_recovery <= 1.0:
+            raise ValueError(f"mask_recovery must be in [0, 1], got {self.mask_recovery!r}")
+        _integer("obs_size", self.obs_size, 8)
+        if self.obs_pixel is not None:
+            _positive("obs_pixel", self.obs_pixel)
+        if not isinstance(self.observe_others, bool):
+            raise TypeError(f"observe_others must be a bool, got {self.observe_others!r}")
+        _finite("min_separation", self.min_separation)
+        if self.min_separation < 0:
+            raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
+
+    # Derived quantities ----------------------------------------------------------------
+
+    @property
+    def half_vertical_fov_deg(self) -> float:
+        """Half the vertical field of view at ``f_min``, degrees."""
+        return math.degrees(math.atan(self.sensor_height / (2.0 * self.f_min)))
+
+    @property
+    def phi_min(self) -> float:
+        """Smallest tilt, radians."""
+        return math.radians(self.phi_min_deg)
+
+    @property
+    def episode_length(self) -> int:
+        """``max_cycles`` with the mode's default filled in."""
+        if self.max_cycles is not None:
+            return self.max_cycles
+        return 200 if self.mode == "static" else 1000
+
+    @property
+    def n_channels(self) -> int:
+        """Observation channels: map, own footprint, and optionally the others' footprints."""
+        return 3 if self.observe_others else 2
+
+    @property
+    def pixel_size(self) -> float:
+        """Metres per observation pixel."""
+        if self.obs_pixel is not None:
+            return self.obs_pixel
+        rows, cols = self.map_shape
+        return min(self.width / cols, self.height / rows)
+
+    # Construction and serialisation ------------------------------------------------------
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:
+        """Build from a mapping, rejecting unknown keys with the list of known ones."""
+        unknown = sorted(set(data) - set(cls.field_names()))
+        if unknown:
+            raise TypeError(
+                f"unknown option(s) {unknown} for EnvConfig; known options: "
+                f"{', '.join(cls.field_names())}"
+            )
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-compatible dict (tuples become lists)."""
+        out = dataclasses.asdict(self)
+        out["map_shape"] = list(self.map_shape)
+        out["k_corners"] = list(self.k_corners)
+        return out
+
+    def to_json(self, **kwargs: Any) -> str:
+        return json.dumps(self.to_dict(), **kwargs)
+
+    @classmethod
+    def from_json(cls, text: str) -> EnvConfig:
+        return cls.from_dict(json.loads(text))
+
+    def replace(self, **changes: Any) -> EnvConfig:
+        """A validated copy with some fields changed."""
+        unknown = sorted(set(changes) - set(self.field_names()))
+        if unknown:
+            raise TypeError(f"unknown option(s) {unknown} for EnvConfig")
+        return dataclasses.replace(self, **changes)

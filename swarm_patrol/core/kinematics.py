@@ -1,0 +1,237 @@
+"""Drone state, the action lattice and the 12 actions (paper sec. 3.2, eq. 14; DESIGN 3).
+
+A state is ``s = (x, y, z, psi, phi, f)``. Altitude, yaw, tilt and focal length only ever
+take lattice values, so they are kept as integer indices (``z``, ``psi``, ``phi``, ``f``
+columns of :attr:`DroneStates.index`); ``(x, y)`` is continuous, since moves along a
+heading leave the lattice (DESIGN section 3). Ranges are enforced exactly at their edges:
+an action that would push any parameter out of its range does nothing and reports it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from enum import IntEnum
+
+import numpy as np
+
+from swarm_patrol.config import EnvConfig
+
+
+class Action(IntEnum):
+    """The 12 actions, in the fixed order of DESIGN section 3."""
+
+    MOVE_FORWARD = 0
+    MOVE_BACKWARD = 1
+    MOVE_LEFT = 2
+    MOVE_RIGHT = 3
+    MOVE_UP = 4
+    MOVE_DOWN = 5
+    ROTATE_LEFT = 6
+    ROTATE_RIGHT = 7
+    TILT_DOWN = 8
+    TILT_UP = 9
+    ZOOM_IN = 10
+    ZOOM_OUT = 11
+
+
+N_ACTIONS = len(Action)
+ACTION_NAMES = tuple(a.name for a in Action)
+
+#: Heading offsets of the four moves (eq. 14): forward, backward, left (CCW), right.
+MOVE_OFFSETS = (0.0, math.pi, math.pi / 2, -math.pi / 2)
+
+#: Change of the lattice indices (z, psi, phi, f) of each action; moves change none.
+INDEX_STEPS = np.zeros((12, 4), dtype=np.int64)
+INDEX_STEPS[Action.MOVE_UP, 0], INDEX_STEPS[Action.MOVE_DOWN, 0] = 1, -1
+INDEX_STEPS[Action.ROTATE_LEFT, 1], INDEX_STEPS[Action.ROTATE_RIGHT, 1] = 1, -1
+INDEX_STEPS[Action.TILT_DOWN, 2], INDEX_STEPS[Action.TILT_UP, 2] = 1, -1  # pi/2 is last
+INDEX_STEPS[Action.ZOOM_IN, 3], INDEX_STEPS[Action.ZOOM_OUT, 3] = 1, -1
+
+#: Relative tolerance for (x, y) at the area's edges (a lattice move that lands on the
+#: edge up to rounding is allowed and snapped onto it).
+EDGE_TOLERANCE = 1e-9
+
+
+@dataclasses.dataclass(frozen=True)
+class Lattice:
+    """The K values per parameter that set the step sizes (DESIGN section 3).
+
+    ``x, y`` in linspace(0, W, K) and linspace(0, H, K); ``z, phi, f`` in linspace over
+    their ranges (``phi`` ends at nadir, pi/2); ``psi`` takes ``k 2 pi / K``. The move step
+    is ``delta = min(W, H) / (K - 1)``.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    psi: np.ndarray
+    phi: np.ndarray
+    f: np.ndarray
+    delta: float
+    directions: np.ndarray  # (K, 4, 2): unit vectors of the four moves per heading index
+
+    @classmethod
+    def from_config(cls, config: EnvConfig) -> Lattice:
+        k = config.lattice_size
+        psi = np.arange(k) * (2 * math.pi / k)
+        angles = psi[:, None] + np.asarray(MOVE_OFFSETS)[None, :]
+        directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+        # Snap the cardinal directions to exact 0 and +/-1 so that moves along an axis
+        # stay exactly on that axis.
+        directions[np.abs(directions) < 1e-12] = 0.0
+        directions[np.abs(np.abs(directions) - 1.0) < 1e-12] = np.sign(
+            directions[np.abs(np.abs(directions) - 1.0) < 1e-12]
+        )
+        return cls(
+            x=np.linspace(0.0, config.width, k),
+            y=np.linspace(0.0, config.height, k),
+            z=np.linspace(config.z_min, config.z_max, k),
+            psi=psi,
+            phi=np.linspace(config.phi_min, math.pi / 2, k),
+            f=np.linspace(config.f_min, config.f_max, k),
+            delta=min(config.width, config.height) / (k - 1),
+            directions=directions,
+        )
+
+    @property
+    def size(self) -> int:
+        return len(self.z)
+
+
+@dataclasses.dataclass
+class DroneStates:
+    """States of N drones: continuous ``xy (N, 2)`` and lattice ``index (N, 4)``.
+
+    ``index`` columns are the lattice indices of z, psi, phi and f.
+    """
+
+    xy: np.ndarray
+    index: np.ndarray
+
+    def copy(self) -> DroneStates:
+        return DroneStates(self.xy.copy(), self.index.copy())
+
+    def as_array(self, lattice: Lattice) -> np.ndarray:
+        """``(N, 6)`` float states ``(x, y, z, psi, phi, f)``."""
+        i = self.index
+        return np.column_stack(
+            [
+                self.xy,
+                lattice.z[i[:, 0]],
+                lattice.psi[i[:, 1]],
+                lattice.phi[i[:, 2]],
+                lattice.f[i[:, 3]],
+            ]
+        )
+
+    @classmethod
+    def random(cls, n: int, lattice: Lattice, rng: np.random.Generator) -> DroneStates:
+        """Uniform lattice states (DESIGN section 3)."""
+        k = lattice.size
+        cells = rng.integers(0, k, size=(n, 6))
+        xy = np.column_stack([lattice.x[cells[:, 0]], lattice.y[cells[:, 1]]])
+        return cls(xy, cells[:, 2:].astype(np.int64))
+
+    @classmethod
+    def from_array(cls, states: np.ndarray, lattice: Lattice, config: EnvConfig) -> DroneStates:
+        """Validate float states ``(N, 6)``: (x, y) in the area, the rest on the lattice."""
+        states = np.asarray(states, dtype=np.float64)
+        if states.ndim != 2 or states.shape[1] != 6:
+            raise ValueError(f"states must have shape (n_drones, 6), got {states.shape}")
+        if not np.isfinite(states).all():
+            raise ValueError("states must be finite")
+        x, y = states[:, 0], states[:, 1]
+        for name, v, hi in (("x", x, config.width), ("y", y, config.height)):
+            if (v < 0).any() or (v > hi).any():
+                raise ValueError(f"states: {name} must be in [0, {hi}], got {v.tolist()}")
+        index = np.empty((len(states), 4), dtype=np.int64)
+        psi = np.mod(states[:, 3], 2 * math.pi)
+        columns = (
+            ("z", states[:, 2], lattice.z),
+            ("psi", psi, lattice.psi),
+            ("phi", states[:, 4], lattice.phi),
+            ("f", states[:, 5], lattice.f),
+        )
+        for j, (name, values, grid) in enumerate(columns):
+            nearest = np.abs(values[:, None] - grid[None, :]).argmin(axis=1)
+            if name == "psi":
+                nearest = np.where(np.abs(values - 2 * math.pi) < 1e-9, 0, nearest)
+                err = np.abs(np.angle(np.exp(1j * (values - grid[nearest]))))
+            else:
+                err = np.abs(values - grid[nearest])
+            scale = max(1.0, float(np.abs(grid).max()))
+            if (err > 1e-6 * scale).any():
+                raise ValueError(
+                    f"states: {name} must take lattice values {np.round(grid, 6).tolist()}, "
+                    f"got {values.tolist()}"
+                )
+            index[:, j] = nearest
+        return cls(states[:, :2].copy(), index)
+
+
+def propose(
+    states: DroneStates, actions: np.ndarray, lattice: Lattice, config: EnvConfig
+) -> tuple[DroneStates, np.ndarray]:
+    """Apply one action per drone, ignoring other drones.
+
+    Returns:
+        The new states and ``blocked (N,)``: True where the action would have left a range
+        (that drone's state is unchanged).
+    """
+    actions = np.asarray(actions, dtype=np.int64)
+    new = states.copy()
+    blocked = np.zeros(len(actions), dtype=bool)
+    k = lattice.size
+    move = actions < 4
+    if move.any():
+        heading = states.index[move, 1]
+        step = lattice.delta * lattice.directions[heading, actions[move]]
+        xy = states.xy[move] + step
+        limits = np.array([config.width, config.height])
+        tol = EDGE_TOLERANCE * limits
+        outside = ((xy < -tol) | (xy > limits + tol)).any(axis=1)
+        xy = np.clip(xy, 0.0, limits)
+        rows = np.flatnonzero(move)
+        new.xy[rows[~outside]] = xy[~outside]
+        blocked[rows[outside]] = True
+    index = states.index + INDEX_STEPS[actions]
+    index[:, 1] %= k  # yaw wraps modulo 2 pi
+    outside = ((index < 0) | (index >= k)).any(axis=1)
+    new.index[~outside] = index[~outside]
+    blocked |= outside
+    return new, blocked
+
+
+def positions(states: DroneStates, lattice: Lattice) -> np.ndarray:
+    """``(N, 3)`` positions (x, y, z)."""
+    return np.column_stack([states.xy, lattice.z[states.index[:, 0]]])
+
+
+def enforce_separation(
+    old: DroneStates, new: DroneStates, blocked: np.ndarray, lattice: Lattice, separation: float
+) -> tuple[DroneStates, np.ndarray]:
+    """Block the moves that would bring a drone closer than ``separation`` to another.
+
+    Drones are resolved in agent order: drone i's new position is checked against the
+    final positions of drones ``< i`` and the current positions of drones ``> i``. If all
+    pairs were at least ``separation`` apart before the step, they still are after it.
+    """
+    if separation <= 0 or len(blocked) < 2:
+        return new, blocked
+    result = new.copy()
+    blocked = blocked.copy()
+    current = positions(old, lattice)
+    proposed = positions(new, lattice)
+    final = current.copy()
+    for i in range(len(blocked)):
+        if np.array_equal(proposed[i], current[i]):
+            continue
+        others = np.delete(final, i, axis=0)
+        if (np.linalg.norm(others - proposed[i], axis=1) < separation).any():
+            result.xy[i] = old.xy[i]
+            result.index[i] = old.index[i]
+            blocked[i] = True
+        else:
+            final[i] = proposed[i]
+    return result, blocked

@@ -1,0 +1,448 @@
+"""The swarm patrol environment: a PettingZoo ``ParallelEnv`` over the numpy core.
+
+See :class:`SwarmPatrolEnv` for the environment card (observation, actions, reward,
+episode end, arguments).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.camera import footprint, polygon_area
+from swarm_patrol.core.coverage import footprint_masks, observed_relevance, penalty
+from swarm_patrol.core.kinematics import (
+    N_ACTIONS,
+    DroneStates,
+    Lattice,
+    enforce_separation,
+    positions,
+    propose,
+)
+from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
+from swarm_patrol.core.observation import crop_indices, crop_offsets, gather
+from swarm_patrol.core.temporal import coverage_score, temporal_update
+
+MapLike = np.ndarray | str | os.PathLike
+
+#: Attempts at drawing initial states that respect ``min_separation`` before giving up.
+SEPARATION_ATTEMPTS = 1000
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.flags.writeable = False
+    return view
+
+
+class SwarmPatrolEnv(ParallelEnv):
+    """N camera drones patrol one relevance map (Piciarelli & Foresti 2019, for N drones).
+
+    ## Description
+    Each drone flies over a W x H area and carries a camera it can tilt and zoom. Its
+    footprint (the ground the camera sees) collects the relevance of the cells whose
+    centres it covers; the constrained total observed relevance (CTOR) weights that sum
+    by a penalty k of the footprint's area, so that neither a tiny nor a huge footprint
+    pays. In ``"static"`` mode the map is fixed and the task is to reach the best view;
+    in ``"dynamic"`` mode observed cells lose relevance and recover slowly (eq. 21), so the
+    drones must keep patrolling. All drones act at once and see one shared map.
+
+    ## Observation Space
+    Per drone, ``Box(0, 1, (C, 64, 64), float32)``, a crop centred on the drone and rotated
+    so that its heading points to row 0: channel 0 the current map ``M_t / max(R)``,
+    channel 1 the drone's footprint mask, channel 2 (``observe_others=True``) the union of
+    the other drones' footprints. Outside the map is 0. The raw state and the scores are
+    in ``infos``.
+
+    ## Action Space
+    ``Discrete(12)``: 0 MoveForward, 1 MoveBackward, 2 MoveLeft, 3 MoveRight, 4 MoveUp,
+    5 MoveDown, 6 RotateLeft, 7 RotateRight, 8 TiltDown (towards nadir), 9 TiltUp,
+    10 ZoomIn, 11 ZoomOut. Steps come from a lattice of K values per parameter. An action
+    that would leave a range does nothing (``infos[agent]["blocked"]``).
+
+    ## Rewards
+    ``reward_scale x (CTOR(s'; M_t) - CTOR(s; M_t))`` (eq. 20), both on the map in force
+    before this step's update. With ``reward="difference"``, only cells no other drone
+    observes count.
+
+    ## Starting State
+    Uniform random lattice states (or ``options["states"]``); the temporal mask is all 1.
+
+    ## Episode End
+    No termination; every drone is truncated after ``max_cycles`` steps (200 static,
+    1000 dynamic by default).
+
+    ## Arguments
+    ``relevance_map`` (array, ``.npy`` or image path; None draws a new seeded random map
+    at each reset), ``render_mode`` (None, "rgb_array", "human") and every field of
+    :class:`swarm_patrol.EnvConfig` as a keyword (or ``config=EnvConfig(...)``).
+
+    ``reset(seed, options)`` accepts ``options={"relevance_map": ..., "map_seed": int,
+    "states": (N, 6) array}``, each for that episode only.
+
+    ``infos[agent]``: ``state`` (x, y, z, psi, phi, f), ``footprint`` ((4, 2) ground
+    corners, m), ``footprint_area`` (m^2), ``k``, ``observed_relevance`` and ``ctor`` of
+    the new state on ``M_t``, ``blocked``, ``coverage_score`` (``sum(M_{t+1}) / sum(R)``).
+
+    ## Version History
+    * v0: first release.
+    """
+
+    metadata = {
+        "name": "swarm_patrol_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        relevance_map: MapLike | None = None,
+        render_mode: str | None = None,
+        config: EnvConfig | None = None,
+        **options: Any,
+    ) -> None:
+        if config is None:
+            config = EnvConfig.from_dict(options)
+        elif options:
+            config = config.replace(**options)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self._fixed_map: np.ndarray | None = None
+        if relevance_map is not None:
+            self._fixed_map = load_relevance_map(relevance_map)
+            config = config.replace(map_shape=self._fixed_map.shape)
+        self.config = config
+        self.render_mode = render_mode
+        self.lattice = Lattice.from_config(config)
+        self.possible_agents = [f"drone_{i}" for i in range(config.n_drones)]
+        self.agents: list[str] = []
+        self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
+        size = config.obs_size
+        self._observation_space = gymnasium.spaces.Box(
+            0.0, 1.0, (config.n_channels, size, size), np.float32
+        )
+        self._action_space = gymnasium.spaces.Discrete(N_ACTIONS)
+        self.state_space = gymnasium.spaces.Box(
+            0.0, 1.0, (1 + config.n_drones, *config.map_shape), np.float32
+        )
+        self._offsets = crop_offsets(size, config.pixel_size)
+        self.np_random, self._np_random_seed = seeding.np_random(None)
+        self._renderer = None
+        self._relevance: np.ndarray | None = None
+        self._mask: np.ndarray | None = None
+
+    # Spaces -----------------------------------------------------------------------------
+
+    @functools.cache  # noqa: B019 - one env holds few agents
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self._observation_space
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        return self._action_space
+
+    # Read-only views --------------------------------------------------------------------
+
+    @property
+    def relevance_map(self) -> np.ndarray:
+        """The normalised static map R, shape (m, n), read-only (after ``reset``)."""
+        self._require_reset()
+        return _read_only(self._relevance)
+
+    @property
+    def temporal_mask(self) -> np.ndarray:
+        """The temporal mask S, shape (m, n), read-only (all 1 in static mode)."""
+        self._require_reset()
+        return _read_only(self._mask)
+
+    @property
+    def dynamic_map(self) -> np.ndarray:
+        """The current map M_t = R * S, shape (m, n)."""
+        self._require_reset()
+        return _read_only(self._relevance * self._mask)
+
+    @property
+    def drone_states(self) -> np.ndarray:
+        """(N, 6) float states (x, y, z, psi, phi, f), a copy."""
+        self._require_reset()
+        return self._states.as_array(self.lattice)
+
+    def _require_reset(self) -> None:
+        if self._relevance is None:
+            raise RuntimeError("call reset() before using the environment")
+
+    # Core loop --------------------------------------------------------------------------
+
+    def reset(
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        if seed is not None:
+            self.np_random, self._np_random_seed = seeding.np_random(seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"relevance_map", "map_seed", "states"})
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {unknown}; known: relevance_map, map_seed, states"
+            )
+        self._relevance = self._episode_map(options)
+        self._max_relevance = float(self._relevance.max())
+        self._mask = np.ones_like(self._relevance)
+        if options.get("states") is not None:
+            self._states = DroneStates.from_array(options["states"], self.lattice, self.config)
+            if len(self._states.xy) != self.config.n_drones:
+                raise ValueError(
+                    f"options['states'] must hold {self.config.n_drones} states, got "
+                    f"{len(self._states.xy)}"
+                )
+        else:
+            self._states = self._random_states()
+        self.agents = list(self.possible_agents)
+        self.num_steps = 0
+        self._compute_views()
+        rho = observed_relevance(self._masks, self._relevance)
+        self._ctor_before = self._k * rho
+        infos = self._infos(rho, self._k * rho, np.zeros(self.config.n_drones, bool), 1.0)
+        return self._observations(), infos
+
+    def step(
+        self, actions: Mapping[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        if not self.agents:
+            raise RuntimeError("the episode is over: call reset() before step()")
+        chosen = self._parse_actions(actions)
+        cfg = self.config
+        current_map = self._relevance * self._mask  # M_t
+        old_masks, old_k = self._masks, self._k
+        new_states, blocked = propose(self._states, chosen, self.lattice, cfg)
+        new_states, blocked = enforce_separation(
+            self._states, new_states, blocked, self.lattice, cfg.min_separation
+        )
+        self._states = new_states
+        self._compute_views()
+        rho = observed_relevance(self._masks, current_map)
+        ctor = self._k * rho
+        if cfg.reward == "difference" and cfg.n_drones > 1:
+            gain = self._exclusive_ctor(self._masks, self._k, current_map) - self._exclusive_ctor(
+                old_masks, old_k, current_map
+            )
+        else:
+            gain = ctor - old_k * observed_relevance(old_masks, current_map)
+        rewards = cfg.reward_scale * gain
+        score = 1.0
+        if cfg.mode == "dynamic":
+            self._mask = temporal_update(
+                self._mask,
+                self._masks,
+                self._k,
+                floor=cfg.mask_floor,
+                recovery=cfg.mask_recovery,
+                rule=cfg.temporal_update,
+            )
+            score = coverage_score(self._relevance * self._mask, self._relevance)
+        self.num_steps += 1
+        truncated = self.num_steps >= cfg.episode_length
+        observations = self._observations()
+        infos = self._infos(rho, ctor, blocked, score)
+        agents = self.agents
+        reward_dict = {a: float(rewards[self._agent_index[a]]) for a in agents}
+        terminations = dict.fromkeys(agents, False)
+        truncations = dict.fromkeys(agents, truncated)
+        if truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, reward_dict, terminations, truncations, infos
+
+    # Helpers ----------------------------------------------------------------------------
+
+    def _episode_map(self, options: Mapping[str, Any]) -> np.ndarray:
+        shape = self.config.map_shape
+        if options.get("relevance_map") is not None:
+            relevance = load_relevance_map(options["relevance_map"])
+        elif options.get("map_seed") is not None:
+            seed = options["map_seed"]
+            if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+                raise TypeError(f"options['map_seed'] must be an int, got {seed!r}")
+            relevance = random_relevance_map(shape, int(seed))
+        elif self._fixed_map is not None:
+            relevance = self._fixed_map
+        else:
+            relevance = random_relevance_map(shape, self.np_random)
+        if relevance.shape != shape:
+            raise ValueError(
+                f"relevance map shape {relevance.shape} differs from this env's map_shape "
+                f"{shape} (the observation and state spaces depend on it)"
+            )
+        return relevance
+
+    def _random_states(self) -> DroneStates:
+        n, separation = self.config.n_drones, self.config.min_separation
+        states = DroneStates.random(n, self.lattice, self.np_random)
+        if separation <= 0:
+            return states
+        for _ in range(SEPARATION_ATTEMPTS):
+            pos = positions(states, self.lattice)
+            dist = np.linalg.norm(pos[:, None] - pos[None, :], axis=-1)
+            np.fill_diagonal(dist, np.inf)
+            close = (dist < separation).any(axis=1)
+            if not close.any():
+                return states
+            # Redraw the later drone of every close pair.
+            redraw = np.flatnonzero(np.triu(dist < separation).any(axis=0))
+            fresh = DroneStates.random(len(redraw), self.lattice, self.np_random)
+            states.xy[redraw], states.index[redraw] = fresh.xy, fresh.index
+        raise ValueError(
+            f"could not place n_drones={n} at least min_separation={separation} m apart in "
+            f"{SEPARATION_ATTEMPTS} attempts: use fewer drones or a smaller separation"
+        )
+
+    def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        if not isinstance(actions, Mapping):
+            raise TypeError(
+                f"actions must be a dict {{agent: action}}, got {type(actions).__name__}"
+            )
+        missing = [a for a in self.agents if a not in actions]
+        extra = [a for a in actions if a not in self._agent_index or a not in self.agents]
+        if missing or extra:
+            raise ValueError(
+                f"actions must have one entry per live agent {self.agents}: "
+                f"missing {missing}, unexpected {extra}"
+            )
+        chosen = np.empty(self.config.n_drones, dtype=np.int64)
+        for agent in self.agents:
+            value = actions[agent]
+            if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
+                value = value.reshape(())[()]  # a one-element array counts as its element
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+                raise TypeError(
+                    f"action of {agent} must be an int in [0, {N_ACTIONS}), got "
+                    f"{type(value).__name__} {value!r}"
+                )
+            if not 0 <= value < N_ACTIONS:
+                raise ValueError(
+                    f"action of {agent} must be in [0, {N_ACTIONS}) (Discrete({N_ACTIONS})), "
+                    f"got {value!r}"
+                )
+            chosen[self._agent_index[agent]] = value
+        return chosen
+
+    def _compute_views(self) -> None:
+        """Footprints, areas, k and cell masks of the current states."""
+        cfg = self.config
+        self._state_array = self._states.as_array(self.lattice)
+        self._footprints = footprint(self._state_array, cfg.sensor_width, cfg.sensor_height)
+        self._areas = polygon_area(self._footprints)
+        self._k = penalty(self._areas, cfg.k_corners)
+        self._masks = footprint_masks(self._footprints, cfg.width, cfg.height, cfg.map_shape)
+
+    @staticmethod
+    def _exclusive_ctor(masks: np.ndarray, k: np.ndarray, relevance: np.ndarray) -> np.ndarray:
+        """k x the relevance of the cells each drone observes and no other drone does."""
+        count = masks.sum(axis=0)
+        alone = masks & (count == 1)
+        return k * observed_relevance(alone, relevance)
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        cfg = self.config
+        index, inside = crop_indices(
+            self._states.xy,
+            self._state_array[:, 3],
+            self._offsets,
+            cfg.width,
+            cfg.height,
+            cfg.map_shape,
+        )
+        size = cfg.obs_size
+        n = cfg.n_drones
+        obs = np.empty((n, cfg.n_channels, size * size), dtype=np.float32)
+        obs[:, 0] = gather(self._relevance * self._mask / self._max_relevance, index, inside)
+        obs[:, 1] = gather(self._masks, index, inside)
+        if cfg.observe_others:
+            others = (self._masks.sum(axis=0)[None] - self._masks) > 0
+            obs[:, 2] = gather(others, index, inside)
+        obs = obs.reshape(n, cfg.n_channels, size, size)
+        return {a: obs[self._agent_index[a]] for a in self.agents}
+
+    def _infos(
+        self, rho: np.ndarray, ctor: np.ndarray, blocked: np.ndarray, score: float
+    ) -> dict[str, dict[str, Any]]:
+        infos = {}
+        for agent in self.possible_agents:
+            i = self._agent_index[agent]
+            infos[agent] = {
+                "state": self._state_array[i].copy(),
+                "footprint": self._footprints[i].copy(),
+                "footprint_area": float(self._areas[i]),
+                "k": float(self._k[i]),
+                "observed_relevance": float(rho[i]),
+                "ctor": float(ctor[i]),
+                "blocked": bool(blocked[i]),
+                "coverage_score": float(score),
+            }
+        return infos
+
+    def state(self) -> np.ndarray:
+        """Global view for centralised critics: ``(1 + N, m, n)`` float32.
+
+        Channel 0 is ``M_t / max(R)``; channel 1 + i is drone i's footprint mask.
+        """
+        self._require_reset()
+        out = np.empty(self.state_space.shape, dtype=np.float32)
+        out[0] = self._relevance * self._mask / self._max_relevance
+        out[1:] = self._masks
+        return out
+
+    # Rendering --------------------------------------------------------------------------
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to draw")
+            return None
+        self._require_reset()
+        from swarm_patrol.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.config, fps=self.metadata["render_fps"])
+        frame = self._renderer.frame(
+            self._relevance * self._mask / self._max_relevance,
+            self._footprints,
+            self._state_array,
+        )
+        if self.render_mode == "rgb_array":
+            return frame
+        self._renderer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(**kwargs: Any) -> SwarmPatrolEnv:
+    """The parallel PettingZoo environment; keywords as :class:`SwarmPatrolEnv`."""
+    return SwarmPatrolEnv(**kwargs)
+
+
+def env(**kwargs: Any):
+    """The AEC form of :func:`parallel_env`, through PettingZoo's converter."""
+    return parallel_to_aec(parallel_env(**kwargs))
