@@ -9,7 +9,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -97,7 +97,7 @@ class SwarmPatrolEnv(ParallelEnv):
     * v0: first release.
     """
 
-    metadata = {
+    metadata: ClassVar[dict[str, Any]] = {
         "name": "swarm_patrol_v0",
         "render_modes": ["human", "rgb_array"],
         "render_fps": 10,

@@ -65,7 +65,7 @@ class Renderer:
             return [(float(x * sx), float(height_px - y * sy)) for x, y in points]
 
         radius = max(3, self.scale)
-        for i, (corners, state) in enumerate(zip(footprints, states)):
+        for i, (corners, state) in enumerate(zip(footprints, states, strict=True)):
             colour = DRONE_COLOURS[i % len(DRONE_COLOURS)]
             draw.polygon(to_pixels(corners), outline=colour, width=2)
             ((px, py),) = to_pixels(state[None, :2])
