@@ -191,12 +191,9 @@ class SwarmPatrolEnv(ParallelEnv):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None:
             self.np_random, self._np_random_seed = seeding.np_random(seed)
+        # Keys other than relevance_map, map_seed and states are ignored, as Gymnasium
+        # and PettingZoo expect of env-specific options.
         options = dict(options or {})
-        unknown = sorted(set(options) - {"relevance_map", "map_seed", "states"})
-        if unknown:
-            raise ValueError(
-                f"unknown reset option(s) {unknown}; known: relevance_map, map_seed, states"
-            )
         self._relevance = self._episode_map(options)
         self._max_relevance = float(self._relevance.max())
         self._mask = np.ones_like(self._relevance)
