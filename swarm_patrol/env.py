@@ -210,8 +210,9 @@ class SwarmPatrolEnv(ParallelEnv):
         self.num_steps = 0
         self._compute_views()
         rho = observed_relevance(self._masks, self._relevance)
-        self._ctor_before = self._k * rho
         infos = self._infos(rho, self._k * rho, np.zeros(self.config.n_drones, bool), 1.0)
+        if self.render_mode == "human":
+            self.render()
         return self._observations(), infos
 
     def step(
