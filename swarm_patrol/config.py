@@ -12,8 +12,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
+
+import numpy as np
 
 #: Margin, in degrees, by which ``phi_min_deg`` must exceed the half vertical field of view
 #: at ``f_min``. Without it the far footprint corners run off towards the horizon.
@@ -22,6 +24,16 @@ TILT_MARGIN_DEG = 1.0
 MODES = ("static", "dynamic")
 REWARDS = ("individual", "difference")
 TEMPORAL_UPDATES = ("resolution", "paper")
+BACKENDS = ("numba", "numpy")
+
+
+def _python_number(value: Any) -> Any:
+    """numpy integers and floats as Python ``int`` and ``float``; anything else unchanged."""
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
 
 
 def _positive(name: str, value: float) -> None:
@@ -120,11 +132,26 @@ class EnvConfig:
     min_separation: float = 0.0
     """Minimum 3-D distance between drones, metres; moves that would break it are blocked.
     0 disables the check."""
+    backend: str = "numba"
+    """"numba" (compiled kernels, :mod:`swarm_patrol.fast`) or "numpy" (the reference
+    core). Both give the same masks, states and observations bit for bit and the same
+    rewards to rounding; "numba" falls back to "numpy", with a warning, if numba is
+    missing."""
 
     def __post_init__(self) -> None:
-        # Normalise list-valued fields (JSON gives lists) so equality and hashing work.
-        object.__setattr__(self, "map_shape", tuple(self.map_shape))
-        object.__setattr__(self, "k_corners", tuple(self.k_corners))
+        # Normalise list-valued fields (JSON gives lists) so equality and hashing work, and
+        # numpy scalars (parameter sweeps) to Python numbers so the JSON round trip holds.
+        for name in ("map_shape", "k_corners"):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence | np.ndarray):
+                raise TypeError(
+                    f"{name} must be a tuple or list, got {type(value).__name__} {value!r}"
+                )
+            object.__setattr__(self, name, tuple(_python_number(v) for v in value))
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, (np.integer, np.floating)):
+                object.__setattr__(self, field.name, _python_number(value))
         self._validate()
 
     def _validate(self) -> None:
@@ -186,6 +213,7 @@ class EnvConfig:
         _finite("min_separation", self.min_separation)
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
+        _choice("backend", self.backend, BACKENDS)
 
     # Derived quantities ----------------------------------------------------------------
 

@@ -154,12 +154,12 @@ class DroneStates:
             ("f", states[:, 5], lattice.f),
         )
         for j, (name, values, grid) in enumerate(columns):
-            nearest = np.abs(values[:, None] - grid[None, :]).argmin(axis=1)
-            if name == "psi":
-                nearest = np.where(np.abs(values - 2 * math.pi) < 1e-9, 0, nearest)
-                err = np.abs(np.angle(np.exp(1j * (values - grid[nearest]))))
-            else:
-                err = np.abs(values - grid[nearest])
+            distance = values[:, None] - grid[None, :]
+            if name == "psi":  # angular distance, so that 2 pi - 1e-8 is near 0
+                distance = np.angle(np.exp(1j * distance))
+            distance = np.abs(distance)
+            nearest = distance.argmin(axis=1)
+            err = distance[np.arange(len(values)), nearest]
             scale = max(1.0, float(np.abs(grid).max()))
             if (err > 1e-6 * scale).any():
                 raise ValueError(

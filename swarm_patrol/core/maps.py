@@ -86,7 +86,10 @@ def load_relevance_map(source: np.ndarray | str | os.PathLike[str]) -> np.ndarra
 
         try:
             with Image.open(path) as image:
-                array = np.asarray(image.convert("L"), dtype=np.float64)
+                # Integer and float images keep their values; colour ones become luminance.
+                if image.mode not in ("I", "I;16", "I;16B", "I;16L", "F", "L"):
+                    image = image.convert("L")
+                array = np.asarray(image, dtype=np.float64)
         except (UnidentifiedImageError, OSError, ValueError) as exc:
             raise ValueError(f"cannot read {name} as an image: {exc}") from exc
         return normalise_relevance(array[::-1].copy(), name)
