@@ -1,1 +1,5 @@
-"""Experiments that produce tables, plots and reports (thin entry points over the library)."""
+"""Evaluation entry points (``python -m evaluation.static|patrol|swarm``).
+
+Thin wrappers: options are parsed here with tyro and the work is done by
+:mod:`swarm_patrol.experiments`. See docs/evaluation.md.
+"""

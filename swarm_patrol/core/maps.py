@@ -103,14 +103,16 @@ def random_relevance_map(
     shape: tuple[int, int] = (100, 100),
     seed: int | np.random.Generator | None = None,
     *,
-    n_blobs: tuple[int, int] = (2, 6),
-    spread: tuple[float, float] = (0.03, 0.12),
+    n_blobs: tuple[int, int] = (3, 8),
+    spread: tuple[float, float] = (0.08, 0.25),
 ) -> np.ndarray:
     """A seeded random map: a mixture of Gaussian blobs, normalised to sum 1.
 
     Each blob has a uniform random centre on the map, an axis-aligned spread drawn per
     axis from ``spread`` (fractions of the map's smaller side), and a weight in [0.2, 1].
-    Same seed, same map.
+    Same seed, same map. The defaults give maps whose exact K=8 optimum CTOR is about
+    0.09 on average (0.065-0.15 over seeds 0-19 at the default camera), like the paper's
+    0.063-0.10 (its Table 1).
 
     Args:
         shape: ``(m, n)`` rows and columns.

@@ -1,0 +1,85 @@
+"""The evaluation entry points, in --quick mode, as a user runs them."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from evaluation import patrol, static, swarm
+from swarm_patrol.reporting import markdown_table, prepare_out, write_text_atomic
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_static_quick(tmp_path: Path) -> None:
+    out = tmp_path / "static"
+    assert static.main(["--quick", "--out", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "## Table 1" in report and "| map | BF K=8" in report
+    assert "| mean |" in report
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert {r["policy"] for r in rows} == {"greedy", "random"}
+    for row in rows:
+        assert float(row["best_ctor"]) >= float(row["start_ctor"])
+        assert int(row["best_step"]) == 0 or int(row["min_actions"]) <= int(row["best_step"])
+    assert (out / "solutions.png").stat().st_size > 1000
+    # A non-empty --out is refused without --overwrite.
+    assert static.main(["--quick", "--out", str(out)]) == 2
+    assert static.main(["--quick", "--out", str(out), "--overwrite", "--runs", "1"]) == 0
+
+
+def test_patrol_quick_with_workers(tmp_path: Path) -> None:
+    out = tmp_path / "patrol"
+    assert patrol.main(["--quick", "--workers", "2", "--out", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "improvement vs zig-zag" in report and "| zigzag |" in report
+    assert (out / "coverage.png").exists()
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert len(rows) == 2 * 2  # two maps, greedy and zigzag (greedy is the policy)
+    assert all(0 < float(r["mean_S"]) <= 1 for r in rows)
+
+
+def test_swarm_quick(tmp_path: Path) -> None:
+    out = tmp_path / "swarm"
+    assert swarm.main(["--quick", "--out", str(out), "--temporal-update", "paper"]) == 0
+    report = (out / "report.md").read_text()
+    assert "| N | policy | mean S |" in report and "paper" in report
+    rows = list(csv.DictReader((out / "summary.csv").open()))
+    assert {(r["n_drones"], r["policy"]) for r in rows} == {
+        (n, p) for n in ("1", "2") for p in ("greedy", "zigzag", "random")
+    }
+    assert (out / "swarm.png").exists()
+
+
+def test_unknown_policy_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert static.main(["--quick", "--policy", "no/such.pt", "--out", str(tmp_path / "x")]) == 2
+    assert "neither a baseline" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_entry_point_runs_as_a_module() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "evaluation.patrol", "--help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0
+    assert "--policy" in result.stdout and "--workers" in result.stdout
+
+
+def test_report_helpers(tmp_path: Path) -> None:
+    out = prepare_out(tmp_path / "r")
+    write_text_atomic(out / "a.md", "x")
+    assert (out / "a.md").read_text() == "x"
+    assert [p.name for p in out.iterdir()] == ["a.md"]  # no temporary file left
+    with pytest.raises(FileExistsError):
+        prepare_out(out)
+    prepare_out(out, overwrite=True)
+    table = markdown_table(["a", "b"], [[1, 0.5], ["x", float("nan")]])
+    assert table.splitlines()[2] == "| 1 | 0.5000 |" and "—" in table
