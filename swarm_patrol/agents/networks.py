@@ -18,11 +18,11 @@ Every network maps a float32 observation batch ``(B, C, 64, 64)`` with values in
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import torch
 from torch import nn
-from torch.func import functional_call, stack_module_state, vmap
+from torch.func import functional_call, vmap
 
 OBS_SIZE = 64
 """Height and width of an observation (paper sec. 3.4: 64 x 64 crops)."""
@@ -135,23 +135,35 @@ def count_parameters(module: nn.Module) -> int:
 
 
 class QNetworkStack(nn.Module):
-    """G copies of one Q-network architecture, evaluated together.
+    """G networks of one architecture whose parameters live in stacked tensors.
 
-    The parameters of copy g are slice ``g`` of each stacked tensor in
-    :attr:`params`. :meth:`forward` takes ``(G, B, C, 64, 64)`` and returns
-    ``(G, B, n_actions)``: copy g sees only batch g. With G > 1 this is one
-    ``torch.func.vmap`` over ``functional_call``, so gradients of copy g come only from
-    its own batch, and an elementwise optimiser (Adam) on the stacked tensors is
-    exactly G independent optimisers.
+    Network g is the ordinary module ``networks[g]``; its parameters are views of slice
+    ``g`` of the stacked tensors in :attr:`stacked` (``(G, ...)`` per parameter name),
+    so an optimiser stepping ``networks[g]`` updates the stack in place. Training runs
+    each network as a plain module (faster on CPU than differentiating through
+    ``vmap``: grouped-convolution backward is slow there), while :meth:`forward_all`
+    evaluates all G networks on their own batches in one ``torch.func.vmap`` call,
+    which is how all drones with independent weights act in one forward pass.
+
+    Build the stack on its final device (``device=``): moving it with ``.to()`` would
+    copy the parameters and break the sharing between modules and stack.
 
     Args:
         name: Architecture name in :data:`NETWORKS`.
         in_channels: Observation channels C.
-        n_actions: Number of Q-values per copy.
-        n_copies: G, the number of independent parameter sets.
+        n_actions: Number of Q-values per network.
+        n_copies: G, the number of parameter sets.
+        device: Where the parameters live.
     """
 
-    def __init__(self, name: str, in_channels: int, n_actions: int, n_copies: int) -> None:
+    def __init__(
+        self,
+        name: str,
+        in_channels: int,
+        n_actions: int,
+        n_copies: int,
+        device: torch.device | str = "cpu",
+    ) -> None:
         super().__init__()
         if not isinstance(n_copies, int) or n_copies < 1:
             raise ValueError(f"n_copies must be an int >= 1, got {n_copies!r}")
@@ -159,39 +171,94 @@ class QNetworkStack(nn.Module):
         self.in_channels = in_channels
         self.n_actions = n_actions
         self.n_copies = n_copies
-        copies = [make_q_network(name, in_channels, n_actions) for _ in range(n_copies)]
-        stacked, _ = stack_module_state(copies)
-        self.param_names: list[str] = list(stacked)
-        self.params = nn.ParameterList(
-            nn.Parameter(stacked[k].detach().clone()) for k in self.param_names
-        )
+        nets = [make_q_network(name, in_channels, n_actions) for _ in range(n_copies)]
         # A structure-only copy (no storage) that functional_call fills with slices.
-        self._skeleton = [copy.deepcopy(copies[0]).to("meta")]
+        self._skeleton = [copy.deepcopy(nets[0]).to("meta")]
+        self.param_names: list[str] = [k for k, _ in nets[0].named_parameters()]
+        self.stacked: dict[str, torch.Tensor] = {}
+        for k in self.param_names:
+            stack = torch.stack([dict(n.named_parameters())[k].detach() for n in nets])
+            self.stacked[k] = stack.to(device).contiguous()
+        for g, net in enumerate(nets):
+            for k in self.param_names:
+                owner_name, _, leaf = k.rpartition(".")
+                owner = net.get_submodule(owner_name)
+                setattr(owner, leaf, nn.Parameter(self.stacked[k][g]))
+        self.networks = nn.ModuleList(nets)
 
-    def named_stacked(self) -> Iterator[tuple[str, nn.Parameter]]:
-        """Yield ``(name, stacked tensor)`` in the architecture's parameter order."""
-        yield from zip(self.param_names, self.params, strict=True)
+    def _apply(self, fn: Callable, recurse: bool = True) -> QNetworkStack:
+        # .to(), .cuda(), .half() ... would re-allocate the modules' parameters apart
+        # from the stacked tensors; refuse rather than silently desynchronise them.
+        raise RuntimeError("QNetworkStack cannot be moved or cast; build it with device=...")
+
+    @property
+    def device(self) -> torch.device:
+        """The device of the parameters."""
+        return self.stacked[self.param_names[0]].device
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """Q-values ``(G, B, n_actions)`` of observations ``(G, B, C, 64, 64)``."""
+        """Alias of :meth:`forward_all`."""
+        return self.forward_all(obs)
+
+    def forward_all(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q-values ``(G, B, n_actions)`` of observations ``(G, B, C, 64, 64)``.
+
+        Network g sees only ``obs[g]``. Meant for inference (``torch.no_grad``): with
+        G > 1 gradients do not reach the networks' parameters.
+        """
         if obs.dim() != 5 or obs.shape[0] != self.n_copies:
             raise ValueError(
                 f"expected observations of shape (G={self.n_copies}, B, C, H, W), "
                 f"got {tuple(obs.shape)}"
             )
-        skeleton = self._skeleton[0]
         if self.n_copies == 1:
-            params = {k: p[0] for k, p in self.named_stacked()}
-            return functional_call(skeleton, params, (obs[0],)).unsqueeze(0)
-        params = dict(self.named_stacked())
-        return vmap(lambda p, x: functional_call(skeleton, p, (x,)))(params, obs)
+            return self.networks[0](obs[0]).unsqueeze(0)
+        skeleton = self._skeleton[0]
+        return vmap(lambda p, x: functional_call(skeleton, p, (x,)))(self.stacked, obs)
+
+    @torch.no_grad()
+    def copy_from(self, other: QNetworkStack) -> None:
+        """Set every parameter to ``other``'s (same architecture and G)."""
+        self._check_compatible(other)
+        for k in self.param_names:
+            self.stacked[k].copy_(other.stacked[k])
+
+    def _check_compatible(self, other: QNetworkStack) -> None:
+        if (other.name, other.n_copies, other.param_names) != (
+            self.name,
+            self.n_copies,
+            self.param_names,
+        ):
+            raise ValueError(
+                f"incompatible stacks: {other.name!r} x {other.n_copies} "
+                f"vs {self.name!r} x {self.n_copies}"
+            )
+
+    def stacked_state(self) -> dict[str, torch.Tensor]:
+        """Detached clones of the stacked tensors, keyed by parameter name."""
+        return {k: v.detach().clone() for k, v in self.stacked.items()}
+
+    @torch.no_grad()
+    def load_stacked_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Copy stacked tensors (as from :meth:`stacked_state`) into the stack in place.
+
+        Raises:
+            ValueError: If names or shapes do not match this stack.
+        """
+        if set(state) != set(self.param_names):
+            raise ValueError(f"stacked parameters {sorted(state)} do not match {self.param_names}")
+        for k in self.param_names:
+            if tuple(state[k].shape) != tuple(self.stacked[k].shape):
+                raise ValueError(
+                    f"parameter {k!r} has shape {tuple(state[k].shape)}, "
+                    f"expected {tuple(self.stacked[k].shape)}"
+                )
+            self.stacked[k].copy_(state[k])
 
     def copy_network(self, index: int) -> nn.Module:
         """A standalone ``nn.Module`` holding a copy of network ``index``'s parameters."""
         if not 0 <= index < self.n_copies:
             raise IndexError(f"network index {index} out of range [0, {self.n_copies})")
         net = make_q_network(self.name, self.in_channels, self.n_actions)
-        with torch.no_grad():
-            state = {k: p[index].detach().clone() for k, p in self.named_stacked()}
-        net.load_state_dict(state)
-        return net.to(self.params[0].device)
+        net.load_state_dict({k: v[index].detach().clone() for k, v in self.stacked.items()})
+        return net.to(self.device)

@@ -1,0 +1,57 @@
+"""Double-DQN agents for swarm_patrol (paper sec. 2.1, 3.4; DESIGN section 8).
+
+Only numpy and torch are needed: evaluation code can load a trained policy
+(:func:`load_policy`) without the training scripts or the environment.
+"""
+
+from __future__ import annotations
+
+from swarm_patrol.agents.ddqn import (
+    DDQNConfig,
+    double_dqn_target,
+    epsilon_at,
+    max_target,
+    soft_update_,
+    td_loss,
+)
+from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN
+from swarm_patrol.agents.networks import (
+    NETWORKS,
+    CpuQNetwork,
+    PaperQNetwork,
+    QNetworkStack,
+    count_parameters,
+    make_q_network,
+)
+from swarm_patrol.agents.policy import (
+    CheckpointError,
+    Policy,
+    load_checkpoint,
+    load_policy,
+    save_checkpoint,
+)
+from swarm_patrol.agents.replay import ReplayMemory, ReplaySample
+
+__all__ = [
+    "NETWORKS",
+    "WEIGHTS",
+    "CheckpointError",
+    "CpuQNetwork",
+    "DDQNConfig",
+    "MultiDroneDDQN",
+    "PaperQNetwork",
+    "Policy",
+    "QNetworkStack",
+    "ReplayMemory",
+    "ReplaySample",
+    "count_parameters",
+    "double_dqn_target",
+    "epsilon_at",
+    "load_checkpoint",
+    "load_policy",
+    "make_q_network",
+    "max_target",
+    "save_checkpoint",
+    "soft_update_",
+    "td_loss",
+]

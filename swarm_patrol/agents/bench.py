@@ -1,0 +1,134 @@
+"""Throughput of the Double-DQN update (eq. 12-13) and of batched action selection.
+
+``python -m swarm_patrol.agents.bench`` prints both for the paper and CPU networks.
+Set the thread count first (``torch.set_num_threads``) to match the machine you
+compare against; the CLI uses 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from swarm_patrol.agents.ddqn import DDQNConfig
+from swarm_patrol.agents.learner import MultiDroneDDQN
+from swarm_patrol.agents.networks import OBS_SIZE
+
+
+def _random_learner(
+    network: str, n_drones: int, weights: str, batch_size: int, in_channels: int, seed: int
+) -> MultiDroneDDQN:
+    config = DDQNConfig(
+        network=network, batch_size=batch_size, replay_capacity=1024, learning_starts=0
+    )
+    learner = MultiDroneDDQN(n_drones, in_channels, config, weights=weights, seed=seed)
+    rng = np.random.default_rng(seed)
+    shape = (n_drones, in_channels, OBS_SIZE, OBS_SIZE)
+    for _ in range(max(1, 2 * batch_size // n_drones)):
+        obs = rng.random(shape, dtype=np.float32)
+        obs[:, 1:] = obs[:, 1:] > 0.5
+        next_obs = rng.random(shape, dtype=np.float32)
+        next_obs[:, 1:] = next_obs[:, 1:] > 0.5
+        learner.observe(
+            obs,
+            rng.integers(0, learner.n_actions, n_drones),
+            rng.random(n_drones, dtype=np.float32),
+            next_obs,
+            rng.random(n_drones) < 0.05,
+        )
+    return learner
+
+
+def _rate(fn: object, seconds: float, warmup: int) -> float:
+    for _ in range(warmup):
+        fn()  # type: ignore[operator]
+    count, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds or count == 0:
+        fn()  # type: ignore[operator]
+        count += 1
+    return count / elapsed
+
+
+def benchmark_updates(
+    network: str,
+    batch_size: int = 32,
+    seconds: float = 5.0,
+    in_channels: int = 2,
+    warmup: int = 3,
+    seed: int = 0,
+) -> float:
+    """Double-DQN updates per second of one network (sample, step, soft update).
+
+    Args:
+        network: ``"paper"`` or ``"cpu"``.
+        batch_size: Mini-batch size.
+        seconds: Timed duration (after ``warmup`` untimed updates).
+        in_channels: Observation channels.
+        warmup: Untimed updates first (allocator and kernel warm-up).
+        seed: Seed of the synthetic data and the network.
+
+    Returns:
+        Updates per second on the current torch thread setting.
+    """
+    learner = _random_learner(network, 1, "shared", batch_size, in_channels, seed)
+    return _rate(learner.update, seconds, warmup)
+
+
+def benchmark_act(
+    network: str,
+    n_drones: int,
+    weights: str = "independent",
+    seconds: float = 2.0,
+    in_channels: int = 2,
+    seed: int = 0,
+) -> float:
+    """Greedy ``act`` calls per second for ``n_drones`` drones (one forward pass each)."""
+    learner = _random_learner(network, n_drones, weights, 1, in_channels, seed)
+    obs = np.random.default_rng(seed).random(
+        (n_drones, in_channels, OBS_SIZE, OBS_SIZE), dtype=np.float32
+    )
+    return _rate(lambda: learner.act(obs, 0.0), seconds, 3)
+
+
+def benchmark_act_loop(
+    network: str, n_drones: int, seconds: float = 2.0, in_channels: int = 2, seed: int = 0
+) -> float:
+    """Like :func:`benchmark_act` with independent weights, one forward per drone."""
+    learner = _random_learner(network, n_drones, "independent", 1, in_channels, seed)
+    obs = torch.rand(n_drones, in_channels, OBS_SIZE, OBS_SIZE)
+
+    @torch.no_grad()
+    def loop() -> None:
+        for i in range(n_drones):
+            learner.network(i)(obs[i : i + 1]).argmax(dim=1)
+
+    return _rate(loop, seconds, 3)
+
+
+def main() -> None:
+    """Print update and action-selection throughput of both networks."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--seconds", type=float, default=5.0)
+    parser.add_argument("--batch-size", type=int, default=32)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    for network in ("paper", "cpu"):
+        rate = benchmark_updates(network, args.batch_size, args.seconds)
+        print(f"{network:5s} updates/s at batch {args.batch_size}: {rate:8.1f}")
+    for network in ("paper", "cpu"):
+        for n in (1, 4, 8):
+            shared = benchmark_act(network, n, "shared", args.seconds / 2)
+            batched = benchmark_act(network, n, "independent", args.seconds / 2)
+            loop = benchmark_act_loop(network, n, args.seconds / 2)
+            print(
+                f"{network:5s} N={n}: act calls/s shared {shared:7.1f}, independent "
+                f"batched (vmap) {batched:7.1f}, independent per-drone loop {loop:7.1f}"
+            )
+
+
+if __name__ == "__main__":
+    main()

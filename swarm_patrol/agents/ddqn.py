@@ -1,0 +1,286 @@
+"""Double DQN with soft target updates (paper sec. 2.1 and 3.4, eq. 8-13).
+
+- Loss (eq. 9): mean over the mini-batch of (Y - Q(s, a; theta))^2; Huber is an option.
+- Target (eq. 12, Double DQN): Y = r + gamma (1 - done) Q(s', argmax_a Q(s', a; theta);
+  theta-): the online network picks the next action, the target network values it.
+  ``target="target"`` gives eq. 11 instead (the target network's own max) for
+  comparison; ``done`` masks the bootstrap at terminal states.
+- Soft target update (eq. 13): theta- <- (1 - alpha) theta- + alpha theta, with
+  alpha = ``tau``, after every gradient step.
+- Exploration (eq. 8): epsilon-greedy, epsilon decaying exponentially with the number t
+  of environment steps: epsilon(t) = eps_end + (eps_start - eps_end) exp(-t / eps_decay).
+- Schedule (sec. 3.4): one "epoch" is ``actions_per_epoch`` (20) environment steps;
+  each epoch ends with ``updates_per_epoch`` (1) gradient steps.
+
+The paper gives no values for gamma, the learning rate, tau, the batch or memory size
+or the epsilon schedule; the defaults of :class:`DDQNConfig` are ours (see
+``docs/agents.md``). Gradient-norm clipping is also ours; ``grad_clip=None`` turns it off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from swarm_patrol.agents.networks import NETWORKS
+from swarm_patrol.agents.replay import ReplaySample
+
+LOSSES = ("mse", "huber")
+TARGETS = ("double", "target")
+
+
+def _check_int(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"DDQNConfig.{name} must be an int >= {low}, got {value!r}")
+
+
+def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value) and (value > low if low_open else value >= low)
+    ok = ok and value <= high
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ValueError(
+            f"DDQNConfig.{name} must be a number in {bracket}{low}, {high}], got {value!r}"
+        )
+
+
+def _check_choice(name: str, value: Any, choices: Iterable[str]) -> None:
+    choices = tuple(choices)
+    if value not in choices:
+        raise ValueError(f"DDQNConfig.{name} must be one of {choices}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class DDQNConfig:
+    """Hyper-parameters of the Double DQN learner; validated, JSON round-trip.
+
+    Attributes:
+        network: Q-network architecture, ``"paper"`` or ``"cpu"`` (see networks.py).
+        gamma: Discount factor in [0, 1].
+        lr: Adam learning rate, > 0.
+        batch_size: Mini-batch size per network and gradient step, >= 1.
+        tau: Soft-update factor alpha of eq. 13, in (0, 1] (1 = hard copy).
+        loss: ``"mse"`` (eq. 9, the paper) or ``"huber"``.
+        huber_delta: Threshold of the Huber loss, > 0 (unused for MSE).
+        grad_clip: Max global gradient 2-norm per network, > 0, or None for no clipping.
+        target: ``"double"`` (eq. 12, the paper) or ``"target"`` (eq. 11).
+        eps_start: Epsilon at t = 0, in [0, 1].
+        eps_end: Asymptotic epsilon, in [0, eps_start].
+        eps_decay: e-folding time of epsilon in environment steps, > 0.
+        replay_capacity: Transitions per replay memory, >= 1.
+        replay_binary_channels: Observation channels stored as bits in the replay;
+            None = every channel but 0 (DESIGN section 7: channel 0 is the map).
+        learning_starts: Environment steps before the first gradient step, >= 0.
+        actions_per_epoch: Environment steps per epoch (paper: 20), >= 1.
+        updates_per_epoch: Gradient steps per network at the end of an epoch, >= 1.
+        fused_adam: Use ``Adam(fused=True)`` where the device supports it.
+    """
+
+    network: Literal["paper", "cpu"] = "paper"
+    gamma: float = 0.9
+    lr: float = 3e-4
+    batch_size: int = 32
+    tau: float = 0.005
+    loss: Literal["mse", "huber"] = "mse"
+    huber_delta: float = 1.0
+    grad_clip: float | None = 10.0
+    target: Literal["double", "target"] = "double"
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_decay: float = 10_000.0
+    replay_capacity: int = 100_000
+    replay_binary_channels: tuple[int, ...] | None = None
+    learning_starts: int = 1_000
+    actions_per_epoch: int = 20
+    updates_per_epoch: int = 1
+    fused_adam: bool = True
+
+    def __post_init__(self) -> None:
+        _check_choice("network", self.network, sorted(NETWORKS))
+        _check_float("gamma", self.gamma, 0.0, 1.0)
+        _check_float("lr", self.lr, 0.0, 1.0, low_open=True)
+        _check_int("batch_size", self.batch_size, 1)
+        _check_float("tau", self.tau, 0.0, 1.0, low_open=True)
+        _check_choice("loss", self.loss, LOSSES)
+        _check_float("huber_delta", self.huber_delta, 0.0, math.inf, low_open=True)
+        if self.grad_clip is not None:
+            _check_float("grad_clip", self.grad_clip, 0.0, math.inf, low_open=True)
+        _check_choice("target", self.target, TARGETS)
+        _check_float("eps_start", self.eps_start, 0.0, 1.0)
+        _check_float("eps_end", self.eps_end, 0.0, self.eps_start)
+        _check_float("eps_decay", self.eps_decay, 0.0, math.inf, low_open=True)
+        _check_int("replay_capacity", self.replay_capacity, 1)
+        if self.replay_binary_channels is not None:
+            channels = self.replay_binary_channels
+            if not isinstance(channels, tuple) or not all(
+                isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in channels
+            ):
+                raise ValueError(
+                    "DDQNConfig.replay_binary_channels must be None or a tuple of ints "
+                    f">= 0, got {channels!r}"
+                )
+        _check_int("learning_starts", self.learning_starts, 0)
+        _check_int("actions_per_epoch", self.actions_per_epoch, 1)
+        _check_int("updates_per_epoch", self.updates_per_epoch, 1)
+        if not isinstance(self.fused_adam, bool):
+            raise ValueError(f"DDQNConfig.fused_adam must be a bool, got {self.fused_adam!r}")
+
+    def epsilon(self, step: int) -> float:
+        """Exploration rate after ``step`` environment steps (see :func:`epsilon_at`)."""
+        return epsilon_at(step, self.eps_start, self.eps_end, self.eps_decay)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-compatible dict of every field."""
+        out = dataclasses.asdict(self)
+        if self.replay_binary_channels is not None:
+            out["replay_binary_channels"] = list(self.replay_binary_channels)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> DDQNConfig:
+        """Inverse of :meth:`to_dict`; missing fields take their defaults.
+
+        Raises:
+            ValueError: On unknown fields or invalid values.
+        """
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"DDQNConfig has no fields {unknown}; known: {sorted(known)}")
+        kwargs = dict(data)
+        if kwargs.get("replay_binary_channels") is not None:
+            kwargs["replay_binary_channels"] = tuple(kwargs["replay_binary_channels"])
+        return cls(**kwargs)
+
+
+def epsilon_at(step: int, eps_start: float, eps_end: float, eps_decay: float) -> float:
+    """Exponentially decaying exploration rate (paper eq. 8, sec. 3.4).
+
+    epsilon(t) = eps_end + (eps_start - eps_end) exp(-t / eps_decay); after
+    ``eps_decay`` steps the excess over ``eps_end`` has shrunk by a factor e.
+    """
+    if step < 0:
+        raise ValueError(f"step must be >= 0, got {step}")
+    return eps_end + (eps_start - eps_end) * math.exp(-step / eps_decay)
+
+
+def double_dqn_target(
+    q_online_next: torch.Tensor,
+    q_target_next: torch.Tensor,
+    rewards: torch.Tensor,
+    dones: torch.Tensor,
+    gamma: float,
+) -> torch.Tensor:
+    """Eq. 12: r + gamma (1 - done) Q_target(s', argmax_a Q_online(s', a)).
+
+    Args:
+        q_online_next: ``(B, A)`` online-network Q-values of s'.
+        q_target_next: ``(B, A)`` target-network Q-values of s'.
+        rewards: ``(B,)``.
+        dones: ``(B,)``, 1 where s' is terminal.
+        gamma: Discount factor.
+
+    Returns:
+        ``(B,)`` targets Y.
+    """
+    best = q_online_next.argmax(dim=1, keepdim=True)
+    next_value = q_target_next.gather(1, best).squeeze(1)
+    return rewards + gamma * (1.0 - dones) * next_value
+
+
+def max_target(
+    q_target_next: torch.Tensor, rewards: torch.Tensor, dones: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """Eq. 11: r + gamma (1 - done) max_a Q_target(s', a); shapes as in eq. 12."""
+    return rewards + gamma * (1.0 - dones) * q_target_next.max(dim=1).values
+
+
+def td_loss(
+    q_taken: torch.Tensor, targets: torch.Tensor, loss: str = "mse", huber_delta: float = 1.0
+) -> torch.Tensor:
+    """Mean TD loss over the batch: squared error (eq. 9) or Huber."""
+    if loss == "mse":
+        return F.mse_loss(q_taken, targets)
+    if loss == "huber":
+        return F.huber_loss(q_taken, targets, delta=huber_delta)
+    raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+
+
+@torch.no_grad()
+def soft_update_(
+    target: Iterable[torch.Tensor], online: Iterable[torch.Tensor], tau: float
+) -> None:
+    """Eq. 13 in place: theta- <- (1 - tau) theta- + tau theta, tensor by tensor."""
+    for t, o in zip(target, online, strict=True):
+        t.mul_(1.0 - tau).add_(o, alpha=tau)
+
+
+def make_adam(params: Iterable[nn.Parameter], lr: float, fused: bool = True) -> torch.optim.Adam:
+    """Adam, fused where the device supports it, else torch's default implementation."""
+    params = list(params)
+    if fused:
+        try:
+            return torch.optim.Adam(params, lr=lr, fused=True)
+        except (RuntimeError, TypeError, ValueError):
+            pass  # fused Adam unsupported for this device/dtype or torch version
+    return torch.optim.Adam(params, lr=lr)
+
+
+def ddqn_loss(
+    online: nn.Module, target: nn.Module, batch: ReplaySample, config: DDQNConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """TD loss of one network on one mini-batch (eq. 9 with the target of eq. 12 or 11).
+
+    Returns:
+        The scalar loss (differentiable in ``online``'s parameters) and the ``(B,)``
+        Q(s, a) values it compared against the targets.
+    """
+    q_taken = online(batch.obs).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
+    with torch.no_grad():
+        q_target_next = target(batch.next_obs)
+        if config.target == "double":
+            y = double_dqn_target(
+                online(batch.next_obs), q_target_next, batch.rewards, batch.dones, config.gamma
+            )
+        else:
+            y = max_target(q_target_next, batch.rewards, batch.dones, config.gamma)
+    return td_loss(q_taken, y, config.loss, config.huber_delta), q_taken
+
+
+def gradient_step(
+    online: nn.Module,
+    target: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    batch: ReplaySample,
+    config: DDQNConfig,
+) -> dict[str, float]:
+    """One optimiser step of ``online`` on ``batch`` (no target update).
+
+    Returns:
+        ``loss``, ``q_mean`` (mean Q(s, a) of the batch) and ``grad_norm`` (global
+        gradient 2-norm before clipping).
+    """
+    loss, q_taken = ddqn_loss(online, target, batch, config)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    params = [p for p in online.parameters() if p.grad is not None]
+    if config.grad_clip is not None:
+        grad_norm = torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
+    else:
+        grad_norm = torch.linalg.vector_norm(
+            torch.stack([torch.linalg.vector_norm(p.grad) for p in params])
+        )
+    optimizer.step()
+    return {
+        "loss": float(loss.detach()),
+        "q_mean": float(q_taken.detach().mean()),
+        "grad_norm": float(grad_norm),
+    }

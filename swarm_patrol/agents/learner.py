@@ -1,0 +1,405 @@
+"""Independent Double-DQN learners for N drones (paper sec. 2.1 and 3.4, DESIGN section 8).
+
+Each drone is an independent learner on its own reward (DESIGN section 6). Two ways of
+sharing parameters:
+
+- ``weights="shared"``: one Q-network, one target network, one optimiser and one replay
+  memory that every drone's transitions go into. Works for any number of drones.
+- ``weights="independent"``: one network, target, optimiser and replay per drone.
+
+Action selection for all drones is one batched forward pass: with shared weights a
+single batch of N observations; with independent weights one ``torch.func.vmap`` call
+over the drones' stacked parameters (:class:`~swarm_patrol.agents.networks.QNetworkStack`).
+
+Counting. ``env_steps`` counts joint environment steps (every drone acts once); with E
+environment copies stepped together each call to :meth:`MultiDroneDDQN.observe` adds E.
+Epsilon (eq. 8) decays with ``env_steps``, and every ``actions_per_epoch`` of them is an
+epoch ending in ``updates_per_epoch`` gradient steps of every network
+(:meth:`MultiDroneDDQN.maybe_update`). With shared weights, N drones fill the one
+memory N times as fast; raise ``updates_per_epoch`` to keep the paper's ratio of
+transitions to updates.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from swarm_patrol.agents.ddqn import DDQNConfig, gradient_step, make_adam, soft_update_
+from swarm_patrol.agents.networks import N_ACTIONS, OBS_SIZE, QNetworkStack
+from swarm_patrol.agents.replay import ReplayMemory
+
+WEIGHTS = ("shared", "independent")
+STATE_VERSION = 1
+
+
+def _seed_int(seq: np.random.SeedSequence) -> int:
+    return int(seq.generate_state(1, dtype=np.uint64)[0])
+
+
+class MultiDroneDDQN:
+    """Double DQN for N drones with shared or independent weights.
+
+    Args:
+        n_drones: Number of drones N, >= 1.
+        in_channels: Observation channels C (2, or 3 with the others' footprints).
+        config: Hyper-parameters.
+        weights: ``"shared"`` or ``"independent"``.
+        device: Torch device of networks and mini-batches.
+        seed: Seeds network initialisation, exploration and replay sampling. None draws
+            fresh entropy (recorded in :attr:`seed`).
+        n_actions: Number of discrete actions (12, DESIGN section 3).
+    """
+
+    def __init__(
+        self,
+        n_drones: int,
+        in_channels: int,
+        config: DDQNConfig | None = None,
+        weights: str = "shared",
+        device: torch.device | str = "cpu",
+        seed: int | None = None,
+        n_actions: int = N_ACTIONS,
+    ) -> None:
+        if isinstance(n_drones, bool) or not isinstance(n_drones, int) or n_drones < 1:
+            raise ValueError(f"n_drones must be an int >= 1, got {n_drones!r}")
+        if weights not in WEIGHTS:
+            raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+        self.config = config if config is not None else DDQNConfig()
+        self.n_drones = n_drones
+        self.in_channels = in_channels
+        self.n_actions = n_actions
+        self.weights = weights
+        self.device = torch.device(device)
+        self.n_networks = 1 if weights == "shared" else n_drones
+        seq = np.random.SeedSequence(seed)
+        self.seed: int = int(seq.entropy)  # type: ignore[arg-type]
+        init_seq, act_seq, *replay_seqs = seq.spawn(2 + self.n_networks)
+
+        cfg = self.config
+        # Initialise from a private seed without disturbing torch's global generator.
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(_seed_int(init_seq))
+            self.online = QNetworkStack(
+                cfg.network, in_channels, n_actions, self.n_networks, self.device
+            )
+            self.target = QNetworkStack(
+                cfg.network, in_channels, n_actions, self.n_networks, self.device
+            )
+        self.target.copy_from(self.online)
+        self.target.requires_grad_(False)
+        self.optimizers = [
+            make_adam(net.parameters(), cfg.lr, cfg.fused_adam) for net in self.online.networks
+        ]
+        binary = cfg.replay_binary_channels
+        self.replays = [
+            ReplayMemory(
+                cfg.replay_capacity,
+                (in_channels, OBS_SIZE, OBS_SIZE),
+                binary_channels=binary,
+                seed=_seed_int(s),
+            )
+            for s in replay_seqs
+        ]
+        self.rng = np.random.default_rng(act_seq)
+        self.env_steps = 0
+        self.n_updates = 0
+        self._epochs_seen = 0
+
+    # ----------------------------------------------------------------- structure
+
+    def network_index(self, drone: int) -> int:
+        """Index of the network that drone ``drone`` uses."""
+        if not 0 <= drone < self.n_drones:
+            raise IndexError(f"drone {drone} out of range [0, {self.n_drones})")
+        return 0 if self.weights == "shared" else drone
+
+    def network(self, drone: int) -> nn.Module:
+        """The live online Q-network of drone ``drone`` (the same object for all if shared)."""
+        return self.online.networks[self.network_index(drone)]
+
+    def replay(self, drone: int) -> ReplayMemory:
+        """The replay memory that drone ``drone``'s transitions go into."""
+        return self.replays[self.network_index(drone)]
+
+    @property
+    def epsilon(self) -> float:
+        """Scheduled exploration rate at the current ``env_steps`` (eq. 8)."""
+        return self.config.epsilon(self.env_steps)
+
+    # ------------------------------------------------------------------- acting
+
+    def _as_env_drone(self, arr: np.ndarray, name: str, tail: tuple[int, ...]) -> np.ndarray:
+        """View ``arr`` as (E, N, *tail), accepting (N, *tail) or (E, N, *tail)."""
+        arr = np.asarray(arr)
+        if arr.shape == (self.n_drones, *tail):
+            return arr[None]
+        if arr.ndim == len(tail) + 2 and arr.shape[1:] == (self.n_drones, *tail):
+            return arr
+        raise ValueError(
+            f"{name} must have shape (N, ...) or (E, N, ...) with N={self.n_drones}, "
+            f"... = {tail}; got {arr.shape}"
+        )
+
+    def _obs_tail(self) -> tuple[int, int, int]:
+        return (self.in_channels, OBS_SIZE, OBS_SIZE)
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Online Q-values of every drone in one batched forward pass.
+
+        Args:
+            obs: ``(N, C, 64, 64)`` or ``(E, N, C, 64, 64)`` observations.
+
+        Returns:
+            float32 array of the same leading shape plus ``(n_actions,)``.
+        """
+        x_np = self._as_env_drone(obs, "obs", self._obs_tail())
+        e, n = x_np.shape[:2]
+        x = torch.as_tensor(x_np, dtype=torch.float32, device=self.device)
+        if self.weights == "shared":
+            q = self.online.forward_all(x.reshape(1, e * n, *x.shape[2:])).reshape(e, n, -1)
+        else:
+            q = self.online.forward_all(x.transpose(0, 1)).transpose(0, 1)
+        out = q.cpu().numpy()
+        return out[0] if np.asarray(obs).ndim == 4 else out
+
+    def act(self, obs: np.ndarray, epsilon: float | None = None) -> np.ndarray:
+        """Epsilon-greedy actions of all drones (eq. 8), one forward pass for all.
+
+        Args:
+            obs: ``(N, C, 64, 64)`` or ``(E, N, C, 64, 64)`` observations.
+            epsilon: Probability of a uniformly random action, per drone; None uses
+                the schedule (:attr:`epsilon`). 0 is greedy (ties go to the lowest id).
+
+        Returns:
+            int64 actions of shape ``(N,)`` or ``(E, N)``.
+        """
+        eps = self.epsilon if epsilon is None else float(epsilon)
+        if not 0.0 <= eps <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        lead = np.asarray(obs).shape[:-3]
+        # Draw the same random numbers whatever epsilon is, so runs stay comparable.
+        explore = self.rng.random(lead) < eps
+        random_actions = self.rng.integers(0, self.n_actions, size=lead)
+        if eps >= 1.0:
+            self._as_env_drone(obs, "obs", self._obs_tail())  # validate only
+            return random_actions.astype(np.int64)
+        greedy = self.q_values(obs).argmax(axis=-1)
+        return np.where(explore, random_actions, greedy).astype(np.int64)
+
+    # ----------------------------------------------------------------- learning
+
+    def observe(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        dones: np.ndarray,
+    ) -> None:
+        """Store one joint step of every drone (and of every environment copy).
+
+        Arrays are over drones, ``(N, ...)``, or over copies and drones, ``(E, N, ...)``.
+        ``dones`` are terminations (no bootstrap), not time-limit truncations; at a
+        final step pass the real last observation as ``next_obs``. Adds E to
+        :attr:`env_steps`.
+        """
+        tail = self._obs_tail()
+        o = self._as_env_drone(obs, "obs", tail)
+        o2 = self._as_env_drone(next_obs, "next_obs", tail)
+        a = self._as_env_drone(actions, "actions", ())
+        r = self._as_env_drone(rewards, "rewards", ())
+        d = self._as_env_drone(dones, "dones", ())
+        e = o.shape[0]
+        for name, arr in (("next_obs", o2), ("actions", a), ("rewards", r), ("dones", d)):
+            if arr.shape[0] != e:
+                raise ValueError(f"{name} has {arr.shape[0]} environment copies, obs has {e}")
+        if not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= self.n_actions:
+            raise ValueError(f"actions must be integers in [0, {self.n_actions})")
+        if self.weights == "shared":
+            n = e * self.n_drones
+            self.replays[0].add(
+                o.reshape(n, *tail), a.reshape(n), r.reshape(n), o2.reshape(n, *tail), d.reshape(n)
+            )
+        else:
+            for g, memory in enumerate(self.replays):
+                memory.add(o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g])
+        self.env_steps += e
+
+    def update(self) -> dict[str, float]:
+        """One Double-DQN gradient step of every network, then the soft update (eq. 13).
+
+        Each network draws its own mini-batch from its own replay memory.
+
+        Returns:
+            ``loss``, ``q_mean`` and ``grad_norm`` averaged over the networks.
+
+        Raises:
+            RuntimeError: If a replay memory is empty.
+        """
+        cfg = self.config
+        for g, memory in enumerate(self.replays):
+            if len(memory) == 0:
+                raise RuntimeError(f"replay memory of network {g} is empty; observe() first")
+        infos = [
+            gradient_step(
+                self.online.networks[g],
+                self.target.networks[g],
+                self.optimizers[g],
+                self.replays[g].sample(cfg.batch_size, self.device),
+                cfg,
+            )
+            for g in range(self.n_networks)
+        ]
+        soft_update_(self.target.stacked.values(), self.online.stacked.values(), cfg.tau)
+        self.n_updates += 1
+        return {k: float(np.mean([i[k] for i in infos])) for k in infos[0]}
+
+    def maybe_update(self) -> dict[str, float] | None:
+        """Run the gradient steps that the epoch schedule says are due now.
+
+        An epoch ends every ``actions_per_epoch`` environment steps; each ended epoch
+        gives ``updates_per_epoch`` calls of :meth:`update`, once ``env_steps`` >=
+        ``learning_starts`` and every replay holds at least one batch. Epochs that end
+        before that are skipped, not made up later.
+
+        Returns:
+            The mean of the updates' metrics plus ``updates`` (how many), or None.
+        """
+        cfg = self.config
+        completed = self.env_steps // cfg.actions_per_epoch
+        due = completed - self._epochs_seen
+        self._epochs_seen = completed
+        ready = self.env_steps >= cfg.learning_starts and all(
+            len(m) >= cfg.batch_size for m in self.replays
+        )
+        if due <= 0 or not ready:
+            return None
+        infos = [self.update() for _ in range(due * cfg.updates_per_epoch)]
+        out = {k: float(np.mean([i[k] for i in infos])) for k in infos[0]}
+        out["updates"] = float(len(infos))
+        return out
+
+    # -------------------------------------------------------------- persistence
+
+    def describe(self) -> dict[str, Any]:
+        """What builds an identical learner: JSON-compatible."""
+        return {
+            "n_drones": self.n_drones,
+            "in_channels": self.in_channels,
+            "n_actions": self.n_actions,
+            "weights": self.weights,
+            "seed": self.seed,
+            "config": self.config.to_dict(),
+        }
+
+    def state_dict(self, include_replay: bool = False, resumable: bool = True) -> dict[str, Any]:
+        """Everything needed to resume; loadable with ``torch.load(weights_only=True)``.
+
+        Args:
+            include_replay: Also store the replay contents (up to 1.7 GB per memory of
+                100,000 transitions). Without them a resumed run is not bit-identical.
+            resumable: False keeps only :meth:`describe`, the counters and the online
+                weights: enough for a policy, a quarter of the size, not resumable.
+
+        Returns:
+            Weights (online and target), optimiser states, counters, the numpy states
+            of the exploration and replay generators, torch's global CPU generator
+            state, and :meth:`describe`.
+        """
+        counters = {
+            "env_steps": self.env_steps,
+            "n_updates": self.n_updates,
+            "epochs_seen": self._epochs_seen,
+        }
+        if not resumable:
+            return {
+                "version": STATE_VERSION,
+                **self.describe(),
+                "resumable": False,
+                "online": self.online.stacked_state(),
+                "counters": counters,
+            }
+        return {
+            "version": STATE_VERSION,
+            **self.describe(),
+            "resumable": True,
+            "online": self.online.stacked_state(),
+            "target": self.target.stacked_state(),
+            "optimizers": [copy.deepcopy(o.state_dict()) for o in self.optimizers],
+            "counters": counters,
+            "rng": {
+                "numpy": self.rng.bit_generator.state,
+                "replays": [m.rng.bit_generator.state for m in self.replays],
+                "torch": torch.get_rng_state(),
+            },
+            "replays": [m.state_dict() for m in self.replays] if include_replay else None,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any], restore_torch_rng: bool = True) -> None:
+        """Restore :meth:`state_dict` output into this learner.
+
+        Args:
+            state: As returned by :meth:`state_dict` (possibly via a checkpoint).
+            restore_torch_rng: Also reset torch's global CPU generator to the saved
+                state (needed for an exact resume if anything else draws from it).
+
+        Raises:
+            ValueError: If the state was made by a learner of another structure
+                (drones, channels, actions, weights mode or network), or holds only
+                policy weights (``resumable=False``).
+        """
+        if not state.get("resumable", True):
+            raise ValueError("state holds only policy weights (saved with resumable=False)")
+        mine = (self.n_drones, self.in_channels, self.n_actions, self.weights, self.config.network)
+        theirs = (
+            state["n_drones"],
+            state["in_channels"],
+            state["n_actions"],
+            state["weights"],
+            state["config"]["network"],
+        )
+        if mine != theirs:
+            raise ValueError(
+                "state is for (n_drones, in_channels, n_actions, weights, network) = "
+                f"{theirs}, this learner is {mine}"
+            )
+        self.online.load_stacked_state(state["online"])
+        self.target.load_stacked_state(state["target"])
+        for opt, opt_state in zip(self.optimizers, state["optimizers"], strict=True):
+            opt.load_state_dict(opt_state)
+        counters = state["counters"]
+        self.env_steps = int(counters["env_steps"])
+        self.n_updates = int(counters["n_updates"])
+        self._epochs_seen = int(counters["epochs_seen"])
+        self.rng.bit_generator.state = state["rng"]["numpy"]
+        if state.get("replays") is not None:
+            for memory, mem_state in zip(self.replays, state["replays"], strict=True):
+                memory.load_state_dict(mem_state)
+        for memory, rng_state in zip(self.replays, state["rng"]["replays"], strict=True):
+            memory.rng.bit_generator.state = rng_state
+        if restore_torch_rng:
+            torch.set_rng_state(state["rng"]["torch"])
+
+    @classmethod
+    def from_state_dict(
+        cls, state: Mapping[str, Any], device: torch.device | str = "cpu"
+    ) -> MultiDroneDDQN:
+        """Build a learner from :meth:`state_dict` output and load it."""
+        learner = cls(
+            n_drones=int(state["n_drones"]),
+            in_channels=int(state["in_channels"]),
+            config=DDQNConfig.from_dict(state["config"]),
+            weights=str(state["weights"]),
+            device=device,
+            seed=int(state["seed"]),
+            n_actions=int(state["n_actions"]),
+        )
+        learner.load_state_dict(state)
+        return learner

@@ -1,0 +1,295 @@
+"""Checkpoints and the greedy policy that evaluation loads from them.
+
+A checkpoint is one ``torch.save`` file holding only tensors and JSON-compatible
+values, so :func:`load_checkpoint` can use ``torch.load(weights_only=True)``:
+
+    {"format": "swarm_patrol.agents.checkpoint", "version": 1,
+     "learner": MultiDroneDDQN.state_dict(...),   # weights, optimisers, counters, RNG
+     "env_config": {...}, "extra": {...}}         # what the caller records
+
+:func:`save_checkpoint` is atomic: it writes a temporary file in the same folder,
+flushes and fsyncs it, then ``os.replace``-s it over the target, so a crash leaves the
+old checkpoint or the new one, never half of one.
+
+:func:`load_policy` returns a :class:`Policy`, the greedy policy a ~ argmax_a Q(s, a)
+(eq. 8 with epsilon = 0) over PettingZoo-style dicts keyed ``drone_0 ... drone_{N-1}``.
+It needs only this package (numpy and torch), not the training code or the environment.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import re
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from swarm_patrol.agents.ddqn import DDQNConfig
+from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN
+from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
+
+CHECKPOINT_FORMAT = "swarm_patrol.agents.checkpoint"
+CHECKPOINT_VERSION = 1
+_AGENT_NAME = re.compile(r"drone_(\d+)")
+
+
+class CheckpointError(ValueError):
+    """A file is not a readable swarm_patrol checkpoint (corrupt, truncated, foreign)."""
+
+
+def _json_compatible(value: Mapping[str, Any] | None, name: str) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise TypeError(f"{name} must be a dict, got {type(value).__name__}")
+    try:
+        return json.loads(json.dumps(dict(value)))
+    except (TypeError, ValueError) as err:
+        raise TypeError(
+            f"{name} must be JSON-compatible (plain dicts/lists/str/numbers): {err}"
+        ) from err
+
+
+def save_checkpoint(
+    path: str | os.PathLike[str],
+    learner: MultiDroneDDQN,
+    env_config: Mapping[str, Any] | None = None,
+    extra: Mapping[str, Any] | None = None,
+    include_replay: bool = False,
+    resumable: bool = True,
+) -> Path:
+    """Atomically write a checkpoint of ``learner``.
+
+    Args:
+        path: Destination file; its folder is created if missing.
+        learner: The learner to save (:meth:`MultiDroneDDQN.state_dict`).
+        env_config: The environment's configuration as a JSON-compatible dict.
+        extra: Anything else JSON-compatible (run name, step, metrics, ...).
+        include_replay: Also save replay contents, for a bit-exact resume.
+        resumable: False saves only what :func:`load_policy` needs (online weights
+            and metadata): a quarter of the size, but training cannot resume from it.
+
+    Returns:
+        The path written.
+
+    Raises:
+        TypeError: If ``env_config`` or ``extra`` is not JSON-compatible.
+    """
+    path = Path(path)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "learner": learner.state_dict(include_replay=include_replay, resumable=resumable),
+        "env_config": _json_compatible(env_config, "env_config"),
+        "extra": _json_compatible(extra, "extra"),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp_name, 0o644)  # mkstemp makes 0600 files
+        os.replace(tmp_name, path)
+    except BaseException:
+        if os.path.exists(tmp_name):
+            os.unlink(tmp_name)
+        raise
+    # Make the rename itself durable (POSIX); not possible everywhere, hence best effort.
+    try:
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+    except OSError:
+        return path
+    try:
+        os.fsync(dir_fd)
+    except OSError:
+        pass
+    finally:
+        os.close(dir_fd)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike[str], device: torch.device | str = "cpu") -> dict:
+    """Read and check a checkpoint written by :func:`save_checkpoint`.
+
+    Raises:
+        FileNotFoundError: If ``path`` does not exist.
+        CheckpointError: If the file is corrupt, truncated or not such a checkpoint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        data = torch.load(path, map_location=device, weights_only=True)
+    except Exception as err:  # torch raises many types for damaged files
+        detail = (str(err).splitlines() or [""])[0][:200]
+        if isinstance(err, pickle.UnpicklingError):  # torch's text suggests weights_only=False
+            detail = "not a torch archive of tensors and plain values"
+        raise CheckpointError(
+            f"cannot read checkpoint {str(path)!r}: the file is corrupt, truncated or not "
+            f"a swarm_patrol checkpoint ({type(err).__name__}: {detail})"
+        ) from err
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{str(path)!r} is not a {CHECKPOINT_FORMAT} file")
+    if data.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{str(path)!r} has checkpoint version {data.get('version')!r}; "
+            f"this code reads version {CHECKPOINT_VERSION}"
+        )
+    missing = [k for k in ("learner", "env_config", "extra") if k not in data]
+    learner_keys = ("n_drones", "in_channels", "n_actions", "weights", "config", "online")
+    if not missing and isinstance(data["learner"], dict):
+        missing = [f"learner.{k}" for k in learner_keys if k not in data["learner"]]
+    if missing:
+        raise CheckpointError(f"{str(path)!r} lacks {missing}")
+    return data
+
+
+class Policy:
+    """Greedy multi-drone policy: ``policy(observations, infos) -> actions``.
+
+    Observations and actions are dicts keyed by agent name ``drone_i`` as a PettingZoo
+    ``ParallelEnv`` gives and takes them. With shared weights any set of drones works;
+    with independent weights the agents must be exactly ``drone_0 ...
+    drone_{N-1}`` of the checkpoint (drone i uses network i).
+
+    Args:
+        network: The Q-networks (G = 1 for shared weights, G = N for independent).
+        weights: ``"shared"`` or ``"independent"``.
+        n_drones: Drones the networks were trained with.
+        config: The training hyper-parameters (for the record).
+        env_config: The environment configuration saved with the weights.
+        extra: Other saved metadata.
+    """
+
+    def __init__(
+        self,
+        network: QNetworkStack,
+        weights: str,
+        n_drones: int,
+        config: DDQNConfig | None = None,
+        env_config: Mapping[str, Any] | None = None,
+        extra: Mapping[str, Any] | None = None,
+    ) -> None:
+        if weights not in WEIGHTS:
+            raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+        expected = 1 if weights == "shared" else n_drones
+        if network.n_copies != expected:
+            raise ValueError(
+                f"{weights} weights for {n_drones} drones need {expected} networks, "
+                f"got {network.n_copies}"
+            )
+        self.network = network.eval()
+        self.weights = weights
+        self.n_drones = n_drones
+        self.config = config
+        self.env_config = dict(env_config or {})
+        self.extra = dict(extra or {})
+
+    @classmethod
+    def from_state(
+        cls,
+        learner_state: Mapping[str, Any],
+        env_config: Mapping[str, Any] | None = None,
+        extra: Mapping[str, Any] | None = None,
+        device: torch.device | str = "cpu",
+    ) -> Policy:
+        """Build from the ``learner`` entry of a checkpoint (a learner's state dict)."""
+        config = DDQNConfig.from_dict(learner_state["config"])
+        weights = str(learner_state["weights"])
+        n_drones = int(learner_state["n_drones"])
+        n_copies = 1 if weights == "shared" else n_drones
+        with torch.random.fork_rng(devices=[]):  # don't consume the caller's RNG
+            stack = QNetworkStack(
+                config.network,
+                int(learner_state["in_channels"]),
+                int(learner_state["n_actions"]),
+                n_copies,
+                device,
+            )
+        stack.load_stacked_state(learner_state["online"])
+        stack.requires_grad_(False)
+        return cls(stack, weights, n_drones, config, env_config, extra)
+
+    @classmethod
+    def from_learner(cls, learner: MultiDroneDDQN, device: torch.device | str = "cpu") -> Policy:
+        """A greedy snapshot of ``learner``'s current online networks."""
+        return cls.from_state(learner.state_dict(), device=device)
+
+    @property
+    def in_channels(self) -> int:
+        """Observation channels C the networks expect."""
+        return self.network.in_channels
+
+    def _indices(self, names: list[str]) -> list[int]:
+        indices = []
+        for name in names:
+            match = _AGENT_NAME.fullmatch(name)
+            if match is None:
+                raise ValueError(f"agent names must be 'drone_<i>', got {name!r}")
+            indices.append(int(match.group(1)))
+        if self.weights == "independent":
+            expected = [f"drone_{i}" for i in range(self.n_drones)]
+            if sorted(indices) != list(range(self.n_drones)):
+                raise ValueError(
+                    f"this checkpoint has independent weights for {self.n_drones} drones "
+                    f"({expected[0]} .. {expected[-1]}); got {len(names)} agents "
+                    f"{sorted(names)}"
+                )
+        return indices
+
+    @torch.no_grad()
+    def q_values(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Q-values ``(n_actions,)`` of every agent, in one batched forward pass."""
+        names = list(observations)
+        if not names:
+            return {}
+        indices = self._indices(names)
+        shape = (self.in_channels, OBS_SIZE, OBS_SIZE)
+        for name in names:
+            if np.shape(observations[name]) != shape:
+                raise ValueError(
+                    f"observation of {name} has shape {np.shape(observations[name])}, "
+                    f"expected {shape}"
+                )
+        x = torch.as_tensor(
+            np.stack([np.asarray(observations[n], dtype=np.float32) for n in names]),
+            device=self.network.device,
+        )
+        if self.weights == "shared":
+            q = self.network.forward_all(x[None])[0]
+        else:
+            order = np.argsort(indices)  # network g must see drone g's observation
+            q_sorted = self.network.forward_all(x[torch.as_tensor(order)][:, None])[:, 0]
+            q = torch.empty_like(q_sorted)
+            q[torch.as_tensor(order)] = q_sorted
+        q_np = q.cpu().numpy()
+        return {name: q_np[i] for i, name in enumerate(names)}
+
+    def __call__(
+        self, observations: Mapping[str, np.ndarray], infos: Mapping[str, Any] | None = None
+    ) -> dict[str, int]:
+        """Greedy actions ``{agent: argmax_a Q(obs, a)}`` (ties go to the lowest id)."""
+        del infos  # the policy acts on observations alone
+        return {name: int(np.argmax(q)) for name, q in self.q_values(observations).items()}
+
+
+def load_policy(path: str | os.PathLike[str], device: torch.device | str = "cpu") -> Policy:
+    """Load the greedy :class:`Policy` of a checkpoint.
+
+    Raises:
+        FileNotFoundError: If ``path`` does not exist.
+        CheckpointError: If the file is not a readable checkpoint.
+    """
+    data = load_checkpoint(path, device)
+    try:
+        return Policy.from_state(data["learner"], data["env_config"], data["extra"], device)
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"{str(Path(path))!r} holds an unusable policy: {err}") from err

@@ -1,0 +1,264 @@
+"""Uniform replay memory with compact observation storage (paper sec. 2.1).
+
+The paper samples DQN mini-batches "from the replay memory with a uniform
+distribution"; so does :meth:`ReplayMemory.sample` (with replacement, from its own
+seeded ``numpy.random.Generator``).
+
+Storage. An observation is ``(C, 64, 64)`` float32 (DESIGN section 7): channel 0 the
+relevance map scaled into ``[0, 1]``, the other channels binary footprint masks. Stored
+as float32, 100,000 transitions with both observations would take 6.6 GB. Here:
+
+- *dense* channels (by default channel 0) are stored as float16. On ``[0, 1]`` the
+  rounding error is at most 2**-12 (about 2.4e-4) absolute and 2**-11 relative for
+  values >= 2**-14, and at most 2**-25 absolute below: far under any difference
+  that matters to a Q-network (the map itself is a normalised density).
+- *binary* channels (by default every channel but 0) are bit-packed, 512 bytes for
+  64 x 64; :meth:`ReplayMemory.add` rejects values other than 0 and 1 in them so
+  nothing is silently thresholded.
+
+Both ``obs`` and ``next_obs`` are stored (no cross-references between transitions),
+so any order of adds from any number of drones and environment copies is correct:
+about 8.7 kB per observation, 1.74 GB for 100,000 transitions at C = 2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+
+class ReplaySample(NamedTuple):
+    """A mini-batch of transitions (s, a, r, s', done) as torch tensors.
+
+    Attributes:
+        obs: float32 ``(B, C, H, W)``.
+        actions: int64 ``(B,)``.
+        rewards: float32 ``(B,)``.
+        next_obs: float32 ``(B, C, H, W)``.
+        dones: float32 ``(B,)``, 1.0 where s' is terminal (no bootstrap).
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    next_obs: torch.Tensor
+    dones: torch.Tensor
+
+
+class ReplayMemory:
+    """A fixed-capacity ring buffer of transitions, sampled uniformly.
+
+    Args:
+        capacity: Maximum number of transitions; the oldest are overwritten.
+        obs_shape: ``(C, H, W)`` of one observation.
+        binary_channels: Channels stored as packed bits (values must be exactly 0 or
+            1). ``None`` means every channel except channel 0.
+        seed: Seed of the sampling generator.
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        obs_shape: Sequence[int] = (2, 64, 64),
+        binary_channels: Sequence[int] | None = None,
+        seed: int | None = None,
+    ) -> None:
+        if not isinstance(capacity, (int, np.integer)) or capacity < 1:
+            raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
+        obs_shape = tuple(int(v) for v in obs_shape)
+        if len(obs_shape) != 3 or min(obs_shape) < 1:
+            raise ValueError(f"obs_shape must be (C, H, W) with sizes >= 1, got {obs_shape}")
+        n_channels, height, width = obs_shape
+        if binary_channels is None:
+            binary_channels = range(1, n_channels)
+        binary = sorted({int(c) for c in binary_channels})
+        if any(not 0 <= c < n_channels for c in binary):
+            raise ValueError(
+                f"binary_channels must lie in [0, {n_channels}), got {list(binary_channels)}"
+            )
+        self.capacity = int(capacity)
+        self.obs_shape: tuple[int, int, int] = obs_shape
+        self.binary_channels: tuple[int, ...] = tuple(binary)
+        self.dense_channels: tuple[int, ...] = tuple(
+            c for c in range(n_channels) if c not in binary
+        )
+        self._n_pixels = height * width
+        self._n_bytes = (self._n_pixels + 7) // 8
+        cap, nd, nb = self.capacity, len(self.dense_channels), len(self.binary_channels)
+        self._obs_dense = np.zeros((cap, nd, height, width), dtype=np.float16)
+        self._next_dense = np.zeros((cap, nd, height, width), dtype=np.float16)
+        self._obs_bits = np.zeros((cap, nb, self._n_bytes), dtype=np.uint8)
+        self._next_bits = np.zeros((cap, nb, self._n_bytes), dtype=np.uint8)
+        self._actions = np.zeros(cap, dtype=np.int64)
+        self._rewards = np.zeros(cap, dtype=np.float32)
+        self._dones = np.zeros(cap, dtype=np.uint8)
+        self._pos = 0
+        self._size = 0
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return self._size
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of all arrays the memory allocated (its whole capacity)."""
+        return sum(a.nbytes for a in self._arrays().values())
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "obs_dense": self._obs_dense,
+            "next_dense": self._next_dense,
+            "obs_bits": self._obs_bits,
+            "next_bits": self._next_bits,
+            "actions": self._actions,
+            "rewards": self._rewards,
+            "dones": self._dones,
+        }
+
+    def _encode(self, obs: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+        dense = obs[:, self.dense_channels].astype(np.float16)
+        if not np.isfinite(dense).all():
+            raise ValueError(f"{name}: dense channels must be finite and within float16 range")
+        binary = obs[:, self.binary_channels]
+        if binary.size and np.any((binary != 0) & (binary != 1)):
+            raise ValueError(
+                f"{name}: channels {list(self.binary_channels)} are stored as bits and "
+                "must hold only 0 and 1; pass binary_channels=() (or the right list) to "
+                "store other channels as float16"
+            )
+        flat = binary.reshape(binary.shape[0], binary.shape[1], self._n_pixels)
+        bits = np.packbits(flat.astype(np.uint8), axis=-1)
+        return dense, bits
+
+    def add(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        dones: np.ndarray,
+    ) -> None:
+        """Store M transitions given as arrays with leading axis M.
+
+        Args:
+            obs: ``(M, C, H, W)`` observations s.
+            actions: ``(M,)`` integer actions a.
+            rewards: ``(M,)`` rewards r.
+            next_obs: ``(M, C, H, W)`` next observations s' (for a final step, the
+                real last observation, not the reset one).
+            dones: ``(M,)`` true where s' is terminal. Pass terminations, not time-limit
+                truncations: a truncated episode still bootstraps from s'.
+        """
+        obs = np.asarray(obs)
+        next_obs = np.asarray(next_obs)
+        actions = np.asarray(actions)
+        rewards = np.asarray(rewards, dtype=np.float32)
+        dones = np.asarray(dones)
+        m = obs.shape[0] if obs.ndim == 4 else -1
+        for arr_name, arr, shape in (
+            ("obs", obs, (m, *self.obs_shape)),
+            ("next_obs", next_obs, (m, *self.obs_shape)),
+            ("actions", actions, (m,)),
+            ("rewards", rewards, (m,)),
+            ("dones", dones, (m,)),
+        ):
+            if m < 0 or arr.shape != shape:
+                raise ValueError(
+                    f"{arr_name} must have shape (M, ...) = {(m, *shape[1:])} with "
+                    f"obs_shape {self.obs_shape}, got {arr.shape}"
+                )
+        if not np.issubdtype(actions.dtype, np.integer):
+            raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
+        if not np.isfinite(rewards).all():
+            raise ValueError("rewards must be finite")
+        if m == 0:
+            return
+        if m > self.capacity:  # only the newest `capacity` survive anyway
+            obs, next_obs, actions, rewards, dones = (
+                a[-self.capacity :] for a in (obs, next_obs, actions, rewards, dones)
+            )
+            m = self.capacity
+        obs_dense, obs_bits = self._encode(obs, "obs")
+        next_dense, next_bits = self._encode(next_obs, "next_obs")
+        idx = (self._pos + np.arange(m)) % self.capacity
+        self._obs_dense[idx] = obs_dense
+        self._next_dense[idx] = next_dense
+        self._obs_bits[idx] = obs_bits
+        self._next_bits[idx] = next_bits
+        self._actions[idx] = actions
+        self._rewards[idx] = rewards
+        self._dones[idx] = dones.astype(bool)
+        self._pos = int((self._pos + m) % self.capacity)
+        self._size = min(self._size + m, self.capacity)
+
+    def _decode(self, dense: np.ndarray, bits: np.ndarray) -> np.ndarray:
+        out = np.empty((dense.shape[0], *self.obs_shape), dtype=np.float32)
+        out[:, self.dense_channels] = dense
+        if self.binary_channels:
+            unpacked = np.unpackbits(bits, axis=-1, count=self._n_pixels)
+            out[:, self.binary_channels] = unpacked.reshape(
+                bits.shape[0], bits.shape[1], *self.obs_shape[1:]
+            )
+        return out
+
+    def get(self, indices: np.ndarray, device: torch.device | str = "cpu") -> ReplaySample:
+        """The transitions at ring-buffer ``indices`` (each < ``len(self)``)."""
+        idx = np.asarray(indices, dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= self._size):
+            raise IndexError(f"indices must lie in [0, {self._size})")
+        obs = self._decode(self._obs_dense[idx], self._obs_bits[idx])
+        next_obs = self._decode(self._next_dense[idx], self._next_bits[idx])
+        return ReplaySample(
+            obs=torch.from_numpy(obs).to(device),
+            actions=torch.from_numpy(self._actions[idx]).to(device),
+            rewards=torch.from_numpy(self._rewards[idx]).to(device),
+            next_obs=torch.from_numpy(next_obs).to(device),
+            dones=torch.from_numpy(self._dones[idx].astype(np.float32)).to(device),
+        )
+
+    def sample(self, batch_size: int, device: torch.device | str = "cpu") -> ReplaySample:
+        """Draw ``batch_size`` transitions uniformly, with replacement.
+
+        Raises:
+            ValueError: If the memory is empty or ``batch_size`` < 1.
+        """
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if self._size == 0:
+            raise ValueError("cannot sample from an empty replay memory")
+        return self.get(self.rng.integers(0, self._size, size=batch_size), device)
+
+    def state_dict(self) -> dict[str, Any]:
+        """Contents, position and generator state; torch-serialisable (weights_only)."""
+        n = self._size
+        return {
+            "capacity": self.capacity,
+            "obs_shape": list(self.obs_shape),
+            "binary_channels": list(self.binary_channels),
+            "pos": self._pos,
+            "size": n,
+            "rng": self.rng.bit_generator.state,
+            "arrays": {k: torch.from_numpy(a[:n].copy()) for k, a in self._arrays().items()},
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` returned (same capacity and layout).
+
+        Raises:
+            ValueError: If capacity, observation shape or binary channels differ.
+        """
+        layout = (state["capacity"], tuple(state["obs_shape"]), tuple(state["binary_channels"]))
+        if layout != (self.capacity, self.obs_shape, self.binary_channels):
+            raise ValueError(
+                f"replay layout (capacity, obs_shape, binary_channels) = {layout} does not "
+                f"match {(self.capacity, self.obs_shape, self.binary_channels)}"
+            )
+        n = int(state["size"])
+        for k, a in self._arrays().items():
+            a[:n] = state["arrays"][k].numpy()
+        self._size = n
+        self._pos = int(state["pos"])
+        self.rng.bit_generator.state = state["rng"]

@@ -1,0 +1,163 @@
+"""Double DQN pieces: targets (eq. 11-12), soft update (eq. 13), epsilon, config."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from swarm_patrol.agents.ddqn import (
+    DDQNConfig,
+    ddqn_loss,
+    double_dqn_target,
+    epsilon_at,
+    gradient_step,
+    make_adam,
+    max_target,
+    soft_update_,
+    td_loss,
+)
+from swarm_patrol.agents.replay import ReplaySample
+
+
+class TableQ(nn.Module):
+    """Q(s, .) = table[s], with the state id stored in pixel (0, 0, 0)."""
+
+    def __init__(self, table: list[list[float]]) -> None:
+        super().__init__()
+        self.table = nn.Parameter(torch.tensor(table))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.table[obs[:, 0, 0, 0].long()]
+
+
+def _states(ids: list[int]) -> torch.Tensor:
+    obs = torch.zeros(len(ids), 1, 64, 64)
+    obs[:, 0, 0, 0] = torch.tensor(ids, dtype=torch.float32)
+    return obs
+
+
+def test_double_target_differs_from_max_target_by_hand() -> None:
+    q_online_next = torch.tensor([[1.0, 3.0, 2.0], [0.0, 0.0, 9.0]])
+    q_target_next = torch.tensor([[5.0, 1.0, 4.0], [7.0, 8.0, 6.0]])
+    rewards = torch.tensor([0.5, 1.0])
+    dones = torch.tensor([0.0, 0.0])
+    # Online argmax: action 1 then 2; the target net values them 1 and 6.
+    y_double = double_dqn_target(q_online_next, q_target_next, rewards, dones, 0.5)
+    assert y_double.tolist() == [0.5 + 0.5 * 1.0, 1.0 + 0.5 * 6.0]
+    y_max = max_target(q_target_next, rewards, dones, 0.5)
+    assert y_max.tolist() == [0.5 + 0.5 * 5.0, 1.0 + 0.5 * 8.0]
+    # A terminal s' gives the reward alone in both rules.
+    done = torch.tensor([1.0, 1.0])
+    assert double_dqn_target(q_online_next, q_target_next, rewards, done, 0.5).tolist() == [0.5, 1]
+
+
+def test_ddqn_loss_uses_online_argmax_and_target_values() -> None:
+    # States 0 and 1 are s; states 2 and 3 are s'.
+    online = TableQ([[1.0, 2.0], [0.0, 4.0], [3.0, 1.0], [0.0, 2.0]])
+    target = TableQ([[0.0, 0.0], [0.0, 0.0], [10.0, 20.0], [30.0, 5.0]])
+    batch = ReplaySample(
+        obs=_states([0, 1]),
+        actions=torch.tensor([1, 0]),
+        rewards=torch.tensor([1.0, 2.0]),
+        next_obs=_states([2, 3]),
+        dones=torch.tensor([0.0, 1.0]),
+    )
+    config = DDQNConfig(gamma=0.5)
+    loss, q_taken = ddqn_loss(online, target, batch, config)
+    # Q(s, a) = [2, 0]; argmax_online(s'_0) = 0, valued 10 by the target: y = 1 + 5 = 6;
+    # s'_1 is terminal: y = 2. MSE = ((2 - 6)^2 + (0 - 2)^2) / 2 = 10.
+    assert q_taken.tolist() == [2.0, 0.0]
+    assert loss.item() == 10.0
+    # Plain max over the target net would give y_0 = 1 + 0.5 * 20 = 11.
+    loss_max, _ = ddqn_loss(online, target, batch, DDQNConfig(gamma=0.5, target="target"))
+    assert loss_max.item() == ((2 - 11) ** 2 + (0 - 2) ** 2) / 2
+    # The target network receives no gradient.
+    loss.backward()
+    assert target.table.grad is None and online.table.grad is not None
+
+
+def test_gradient_step_clips_and_reports() -> None:
+    online = TableQ([[0.0, 0.0]])
+    target = TableQ([[0.0, 0.0]])
+    batch = ReplaySample(
+        _states([0]), torch.tensor([0]), torch.tensor([100.0]), _states([0]), torch.tensor([1.0])
+    )
+    opt = torch.optim.SGD(online.parameters(), lr=1.0)
+    info = gradient_step(online, target, opt, batch, DDQNConfig(grad_clip=1.0))
+    # dL/dQ = 2 (0 - 100) = -200; clipped to norm 1, so one SGD step moves Q by 1.
+    assert info["grad_norm"] == pytest.approx(200.0)
+    assert online.table[0, 0].item() == pytest.approx(1.0, abs=1e-5)
+    assert info["loss"] == 10_000.0
+
+
+def test_soft_update_exact_values() -> None:
+    target = [torch.tensor([0.0, 1.0, 2.0]), torch.tensor([[8.0]])]
+    online = [torch.tensor([4.0, 5.0, 6.0]), torch.tensor([[0.0]])]
+    soft_update_(target, online, 0.25)
+    assert target[0].tolist() == [1.0, 2.0, 3.0]
+    assert target[1].tolist() == [[6.0]]
+    soft_update_(target, online, 1.0)  # alpha = 1 is a hard copy
+    assert target[0].tolist() == [4.0, 5.0, 6.0]
+
+
+def test_losses() -> None:
+    q, y = torch.tensor([0.0, 0.0]), torch.tensor([0.5, 3.0])
+    assert td_loss(q, y, "mse").item() == (0.25 + 9.0) / 2
+    assert td_loss(q, y, "huber", 1.0).item() == (0.5 * 0.25 + (3.0 - 0.5)) / 2
+
+
+def test_epsilon_schedule_values() -> None:
+    assert epsilon_at(0, 1.0, 0.05, 100.0) == 1.0
+    assert epsilon_at(100, 1.0, 0.05, 100.0) == pytest.approx(0.05 + 0.95 / math.e)
+    assert epsilon_at(10_000, 1.0, 0.05, 100.0) == pytest.approx(0.05)
+    values = [epsilon_at(t, 1.0, 0.1, 50.0) for t in range(0, 500, 10)]
+    assert all(a > b for a, b in itertools.pairwise(values))
+    config = DDQNConfig(eps_start=0.5, eps_end=0.0, eps_decay=10.0)
+    assert config.epsilon(10) == pytest.approx(0.5 / math.e)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("gamma", 1.5, r"DDQNConfig.gamma must be a number in \[0.0, 1.0\], got 1.5"),
+        ("lr", 0.0, r"DDQNConfig.lr must be a number in \(0.0"),
+        ("batch_size", 0, r"DDQNConfig.batch_size must be an int >= 1, got 0"),
+        ("batch_size", 32.0, r"batch_size must be an int"),
+        ("tau", 0.0, r"DDQNConfig.tau must be a number in \(0.0, 1.0\]"),
+        ("loss", "l1", r"DDQNConfig.loss must be one of \('mse', 'huber'\), got 'l1'"),
+        ("network", "big", r"DDQNConfig.network must be one of"),
+        ("grad_clip", -1.0, r"DDQNConfig.grad_clip"),
+        ("eps_end", 2.0, r"DDQNConfig.eps_end must be a number in \[0.0, 1.0\]"),
+        ("eps_decay", 0, r"DDQNConfig.eps_decay"),
+        ("actions_per_epoch", 0, r"DDQNConfig.actions_per_epoch must be an int >= 1"),
+        ("learning_starts", -1, r"DDQNConfig.learning_starts"),
+        ("replay_binary_channels", [1], r"DDQNConfig.replay_binary_channels"),
+    ],
+)
+def test_config_validation_names_field_value_and_range(field: str, value, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        DDQNConfig(**{field: value})
+
+
+def test_config_is_frozen_and_round_trips_through_json() -> None:
+    config = DDQNConfig(network="cpu", grad_clip=None, replay_binary_channels=(1, 2))
+    with pytest.raises(AttributeError):
+        config.gamma = 0.5  # type: ignore[misc]
+    text = json.dumps(config.to_dict())
+    assert DDQNConfig.from_dict(json.loads(text)) == config
+    assert DDQNConfig.from_dict(DDQNConfig().to_dict()) == DDQNConfig()
+    assert DDQNConfig().actions_per_epoch == 20  # the paper's epoch
+    with pytest.raises(ValueError, match="no fields"):
+        DDQNConfig.from_dict({"gama": 0.9})
+
+
+def test_make_adam_fused_or_fallback() -> None:
+    p = nn.Parameter(torch.zeros(3))
+    opt = make_adam([p], 1e-3, fused=True)
+    assert opt.defaults["lr"] == 1e-3
+    assert make_adam([p], 1e-3, fused=False).defaults["fused"] in (None, False)

@@ -1,0 +1,306 @@
+"""Multi-drone Double-DQN learner: weight sharing, batched acting, schedule, resume."""
+
+from __future__ import annotations
+
+import ast
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from swarm_patrol.agents.ddqn import DDQNConfig
+from swarm_patrol.agents.learner import MultiDroneDDQN
+
+AGENTS_DIR = Path(__file__).resolve().parents[2] / "swarm_patrol" / "agents"
+
+
+def _config(**kw) -> DDQNConfig:
+    base = {"network": "cpu", "replay_capacity": 2_000, "learning_starts": 0, "batch_size": 16}
+    return DDQNConfig(**{**base, **kw})
+
+
+def _random_obs(rng: np.random.Generator, *lead: int) -> np.ndarray:
+    obs = rng.random((*lead, 2, 64, 64), dtype=np.float32)
+    obs[..., 1, :, :] = obs[..., 1, :, :] > 0.7
+    return obs
+
+
+def _fill(learner: MultiDroneDDQN, steps: int, seed: int, reward_sign: np.ndarray | None = None):
+    rng = np.random.default_rng(seed)
+    n = learner.n_drones
+    sign = np.ones(n) if reward_sign is None else reward_sign
+    for _ in range(steps):
+        obs = _random_obs(rng, n)
+        learner.observe(
+            obs, rng.integers(0, 12, n), sign * rng.random(n), _random_obs(rng, n), np.zeros(n)
+        )
+
+
+def test_shared_weights_are_one_parameter_set_and_one_replay() -> None:
+    learner = MultiDroneDDQN(3, 2, _config(), weights="shared", seed=0)
+    assert learner.n_networks == 1 and len(learner.replays) == 1
+    assert learner.network(0) is learner.network(2)
+    assert learner.replay(0) is learner.replay(2)
+    _fill(learner, 5, seed=1)
+    assert len(learner.replays[0]) == 15  # every drone's transitions in the one memory
+
+
+def test_independent_weights_are_distinct_and_diverge() -> None:
+    learner = MultiDroneDDQN(2, 2, _config(lr=1e-3), weights="independent", seed=0)
+    assert learner.n_networks == 2 and len(learner.replays) == 2
+    p0 = list(learner.network(0).parameters())
+    p1 = list(learner.network(1).parameters())
+    assert all(a.data_ptr() != b.data_ptr() for a, b in zip(p0, p1, strict=True))
+    assert learner.optimizers[0] is not learner.optimizers[1]
+    # Start both networks from the same weights, then train on different data.
+    state = learner.online.stacked_state()
+    for k in state:
+        state[k][1] = state[k][0]
+    learner.online.load_stacked_state(state)
+    learner.target.copy_from(learner.online)
+    assert all(torch.equal(a, b) for a, b in zip(p0, p1, strict=True))
+    _fill(learner, 40, seed=2, reward_sign=np.array([1.0, -1.0]))
+    assert len(learner.replays[0]) == len(learner.replays[1]) == 40
+    for _ in range(5):
+        learner.update()
+    diff = max((a - b).abs().max().item() for a, b in zip(p0, p1, strict=True))
+    assert diff > 1e-4
+    x = torch.as_tensor(_random_obs(np.random.default_rng(3), 8))
+    with torch.no_grad():
+        assert learner.network(0)(x).mean() > learner.network(1)(x).mean()
+
+
+@pytest.mark.parametrize("network", ["cpu", "paper"])
+@pytest.mark.parametrize("weights", ["shared", "independent"])
+def test_batched_act_equals_per_drone_act(network: str, weights: str) -> None:
+    n = 3
+    learner = MultiDroneDDQN(n, 2, _config(network=network), weights=weights, seed=4)
+    obs = _random_obs(np.random.default_rng(5), n)
+    batched_q = learner.q_values(obs)
+    with torch.no_grad():
+        single_q = np.stack(
+            [learner.network(i)(torch.as_tensor(obs[i : i + 1]))[0].numpy() for i in range(n)]
+        )
+    np.testing.assert_allclose(batched_q, single_q, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(learner.act(obs, 0.0), single_q.argmax(axis=1))
+
+
+def test_act_with_environment_copies_and_epsilon() -> None:
+    learner = MultiDroneDDQN(2, 2, _config(), weights="independent", seed=6)
+    rng = np.random.default_rng(7)
+    obs = _random_obs(rng, 4, 2)  # (E=4, N=2, C, H, W)
+    q = learner.q_values(obs)
+    assert q.shape == (4, 2, 12)
+    np.testing.assert_allclose(q[2], learner.q_values(obs[2]), rtol=1e-5, atol=1e-6)
+    assert learner.act(obs, 0.0).shape == (4, 2)
+    random_actions = np.concatenate([learner.act(obs[0], 1.0) for _ in range(600)])
+    counts = np.bincount(random_actions, minlength=12)
+    assert counts.min() > 50  # uniform over the 12 actions
+    assert learner.epsilon == learner.config.eps_start
+    with pytest.raises(ValueError, match="shape"):
+        learner.act(_random_obs(rng, 3), 0.0)
+
+
+def test_act_is_one_forward_call_for_all_drones(monkeypatch: pytest.MonkeyPatch) -> None:
+    learner = MultiDroneDDQN(4, 2, _config(), weights="independent", seed=0)
+    calls = []
+    original = learner.online.forward_all
+    monkeypatch.setattr(learner.online, "forward_all", lambda x: calls.append(x) or original(x))
+    learner.act(_random_obs(np.random.default_rng(0), 4), 0.0)
+    assert len(calls) == 1 and calls[0].shape[:2] == (4, 1)
+
+
+def _frame(t: int, e: int, n: int) -> np.ndarray:
+    """Observations of step t for E copies and N drones, tagged with t, copy and drone."""
+    obs = np.zeros((e, n, 2, 64, 64), dtype=np.float32)
+    obs[..., 0, :, :] = t / 1024  # exact in float16
+    for c in range(e):
+        for d in range(n):
+            obs[c, d, 1, 0, d] = 1.0  # the drone's id
+            obs[c, d, 1, 1, c] = 1.0  # the copy's id
+    return obs
+
+
+def test_observe_keeps_each_drones_transitions_together() -> None:
+    """Sampled next_obs really follows obs, for the same drone (and env copy)."""
+    for weights in ("shared", "independent"):
+        n, e = 3, 2
+        learner = MultiDroneDDQN(n, 2, _config(replay_capacity=100), weights=weights, seed=1)
+
+        for t in range(40):  # 80 steps > capacity: the ring buffer wraps
+            copies_drones = np.arange(e)[:, None] * 10 + np.arange(n)[None, :]
+            learner.observe(
+                _frame(t, e, n),
+                np.broadcast_to((t + np.arange(n)) % 12, (e, n)),
+                t * 100.0 + copies_drones,
+                _frame(t + 1, e, n),
+                np.zeros((e, n)),
+            )
+        for g, memory in enumerate(learner.replays):
+            batch = memory.sample(64)
+            t = np.rint(batch.obs[:, 0, 5, 5].numpy() * 1024).astype(int)
+            t_next = np.rint(batch.next_obs[:, 0, 5, 5].numpy() * 1024).astype(int)
+            np.testing.assert_array_equal(t_next, t + 1)
+            drone = batch.obs[:, 1, 0, :n].numpy().argmax(axis=1)
+            copy_ = batch.obs[:, 1, 1, :e].numpy().argmax(axis=1)
+            np.testing.assert_array_equal(batch.next_obs[:, 1].numpy(), batch.obs[:, 1].numpy())
+            np.testing.assert_array_equal(batch.actions.numpy(), (t + drone) % 12)
+            np.testing.assert_array_equal(batch.rewards.numpy(), t * 100.0 + copy_ * 10 + drone)
+            if weights == "independent":
+                assert np.all(drone == g)
+        assert learner.env_steps == 80
+
+
+def test_update_schedule_every_actions_per_epoch() -> None:
+    learner = MultiDroneDDQN(
+        1, 2, _config(actions_per_epoch=20, learning_starts=40, batch_size=8), seed=0
+    )
+    made = []
+    for step in range(1, 101):
+        _fill(learner, 1, seed=step)
+        info = learner.maybe_update()
+        if info is not None:
+            made.append((step, info["updates"]))
+    assert made == [(40, 1.0), (60, 1.0), (80, 1.0), (100, 1.0)]
+    assert learner.n_updates == 4
+
+
+def test_soft_update_after_each_update() -> None:
+    learner = MultiDroneDDQN(2, 2, _config(tau=0.25), weights="independent", seed=0)
+    _fill(learner, 20, seed=0)
+    target_before = learner.target.stacked_state()
+    learner.update()
+    for k, online in learner.online.stacked.items():
+        expected = target_before[k].mul(0.75).add(online, alpha=0.25)
+        assert torch.equal(learner.target.stacked[k], expected)
+
+
+def _train(learner: MultiDroneDDQN, steps: int, seed: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    actions = []
+    obs = _random_obs(rng, learner.n_drones)
+    for _ in range(steps):
+        a = learner.act(obs)
+        actions.append(a)
+        next_obs = _random_obs(rng, learner.n_drones)
+        learner.observe(obs, a, rng.random(learner.n_drones), next_obs, rng.random(2) < 0.1)
+        learner.maybe_update()
+        obs = next_obs
+    return actions
+
+
+def _config_for_resume() -> DDQNConfig:
+    return _config(actions_per_epoch=2, eps_decay=20.0, batch_size=8, learning_starts=10)
+
+
+def test_same_seed_same_results() -> None:
+    runs = []
+    for _ in range(2):
+        learner = MultiDroneDDQN(2, 2, _config_for_resume(), weights="independent", seed=11)
+        actions = _train(learner, 30, seed=12)
+        runs.append((actions, learner.online.stacked_state()))
+    assert all(np.array_equal(a, b) for a, b in zip(runs[0][0], runs[1][0], strict=True))
+    assert all(torch.equal(runs[0][1][k], runs[1][1][k]) for k in runs[0][1])
+    other = MultiDroneDDQN(2, 2, _config_for_resume(), weights="independent", seed=13)
+    assert not torch.equal(
+        other.online.stacked_state()["layers.0.weight"], runs[0][1]["layers.0.weight"]
+    )
+
+
+def test_state_dict_gives_an_exact_resume() -> None:
+    learner = MultiDroneDDQN(2, 2, _config_for_resume(), weights="independent", seed=21)
+    _train(learner, 20, seed=22)
+    buf = io.BytesIO()
+    torch.save(learner.state_dict(include_replay=True), buf)
+    buf.seek(0)
+    resumed = MultiDroneDDQN.from_state_dict(torch.load(buf, weights_only=True))
+    assert resumed.env_steps == 20 and resumed.n_updates == learner.n_updates > 0
+    torch.manual_seed(0)
+    a = _train(learner, 15, seed=23)
+    torch.manual_seed(0)
+    b = _train(resumed, 15, seed=23)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    for k in learner.online.param_names:
+        assert torch.equal(learner.online.stacked[k], resumed.online.stacked[k])
+        assert torch.equal(learner.target.stacked[k], resumed.target.stacked[k])
+    with pytest.raises(ValueError, match="state is for"):
+        MultiDroneDDQN(3, 2, _config_for_resume(), weights="independent").load_state_dict(
+            learner.state_dict()
+        )
+
+
+def _band_obs(k: np.ndarray) -> np.ndarray:
+    """Observations whose channel-0 band ``k`` (rows 5k..5k+4) says "press k"."""
+    obs = np.zeros((*k.shape, 2, 64, 64), dtype=np.float32)
+    for idx in np.ndindex(k.shape):
+        obs[idx][0, 5 * k[idx] : 5 * k[idx] + 5, :] = 1.0
+        obs[idx][1, 30:34, 30:34] = 1.0
+    return obs
+
+
+@pytest.mark.parametrize("weights", ["shared", "independent"])
+def test_identity_task_is_solved(weights: str) -> None:
+    """One-step episodes; the observation shows which action earns reward 1.
+
+    With independent weights drone d is paid for action (k + d) mod 12 instead, which
+    only per-drone networks fed with their own drone's data can learn.
+    """
+    n, copies = 2, 8
+    config = DDQNConfig(
+        network="cpu",
+        lr=1e-3,
+        batch_size=32,
+        learning_starts=64,
+        actions_per_epoch=copies,  # one update per joint step of the 8 copies
+        eps_end=0.5,  # off-policy: keep every action in the data
+        eps_decay=100.0,
+        replay_capacity=5_000,
+        tau=0.05,
+    )
+    learner = MultiDroneDDQN(n, 2, config, weights=weights, seed=0)
+    shift = np.arange(n) if weights == "independent" else np.zeros(n, dtype=int)
+    rng = np.random.default_rng(1)
+    eval_k = np.repeat(np.arange(12)[:, None], n, axis=1)  # (12 copies, N drones)
+    eval_obs = _band_obs(eval_k)
+
+    def accuracy() -> float:
+        greedy = learner.q_values(eval_obs).argmax(axis=-1)
+        return float(np.mean(greedy == (eval_k + shift) % 12))
+
+    best = 0.0
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # robust on a busy machine (no OpenMP spin-waits)
+    try:
+        while learner.n_updates < 300 and best < 0.95:
+            k = rng.integers(0, 12, (copies, n))
+            obs = _band_obs(k)
+            actions = learner.act(obs)
+            rewards = (actions == (k + shift) % 12).astype(np.float32)
+            learner.observe(obs, actions, rewards, np.zeros_like(obs), np.ones((copies, n)))
+            if learner.maybe_update() is not None and learner.n_updates % 10 == 0:
+                best = accuracy()
+    finally:
+        torch.set_num_threads(threads)
+    assert best >= 0.95, f"greedy accuracy {best} after {learner.n_updates} updates"
+
+
+def test_agents_import_only_numpy_torch_and_stdlib() -> None:
+    allowed = {"numpy", "torch", "swarm_patrol"}
+    stdlib = {
+        "__future__", "argparse", "collections", "copy", "dataclasses", "json", "math",
+        "os", "pathlib", "pickle", "re", "tempfile", "time", "typing",
+    }  # fmt: skip
+    for path in AGENTS_DIR.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            for name in names:
+                root = name.split(".")[0]
+                assert root in allowed | stdlib, f"{path.name} imports {name}"
+                if root == "swarm_patrol":
+                    assert name.startswith("swarm_patrol.agents"), f"{path.name} imports {name}"

@@ -1,0 +1,161 @@
+"""Checkpoints (atomic, weights_only) and the greedy dict-in/dict-out policy."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from swarm_patrol.agents.ddqn import DDQNConfig
+from swarm_patrol.agents.learner import MultiDroneDDQN
+from swarm_patrol.agents.policy import (
+    CheckpointError,
+    Policy,
+    load_checkpoint,
+    load_policy,
+    save_checkpoint,
+)
+
+ENV_CONFIG = {"n_drones": 2, "map_size": [100, 100], "temporal_update": "resolution"}
+
+
+def _learner(weights: str, n: int = 2, seed: int = 0) -> MultiDroneDDQN:
+    config = DDQNConfig(network="cpu", replay_capacity=64, learning_starts=0, batch_size=4)
+    learner = MultiDroneDDQN(n, 2, config, weights=weights, seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(4):
+        obs = _obs(rng, n)
+        learner.observe(obs, rng.integers(0, 12, n), rng.random(n), _obs(rng, n), np.zeros(n))
+    learner.update()
+    return learner
+
+
+def _obs(rng: np.random.Generator, n: int) -> np.ndarray:
+    obs = rng.random((n, 2, 64, 64), dtype=np.float32)
+    obs[:, 1] = obs[:, 1] > 0.5
+    return obs
+
+
+def _as_dict(obs: np.ndarray) -> dict[str, np.ndarray]:
+    return {f"drone_{i}": o for i, o in enumerate(obs)}
+
+
+@pytest.mark.parametrize("weights", ["shared", "independent"])
+def test_round_trip_gives_identical_actions(tmp_path: Path, weights: str) -> None:
+    learner = _learner(weights)
+    path = save_checkpoint(tmp_path / "run" / "best.pt", learner, ENV_CONFIG, {"step": 4})
+    policy = load_policy(path)
+    assert isinstance(policy, Policy)
+    assert policy.env_config == ENV_CONFIG and policy.extra == {"step": 4}
+    assert policy.weights == weights and policy.n_drones == 2
+    assert policy.config == learner.config
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        obs = _obs(rng, 2)
+        expected = learner.act(obs, 0.0)
+        actions = policy(_as_dict(obs), {})
+        assert actions == {f"drone_{i}": int(a) for i, a in enumerate(expected)}
+        assert all(isinstance(a, int) for a in actions.values())
+    # Dict order does not matter: drone i always uses network i.
+    obs = _obs(rng, 2)
+    reversed_obs = {"drone_1": obs[1], "drone_0": obs[0]}
+    assert policy(reversed_obs, {}) == policy(_as_dict(obs), {})
+    assert policy({}, {}) == {}
+    # Only the weights file is left in the folder (no temporary files).
+    assert [p.name for p in (tmp_path / "run").iterdir()] == ["best.pt"]
+
+
+def test_checkpoint_resumes_the_learner(tmp_path: Path) -> None:
+    learner = _learner("independent")
+    path = save_checkpoint(tmp_path / "ckpt.pt", learner, ENV_CONFIG, include_replay=True)
+    data = load_checkpoint(path)
+    resumed = MultiDroneDDQN.from_state_dict(data["learner"])
+    assert resumed.n_updates == learner.n_updates == 1
+    assert len(resumed.replays[1]) == len(learner.replays[1]) == 4
+    for k in learner.online.param_names:
+        assert torch.equal(resumed.online.stacked[k], learner.online.stacked[k])
+
+
+def test_shared_weights_work_for_any_number_of_drones(tmp_path: Path) -> None:
+    learner = _learner("shared", n=2)
+    policy = load_policy(save_checkpoint(tmp_path / "c.pt", learner, ENV_CONFIG))
+    obs = _obs(np.random.default_rng(2), 5)
+    actions = policy(_as_dict(obs), {})
+    assert sorted(actions) == [f"drone_{i}" for i in range(5)]
+    single = MultiDroneDDQN(5, 2, learner.config, weights="shared")
+    single.load_state_dict({**learner.state_dict(), "n_drones": 5}, restore_torch_rng=False)
+    assert list(actions.values()) == single.act(obs, 0.0).tolist()
+
+
+def test_independent_weights_need_the_checkpoints_agents(tmp_path: Path) -> None:
+    learner = _learner("independent", n=2)
+    policy = load_policy(save_checkpoint(tmp_path / "c.pt", learner, ENV_CONFIG))
+    obs = _obs(np.random.default_rng(3), 3)
+    with pytest.raises(ValueError, match="independent weights for 2 drones"):
+        policy(_as_dict(obs), {})
+    with pytest.raises(ValueError, match="independent weights for 2 drones"):
+        policy({"drone_0": obs[0]}, {})
+    with pytest.raises(ValueError, match="drone_<i>"):
+        policy({"uav_0": obs[0], "drone_1": obs[1]}, {})
+    with pytest.raises(ValueError, match="expected"):
+        policy({"drone_0": obs[0, :1], "drone_1": obs[1]}, {})
+
+
+def test_corrupt_or_foreign_files_raise_a_clear_error(tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path / "good.pt", _learner("shared"), ENV_CONFIG)
+    raw = path.read_bytes()
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(raw[: len(raw) // 2])
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all" * 10)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"state_dict": {}}, foreign)
+    for bad in (truncated, garbage, foreign):
+        with pytest.raises(CheckpointError, match=re.escape(bad.name)):
+            load_policy(bad)
+    with pytest.raises(FileNotFoundError, match=r"missing\.pt"):
+        load_policy(tmp_path / "missing.pt")
+
+
+def test_overwrite_is_atomic_and_configs_must_be_json(tmp_path: Path) -> None:
+    path = tmp_path / "c.pt"
+    save_checkpoint(path, _learner("shared", seed=0), ENV_CONFIG, {"step": 1})
+    save_checkpoint(path, _learner("shared", seed=1), ENV_CONFIG, {"step": 2})
+    assert load_checkpoint(path)["extra"] == {"step": 2}
+    with pytest.raises(TypeError, match="env_config must be JSON-compatible"):
+        save_checkpoint(path, _learner("shared"), {"array": np.zeros(3)})
+    assert load_checkpoint(path)["extra"] == {"step": 2}  # the old file is intact
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.pt"]
+
+
+def test_loading_a_policy_leaves_the_global_rng_alone(tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path / "c.pt", _learner("independent"), ENV_CONFIG)
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    load_policy(path)
+    assert torch.equal(torch.rand(3), expected)
+
+
+def test_from_learner_is_a_snapshot() -> None:
+    learner = _learner("shared")
+    policy = Policy.from_learner(learner)
+    obs = _obs(np.random.default_rng(4), 2)
+    q_before = policy.q_values(_as_dict(obs))
+    for _ in range(3):
+        learner.update()
+    np.testing.assert_array_equal(policy.q_values(_as_dict(obs))["drone_0"], q_before["drone_0"])
+
+
+def test_policy_only_checkpoint_is_smaller_and_not_resumable(tmp_path: Path) -> None:
+    learner = _learner("independent")
+    full = save_checkpoint(tmp_path / "full.pt", learner, ENV_CONFIG)
+    small = save_checkpoint(tmp_path / "small.pt", learner, ENV_CONFIG, resumable=False)
+    assert small.stat().st_size < 0.3 * full.stat().st_size
+    obs = _as_dict(_obs(np.random.default_rng(5), 2))
+    assert load_policy(small)(obs, {}) == load_policy(full)(obs, {})
+    with pytest.raises(ValueError, match="resumable=False"):
+        MultiDroneDDQN.from_state_dict(load_checkpoint(small)["learner"])

@@ -1,0 +1,101 @@
+"""Uniform replay memory (paper sec. 2.1) with compact storage."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+import torch
+
+from swarm_patrol.agents.replay import ReplayMemory, ReplaySample
+
+
+def _obs(m: int, rng: np.random.Generator, channels: int = 2) -> np.ndarray:
+    obs = rng.random((m, channels, 64, 64), dtype=np.float32)
+    obs[:, 1:] = obs[:, 1:] > 0.5
+    return obs
+
+
+def test_100k_transitions_fit_in_2_gb() -> None:
+    memory = ReplayMemory(100_000, (2, 64, 64))
+    assert memory.nbytes <= 2_000_000_000
+    # Every allocated array is counted: the dense/bit stores dominate.
+    per_obs = 64 * 64 * 2 + 64 * 64 // 8
+    assert memory.nbytes >= 2 * 100_000 * per_obs
+
+
+def test_float16_precision_and_exact_masks() -> None:
+    rng = np.random.default_rng(0)
+    obs = _obs(64, rng)
+    obs[:, 0, 0, :8] = [0.0, 1.0, 1e-7, 3e-5, 1e-3, 0.3337, 0.999, 0.5]
+    memory = ReplayMemory(64, (2, 64, 64), seed=0)
+    memory.add(obs, np.zeros(64, dtype=np.int64), np.zeros(64), obs, np.zeros(64))
+    back = memory.get(np.arange(64)).obs.numpy()
+    err = np.abs(back[:, 0] - obs[:, 0])
+    big = obs[:, 0] >= 2.0**-14
+    assert np.all(err[big] <= obs[:, 0][big] * 2.0**-11)
+    assert np.all(err[~big] <= 2.0**-25)
+    assert np.array_equal(back[:, 1], obs[:, 1])
+    assert back[0, 0, 0, 0] == 0.0 and back[0, 0, 0, 1] == 1.0
+
+
+def test_rejects_non_binary_mask_values_unless_told() -> None:
+    obs = np.full((1, 2, 64, 64), 0.5, dtype=np.float32)
+    args = (np.zeros(1, dtype=np.int64), np.zeros(1), obs, np.zeros(1))
+    with pytest.raises(ValueError, match="only 0 and 1"):
+        ReplayMemory(4).add(obs, *args)
+    memory = ReplayMemory(4, binary_channels=())
+    memory.add(obs, *args)
+    assert memory.get(np.array([0])).obs[0, 1, 3, 3].item() == 0.5
+
+
+def test_shape_errors_are_clear() -> None:
+    memory = ReplayMemory(4)
+    obs = np.zeros((2, 2, 64, 64), dtype=np.float32)
+    with pytest.raises(ValueError, match="actions must have shape"):
+        memory.add(obs, np.zeros(3, dtype=np.int64), np.zeros(2), obs, np.zeros(2))
+    with pytest.raises(ValueError, match="empty"):
+        memory.sample(2)
+
+
+def test_sample_types_and_seeded_reproducibility() -> None:
+    rng = np.random.default_rng(1)
+    memories = [ReplayMemory(100, seed=7), ReplayMemory(100, seed=7)]
+    obs, next_obs = _obs(30, rng), _obs(30, rng)
+    actions, rewards, dones = rng.integers(0, 12, 30), rng.random(30), rng.random(30) < 0.5
+    for memory in memories:
+        memory.add(obs, actions, rewards, next_obs, dones)
+    a, b = memories[0].sample(16), memories[1].sample(16)
+    assert isinstance(a, ReplaySample)
+    assert a.obs.dtype == torch.float32 and a.obs.shape == (16, 2, 64, 64)
+    assert a.actions.dtype == torch.int64 and a.dones.dtype == torch.float32
+    for x, y in zip(a, b, strict=True):
+        assert torch.equal(x, y)
+
+
+def test_ring_buffer_keeps_the_newest() -> None:
+    memory = ReplayMemory(10, seed=0)
+    for t in range(25):
+        obs = np.zeros((1, 2, 64, 64), dtype=np.float32)
+        obs[0, 0] = t / 1024
+        memory.add(obs, np.array([t % 12]), np.array([t]), obs, np.array([0]))
+    assert len(memory) == 10
+    rewards = sorted(memory.get(np.arange(10)).rewards.tolist())
+    assert rewards == list(range(15, 25))
+
+
+def test_state_dict_round_trip_via_weights_only() -> None:
+    rng = np.random.default_rng(2)
+    memory = ReplayMemory(50, seed=3)
+    obs = _obs(20, rng)
+    memory.add(obs, rng.integers(0, 12, 20), rng.random(20), obs, rng.random(20) < 0.5)
+    buf = io.BytesIO()
+    torch.save(memory.state_dict(), buf)
+    buf.seek(0)
+    clone = ReplayMemory(50, seed=99)
+    clone.load_state_dict(torch.load(buf, weights_only=True))
+    for x, y in zip(memory.sample(8), clone.sample(8), strict=True):
+        assert torch.equal(x, y)
+    with pytest.raises(ValueError, match="layout"):
+        ReplayMemory(51).load_state_dict(memory.state_dict())
