@@ -8,13 +8,13 @@ top, coloured by the current relevance ``M_t / max(R)``.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from swarm_patrol.atomic import atomic_write
 from swarm_patrol.config import EnvConfig
 
 #: Drone colours (matplotlib's tab10), cycled for N > 10.
@@ -111,24 +111,15 @@ def write_gif(frames: Iterable[np.ndarray], path: str | os.PathLike[str], fps: i
     palette = images[0].quantize(colors=255, method=Image.Quantize.MEDIANCUT)
     quantised = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            quantised[0].save(
-                handle,
-                format="GIF",
-                save_all=True,
-                append_images=quantised[1:],
-                duration=max(20, round(1000 / fps)),
-                loop=0,
-            )
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as handle:
+        quantised[0].save(
+            handle,
+            format="GIF",
+            save_all=True,
+            append_images=quantised[1:],
+            duration=max(20, round(1000 / fps)),
+            loop=0,
+        )
     return path
 
 

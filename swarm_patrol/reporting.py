@@ -10,10 +10,11 @@ import csv
 import io
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from swarm_patrol import atomic
 
 
 def prepare_out(out: str | os.PathLike[str], overwrite: bool = False) -> Path:
@@ -36,21 +37,12 @@ def prepare_out(out: str | os.PathLike[str], overwrite: bool = False) -> Path:
 
 
 def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``data`` to ``path`` atomically (see :mod:`swarm_patrol.atomic`)."""
+    atomic.write_bytes(path, data)
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
-    write_bytes_atomic(path, text.encode("utf-8"))
+    atomic.write_text(path, text)
 
 
 def write_csv_atomic(

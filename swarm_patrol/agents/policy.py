@@ -22,7 +22,6 @@ import json
 import os
 import pickle
 import re
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -33,6 +32,7 @@ import torch
 from swarm_patrol.agents.ddqn import DDQNConfig
 from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN
 from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
+from swarm_patrol.atomic import atomic_write
 
 CHECKPOINT_FORMAT = "swarm_patrol.agents.checkpoint"
 CHECKPOINT_VERSION = 1
@@ -89,30 +89,8 @@ def save_checkpoint(
         "env_config": _json_compatible(env_config, "env_config"),
         "extra": _json_compatible(extra, "extra"),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp_name, 0o644)  # mkstemp makes 0600 files
-        os.replace(tmp_name, path)
-    except BaseException:
-        if os.path.exists(tmp_name):
-            os.unlink(tmp_name)
-        raise
-    # Make the rename itself durable (POSIX); not possible everywhere, hence best effort.
-    try:
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return path
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
+    with atomic_write(path) as handle:
+        torch.save(payload, handle)
     return path
 
 

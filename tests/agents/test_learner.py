@@ -302,5 +302,7 @@ def test_agents_import_only_numpy_torch_and_stdlib() -> None:
             for name in names:
                 root = name.split(".")[0]
                 assert root in allowed | stdlib, f"{path.name} imports {name}"
-                if root == "swarm_patrol":
-                    assert name.startswith("swarm_patrol.agents"), f"{path.name} imports {name}"
+                if root == "swarm_patrol":  # the agents and the stdlib-only atomic writer
+                    assert name.startswith(("swarm_patrol.agents", "swarm_patrol.atomic")), (
+                        f"{path.name} imports {name}"
+                    )
