@@ -8,20 +8,11 @@ from __future__ import annotations
 
 import sys
 
-import tyro
-
-from swarm_patrol.experiments import PatrolArgs, run_patrol
+from swarm_patrol.experiments import PatrolArgs, cli_main, run_patrol
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = tyro.cli(PatrolArgs, args=argv, description=__doc__)
-    try:
-        out = run_patrol(args)
-    except (FileExistsError, NotADirectoryError, ValueError, RuntimeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(f"report written to {out / 'report.md'}")
-    return 0
+    return cli_main(PatrolArgs, run_patrol, __doc__, argv)
 
 
 if __name__ == "__main__":

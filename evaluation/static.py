@@ -8,20 +8,11 @@ from __future__ import annotations
 
 import sys
 
-import tyro
-
-from swarm_patrol.experiments import StaticArgs, run_static
+from swarm_patrol.experiments import StaticArgs, cli_main, run_static
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = tyro.cli(StaticArgs, args=argv, description=__doc__)
-    try:
-        out = run_static(args)
-    except (FileExistsError, NotADirectoryError, ValueError, RuntimeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(f"report written to {out / 'report.md'}")
-    return 0
+    return cli_main(StaticArgs, run_static, __doc__, argv)
 
 
 if __name__ == "__main__":

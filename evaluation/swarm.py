@@ -8,20 +8,11 @@ from __future__ import annotations
 
 import sys
 
-import tyro
-
-from swarm_patrol.experiments import SwarmArgs, run_swarm
+from swarm_patrol.experiments import SwarmArgs, cli_main, run_swarm
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = tyro.cli(SwarmArgs, args=argv, description=__doc__)
-    try:
-        out = run_swarm(args)
-    except (FileExistsError, NotADirectoryError, ValueError, RuntimeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(f"report written to {out / 'report.md'}")
-    return 0
+    return cli_main(SwarmArgs, run_swarm, __doc__, argv)
 
 
 if __name__ == "__main__":

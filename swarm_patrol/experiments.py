@@ -911,3 +911,25 @@ def _swarm_figure(
     figure.tight_layout()
     save_figure_atomic(figure, path)
     return path
+
+
+# Command line -----------------------------------------------------------------------------
+
+
+def cli_main(
+    args_type: type[CommonArgs],
+    runner: Callable[[Any], Path],
+    description: str | None,
+    argv: list[str] | None = None,
+) -> int:
+    """Parse ``args_type`` with tyro, run, and turn expected failures into exit code 2."""
+    import tyro
+
+    args = tyro.cli(args_type, args=argv, description=description)
+    try:
+        out = runner(args)
+    except (FileExistsError, NotADirectoryError, ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"report written to {out / 'report.md'}")
+    return 0
