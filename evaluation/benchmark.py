@@ -1,14 +1,33 @@
 """Throughput of the environment: ``python -m evaluation.benchmark``.
 
-Prints env steps/s and agent-steps/s through the PettingZoo API (random actions,
-observations included) for each swarm size, and the time to render and write a GIF.
+Every figure is measured for the numba backend and for the numpy reference path in the
+same run, in interleaved windows (reference, fast, reference, fast, ...), and the best
+window of each counts: on a shared machine the best window is the least disturbed one,
+and interleaving exposes both paths to the same load. The ratio is fast / reference.
+Random actions, observations included:
+
+- env through the PettingZoo API, N = 1 (env steps/s) and N = 8 (agent-steps/s);
+- the batched env (:class:`swarm_patrol.vector.BatchedSwarmPatrol`), E copies of N drones
+  (agent-steps/s), on two threads and on one; its reference is E reference
+  envs stepped one after the other;
+- startup: a fresh process importing the package and taking its first steps (with the
+  compiled kernels cached; ``--cold-compile`` also times an empty cache);
+- the time to render and write a GIF.
+
+The exact optimum and the training loop report their own figures (``swarm_patrol.optimal``
+and the training script).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -16,39 +35,156 @@ import tyro
 
 import swarm_patrol
 from swarm_patrol.render import write_gif
+from swarm_patrol.vector import BatchedSwarmPatrol
 
 
 @dataclasses.dataclass
 class Args:
     """Benchmark options."""
 
-    drones: tuple[int, ...] = (1, 8)
-    """Swarm sizes to measure."""
     mode: str = "dynamic"
     """static or dynamic (dynamic includes the temporal-mask update)."""
-    seconds: float = 3.0
-    """Minimum measuring time per figure."""
+    seconds: float = 2.0
+    """Length of one measuring window."""
+    rounds: int = 3
+    """Windows per path and figure (interleaved); the best counts."""
+    max_rounds: int = 6
+    """Rounds a figure may take while its windows look disturbed (spread above 25%)."""
+    swarm: int = 8
+    """N of the swarm figure through the API."""
+    batch_envs: int = 16
+    """E of the batched figure."""
+    batch_drones: int = 16
+    """N of the batched figure."""
+    startup: bool = True
+    """Time a fresh process's import and first steps."""
+    cold_compile: bool = False
+    """Also time the first steps with an empty numba cache (compiles every kernel)."""
     gif_frames: int = 1000
     """Frames of the GIF benchmark (0 skips it)."""
     seed: int = 0
 
 
-def env_throughput(n_drones: int, mode: str, seconds: float, seed: int = 0) -> float:
-    """Env steps per second through ``ParallelEnv.step`` with random actions."""
-    env = swarm_patrol.parallel_env(n_drones=n_drones, mode=mode)
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
+#: The issue's targets: (figure, unit, minimum of the fast path).
+TARGETS = {"api-1": 20_000, "api-n": 60_000, "batched": 100_000}
+
+
+def api_window(env, actions: list[list[int]], seconds: float) -> float:
+    """Env steps per second through ``ParallelEnv.step`` over one window."""
+    agents = env.possible_agents
     steps = 0
     start = time.perf_counter()
     while True:
-        for _ in range(100):
+        for _ in range(50):
             if not env.agents:
                 env.reset()
-            env.step({a: int(rng.integers(12)) for a in env.agents})
-        steps += 100
+            env.step(dict(zip(agents, actions[steps % len(actions)], strict=True)))
+            steps += 1
         elapsed = time.perf_counter() - start
         if elapsed >= seconds:
             return steps / elapsed
+
+
+def batch_window(batch: BatchedSwarmPatrol, actions: np.ndarray, seconds: float) -> float:
+    """Batched steps per second over one window (auto-resets included)."""
+    steps = 0
+    start = time.perf_counter()
+    while True:
+        for _ in range(4):
+            batch.step(actions[steps % len(actions)])
+            steps += 1
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return steps / elapsed
+
+
+def spread(rates: list[float]) -> float:
+    """(best - worst) / best of a path's windows: above :data:`DISTURBED`, load interfered."""
+    return (max(rates) - min(rates)) / max(rates)
+
+
+#: Window spread above which a figure counts as disturbed and gets more rounds.
+DISTURBED = 0.25
+
+
+def interleaved(
+    windows: dict[str, Callable[[], float]], rounds: int, max_rounds: int
+) -> dict[str, list[float]]:
+    """Every window once per round, in turn, for ``rounds`` rounds, and more (up to
+    ``max_rounds``) while some path's windows look disturbed; all rates of each."""
+    rates: dict[str, list[float]] = {name: [] for name in windows}
+    done = 0
+    while done < rounds or (
+        done < max_rounds and any(spread(r) > DISTURBED for r in rates.values())
+    ):
+        for name, window in windows.items():
+            rates[name].append(window())
+        done += 1
+    return rates
+
+
+def api_figure(n: int, args: Args) -> dict[str, list[float]]:
+    actions = np.random.default_rng(args.seed).integers(0, 12, (1000, n)).tolist()
+    envs = {}
+    for backend in ("numpy", "numba"):
+        env = swarm_patrol.parallel_env(n_drones=n, mode=args.mode, backend=backend)
+        env.reset(seed=args.seed)
+        api_window(env, actions, 0.2)  # warm up (and load the compiled kernels)
+        envs[backend] = env
+    return interleaved(
+        {b: (lambda env=env: api_window(env, actions, args.seconds)) for b, env in envs.items()},
+        args.rounds,
+        args.max_rounds,
+    )
+
+
+def batched_figure(args: Args) -> dict[str, list[float]]:
+    e, n = args.batch_envs, args.batch_drones
+    actions = np.random.default_rng(args.seed).integers(0, 12, (64, e, n))
+    batches = {
+        "numpy": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, backend="numpy"),
+        "threads": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=2),
+        "serial": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1),
+    }
+    for batch in batches.values():
+        batch.reset(seed=args.seed)
+        batch_window(batch, actions, 0.1)
+    rates = interleaved(
+        {k: (lambda b=b: batch_window(b, actions, args.seconds)) for k, b in batches.items()},
+        args.rounds,
+        args.max_rounds,
+    )
+    return {k: [r * e * n for r in v] for k, v in rates.items()}
+
+
+STARTUP = """
+import json, time
+t0 = time.perf_counter()
+import swarm_patrol
+from swarm_patrol.vector import BatchedSwarmPatrol
+t1 = time.perf_counter()
+env = swarm_patrol.parallel_env(n_drones=2, mode="dynamic")
+env.reset(seed=0)
+env.step({"drone_0": 0, "drone_1": 1})
+t2 = time.perf_counter()
+batch = BatchedSwarmPatrol(2, n_drones=2, mode="dynamic")
+batch.reset(seed=0)
+batch.step([[0, 1], [2, 3]])
+t3 = time.perf_counter()
+print(json.dumps([t1 - t0, t2 - t1, t3 - t2]))
+"""
+
+
+def startup_times(cold: bool) -> list[float]:
+    """(import, first env reset + step, first batched reset + step) in a fresh process."""
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as cache:
+        if cold:
+            env["NUMBA_CACHE_DIR"] = cache
+        out = subprocess.run(
+            [sys.executable, "-c", STARTUP], env=env, capture_output=True, text=True, check=True
+        )
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def gif_time(frames: int, n_drones: int = 4, seed: int = 0) -> tuple[float, float]:
@@ -70,14 +206,55 @@ def gif_time(frames: int, n_drones: int = 4, seed: int = 0) -> tuple[float, floa
     return rendered, written
 
 
-def main(args: Args) -> None:
+def row(
+    figure: str, unit: str, reference: list[float], fast: list[float], target: int | None
+) -> None:
+    """One table line: best of each path, their ratio, the target, and a noise flag."""
+    best_ref, best_fast = max(reference), max(fast)
+    verdict = ""
+    if target is not None:
+        verdict = f">= {target:,} {'ok' if best_fast >= target else 'MISSED'}"
+    note = ""
+    if spread(fast) > DISTURBED:
+        note = f"  ({len(fast)} windows {min(fast):,.0f}-{best_fast:,.0f}: disturbed)"
     print(
-        f"swarm_patrol {swarm_patrol.__version__} benchmark, mode={args.mode}, numpy reference path"
+        f"{figure:<30} {unit:<14} {best_ref:>10,.0f} {best_fast:>10,.0f} "
+        f"{best_fast / best_ref:>6.1f}x  {verdict}{note}"
     )
-    print(f"{'N':>3} {'env steps/s':>12} {'agent-steps/s':>14}")
-    for n in args.drones:
-        rate = env_throughput(n, args.mode, args.seconds, args.seed)
-        print(f"{n:>3} {rate:>12,.0f} {rate * n:>14,.0f}")
+
+
+def main(args: Args) -> None:
+    load = os.getloadavg()[0]
+    print(
+        f"swarm_patrol {swarm_patrol.__version__} benchmark: mode={args.mode}, random actions, "
+        f"observations included; best of {args.rounds}-{args.max_rounds} interleaved windows of "
+        f"{args.seconds} s per path; {os.cpu_count()} CPUs, load average {load:.1f} at start"
+    )
+    print(f"{'figure':<30} {'unit':<14} {'numpy ref':>10} {'numba':>10} {'ratio':>7}  target")
+    one = api_figure(1, args)
+    row("env API, N=1", "env steps/s", one["numpy"], one["numba"], TARGETS["api-1"])
+    n = args.swarm
+    swarm = {k: [r * n for r in v] for k, v in api_figure(n, args).items()}
+    row(f"env API, N={n}", "agent-steps/s", swarm["numpy"], swarm["numba"], TARGETS["api-n"])
+    batched = batched_figure(args)
+    shape = f"E={args.batch_envs} x N={args.batch_drones}"
+    row(f"batched {shape}, 2 threads", "agent-steps/s", batched["numpy"], batched["threads"],
+        TARGETS["batched"])  # fmt: skip
+    row(f"batched {shape}, 1 thread", "agent-steps/s", batched["numpy"], batched["serial"], None)
+    print(f"load average {os.getloadavg()[0]:.1f} at the end of the throughput figures")
+    print("exact optimum K=32: reported by swarm_patrol.optimal; training: by the training script")
+    if args.startup:
+        imp, first_env, first_batch = startup_times(cold=False)
+        print(
+            f"startup, fresh process, kernels cached: import {imp:.2f} s, first env "
+            f"reset + step {first_env:.2f} s, first batched reset + step {first_batch:.2f} s"
+        )
+    if args.cold_compile:
+        imp, first_env, first_batch = startup_times(cold=True)
+        print(
+            f"startup, empty numba cache (first run on a machine): import {imp:.2f} s, first "
+            f"env reset + step {first_env:.1f} s, first batched reset + step {first_batch:.1f} s"
+        )
     if args.gif_frames:
         rendered, written = gif_time(args.gif_frames)
         print(

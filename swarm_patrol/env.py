@@ -31,6 +31,7 @@ from swarm_patrol.core.kinematics import (
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
 from swarm_patrol.core.observation import crop_indices, crop_offsets, gather
 from swarm_patrol.core.temporal import coverage_score, temporal_update
+from swarm_patrol.fast import resolve_backend
 
 MapLike = np.ndarray | str | os.PathLike
 
@@ -42,6 +43,70 @@ def _read_only(array: np.ndarray) -> np.ndarray:
     view = array.view()
     view.flags.writeable = False
     return view
+
+
+def episode_map(
+    config: EnvConfig,
+    fixed_map: np.ndarray | None,
+    rng: np.random.Generator,
+    options: Mapping[str, Any],
+) -> np.ndarray:
+    """The relevance map of a new episode: from ``options``, the fixed map, or drawn.
+
+    ``options["relevance_map"]`` wins over ``options["map_seed"]``, which wins over the
+    env's fixed map; without any of them a random map is drawn from ``rng``.
+    """
+    shape = config.map_shape
+    if options.get("relevance_map") is not None:
+        relevance = load_relevance_map(options["relevance_map"])
+    elif options.get("map_seed") is not None:
+        seed = options["map_seed"]
+        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+            raise TypeError(f"options['map_seed'] must be an int, got {seed!r}")
+        relevance = random_relevance_map(shape, int(seed))
+    elif fixed_map is not None:
+        relevance = fixed_map
+    else:
+        relevance = random_relevance_map(shape, rng)
+    if relevance.shape != shape:
+        raise ValueError(
+            f"relevance map shape {relevance.shape} differs from this env's map_shape "
+            f"{shape} (the observation and state spaces depend on it)"
+        )
+    return relevance
+
+
+def episode_states(
+    config: EnvConfig, lattice: Lattice, rng: np.random.Generator, states: Any = None
+) -> DroneStates:
+    """Initial drone states: ``states`` (validated ``(N, 6)``) or uniform lattice states
+    that respect ``min_separation``, drawn from ``rng``."""
+    if states is not None:
+        result = DroneStates.from_array(states, lattice, config)
+        if len(result.xy) != config.n_drones:
+            raise ValueError(
+                f"options['states'] must hold {config.n_drones} states, got {len(result.xy)}"
+            )
+        return result
+    n, separation = config.n_drones, config.min_separation
+    result = DroneStates.random(n, lattice, rng)
+    if separation <= 0:
+        return result
+    for _ in range(SEPARATION_ATTEMPTS):
+        pos = positions(result, lattice)
+        dist = np.linalg.norm(pos[:, None] - pos[None, :], axis=-1)
+        np.fill_diagonal(dist, np.inf)
+        close = (dist < separation).any(axis=1)
+        if not close.any():
+            return result
+        # Redraw the later drone of every close pair.
+        redraw = np.flatnonzero(np.triu(dist < separation).any(axis=0))
+        fresh = DroneStates.random(len(redraw), lattice, rng)
+        result.xy[redraw], result.index[redraw] = fresh.xy, fresh.index
+    raise ValueError(
+        f"could not place n_drones={n} at least min_separation={separation} m apart in "
+        f"{SEPARATION_ATTEMPTS} attempts: use fewer drones or a smaller separation"
+    )
 
 
 class SwarmPatrolEnv(ParallelEnv):
@@ -85,6 +150,10 @@ class SwarmPatrolEnv(ParallelEnv):
     ``relevance_map`` (array, ``.npy`` or image path; None draws a new seeded random map
     at each reset), ``render_mode`` (None, "rgb_array", "human") and every field of
     :class:`swarm_patrol.EnvConfig` as a keyword (or ``config=EnvConfig(...)``).
+    ``backend="numba"`` (the default) steps every drone in compiled kernels
+    (:mod:`swarm_patrol.fast`); ``backend="numpy"`` runs the numpy reference core. Both
+    give the same observations, states, masks and flags, and rewards and scores equal to
+    rounding; :attr:`backend` says which one runs (numpy if numba is missing).
 
     ``reset(seed, options)`` accepts ``options={"relevance_map": ..., "map_seed": int,
     "states": (N, 6) array}``, each for that episode only.
@@ -143,6 +212,14 @@ class SwarmPatrolEnv(ParallelEnv):
         self._renderer = None
         self._relevance: np.ndarray | None = None
         self._mask: np.ndarray | None = None
+        #: The backend in use: config.backend, or "numpy" where numba is missing.
+        self.backend = resolve_backend(config.backend)
+        self._world = None
+        if self.backend == "numba":
+            from swarm_patrol.fast.world import FastWorld
+
+            self._world = FastWorld(config, self.lattice, 1)
+            self._actions = np.zeros((1, config.n_drones), dtype=np.int64)
 
     # Spaces -----------------------------------------------------------------------------
 
@@ -178,7 +255,7 @@ class SwarmPatrolEnv(ParallelEnv):
     def drone_states(self) -> np.ndarray:
         """(N, 6) float states (x, y, z, psi, phi, f), a copy."""
         self._require_reset()
-        return self._states.as_array(self.lattice)
+        return self._state_array.copy()
 
     def _require_reset(self) -> None:
         if self._relevance is None:
@@ -194,26 +271,24 @@ class SwarmPatrolEnv(ParallelEnv):
         # Keys other than relevance_map, map_seed and states are ignored, as Gymnasium
         # and PettingZoo expect of env-specific options.
         options = dict(options or {})
-        self._relevance = self._episode_map(options)
+        self._relevance = episode_map(self.config, self._fixed_map, self.np_random, options)
         self._max_relevance = float(self._relevance.max())
-        self._mask = np.ones_like(self._relevance)
-        if options.get("states") is not None:
-            self._states = DroneStates.from_array(options["states"], self.lattice, self.config)
-            if len(self._states.xy) != self.config.n_drones:
-                raise ValueError(
-                    f"options['states'] must hold {self.config.n_drones} states, got "
-                    f"{len(self._states.xy)}"
-                )
-        else:
-            self._states = self._random_states()
+        states = episode_states(self.config, self.lattice, self.np_random, options.get("states"))
         self.agents = list(self.possible_agents)
         self.num_steps = 0
-        self._compute_views()
-        rho = observed_relevance(self._masks, self._relevance)
-        infos = self._infos(rho, self._k * rho, np.zeros(self.config.n_drones, bool), 1.0)
+        if self._world is not None:
+            observations, infos = self._reset_fast(states)
+        else:
+            self._mask = np.ones_like(self._relevance)
+            self._states = states
+            self._compute_views()
+            rho = observed_relevance(self._masks, self._relevance)
+            blocked = np.zeros(self.config.n_drones, bool)
+            observations = self._observations()
+            infos = self._infos(rho, self._k * rho, blocked, 1.0)
         if self.render_mode == "human":
             self.render()
-        return self._observations(), infos
+        return observations, infos
 
     def step(
         self, actions: Mapping[str, Any]
@@ -227,10 +302,29 @@ class SwarmPatrolEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode is over: call reset() before step()")
         chosen = self._parse_actions(actions)
+        if self._world is not None:
+            observations, rewards, infos = self._step_fast(chosen)
+        else:
+            observations, rewards, infos = self._step_numpy(chosen)
+        self.num_steps += 1
+        truncated = self.num_steps >= self.config.episode_length
+        agents = self.agents
+        terminations = dict.fromkeys(agents, False)
+        truncations = dict.fromkeys(agents, truncated)
+        if truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _step_numpy(
+        self, chosen: list[int]
+    ) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, dict[str, Any]]]:
+        """The reference step on the numpy core."""
         cfg = self.config
         current_map = self._relevance * self._mask  # M_t
         old_masks, old_k = self._masks, self._k
-        new_states, blocked = propose(self._states, chosen, self.lattice, cfg)
+        new_states, blocked = propose(self._states, np.array(chosen), self.lattice, cfg)
         new_states, blocked = enforce_separation(
             self._states, new_states, blocked, self.lattice, cfg.min_separation
         )
@@ -256,101 +350,113 @@ class SwarmPatrolEnv(ParallelEnv):
                 rule=cfg.temporal_update,
             )
             score = coverage_score(self._relevance * self._mask, self._relevance)
-        self.num_steps += 1
-        truncated = self.num_steps >= cfg.episode_length
         observations = self._observations()
         infos = self._infos(rho, ctor, blocked, score)
-        agents = self.agents
-        reward_dict = {a: float(rewards[self._agent_index[a]]) for a in agents}
-        terminations = dict.fromkeys(agents, False)
-        truncations = dict.fromkeys(agents, truncated)
-        if truncated:
-            self.agents = []
-        if self.render_mode == "human":
-            self.render()
-        return observations, reward_dict, terminations, truncations, infos
+        reward_dict = {a: float(rewards[self._agent_index[a]]) for a in self.agents}
+        return observations, reward_dict, infos
+
+    # The numba backend --------------------------------------------------------------------
+
+    def _reset_fast(
+        self, states: DroneStates
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        world = self._world
+        world.mask = np.ones_like(world.mask)  # views of the old episode's mask stay as they were
+        obs = world.new_observations()
+        world.load([0], [self._relevance], [states.xy], [states.index], obs)
+        self._mask = world.mask[0]
+        return self._fast_outputs(obs, world.values[0].tolist())
+
+    def _step_fast(
+        self, chosen: list[int]
+    ) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, dict[str, Any]]]:
+        world = self._world
+        self._actions[0] = chosen
+        obs = world.new_observations()
+        world.step(self._actions, obs, new_mask=True)
+        self._mask = world.mask[0]
+        values = world.values[0].tolist()
+        observations, infos = self._fast_outputs(obs, values)
+        return observations, {a: v[4] for a, v in zip(self.agents, values, strict=True)}, infos
+
+    def _fast_outputs(
+        self, obs: np.ndarray, values: list[list[float]]
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Observation and info dicts from the world's buffers (fresh arrays every call)."""
+        world = self._world
+        states = world.states[0].copy()
+        corners = world.corners[0].copy()
+        self._state_array, self._footprints = states, corners
+        score = float(world.score[0])
+        infos = {
+            agent: {
+                "state": states[i],
+                "footprint": corners[i],
+                "footprint_area": v[0],
+                "k": v[1],
+                "observed_relevance": v[2],
+                "ctor": v[3],
+                "blocked": blocked,
+                "coverage_score": score,
+            }
+            for i, (agent, v, blocked) in enumerate(
+                zip(self.possible_agents, values, world.blocked[0].tolist(), strict=True)
+            )
+        }
+        obs = obs[0]
+        return {agent: obs[i] for i, agent in enumerate(self.agents)}, infos
 
     # Helpers ----------------------------------------------------------------------------
 
-    def _episode_map(self, options: Mapping[str, Any]) -> np.ndarray:
-        shape = self.config.map_shape
-        if options.get("relevance_map") is not None:
-            relevance = load_relevance_map(options["relevance_map"])
-        elif options.get("map_seed") is not None:
-            seed = options["map_seed"]
-            if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
-                raise TypeError(f"options['map_seed'] must be an int, got {seed!r}")
-            relevance = random_relevance_map(shape, int(seed))
-        elif self._fixed_map is not None:
-            relevance = self._fixed_map
-        else:
-            relevance = random_relevance_map(shape, self.np_random)
-        if relevance.shape != shape:
-            raise ValueError(
-                f"relevance map shape {relevance.shape} differs from this env's map_shape "
-                f"{shape} (the observation and state spaces depend on it)"
-            )
-        return relevance
-
-    def _random_states(self) -> DroneStates:
-        n, separation = self.config.n_drones, self.config.min_separation
-        states = DroneStates.random(n, self.lattice, self.np_random)
-        if separation <= 0:
-            return states
-        for _ in range(SEPARATION_ATTEMPTS):
-            pos = positions(states, self.lattice)
-            dist = np.linalg.norm(pos[:, None] - pos[None, :], axis=-1)
-            np.fill_diagonal(dist, np.inf)
-            close = (dist < separation).any(axis=1)
-            if not close.any():
-                return states
-            # Redraw the later drone of every close pair.
-            redraw = np.flatnonzero(np.triu(dist < separation).any(axis=0))
-            fresh = DroneStates.random(len(redraw), self.lattice, self.np_random)
-            states.xy[redraw], states.index[redraw] = fresh.xy, fresh.index
-        raise ValueError(
-            f"could not place n_drones={n} at least min_separation={separation} m apart in "
-            f"{SEPARATION_ATTEMPTS} attempts: use fewer drones or a smaller separation"
-        )
-
-    def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+    def _parse_actions(self, actions: Mapping[str, Any]) -> list[int]:
+        """The actions in agent order, validated."""
         if not isinstance(actions, Mapping):
             raise TypeError(
                 f"actions must be a dict {{agent: action}}, got {type(actions).__name__}"
             )
-        missing = [a for a in self.agents if a not in actions]
-        extra = [a for a in actions if a not in self._agent_index or a not in self.agents]
-        if missing or extra:
+        agents = self.agents
+        if len(actions) != len(agents) or any(a not in actions for a in agents):
+            missing = [a for a in agents if a not in actions]
+            extra = [a for a in actions if a not in self._agent_index or a not in agents]
             raise ValueError(
-                f"actions must have one entry per live agent {self.agents}: "
+                f"actions must have one entry per live agent {agents}: "
                 f"missing {missing}, unexpected {extra}"
             )
-        chosen = np.empty(self.config.n_drones, dtype=np.int64)
-        for agent in self.agents:
-            value = actions[agent]
-            if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
-                value = value.reshape(())[()]  # a one-element array counts as its element
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-                raise TypeError(
-                    f"action of {agent} must be an int in [0, {N_ACTIONS}), got "
-                    f"{type(value).__name__} {value!r}"
-                )
-            if not 0 <= value < N_ACTIONS:
-                raise ValueError(
-                    f"action of {agent} must be in [0, {N_ACTIONS}) (Discrete({N_ACTIONS})), "
-                    f"got {value!r}"
-                )
-            chosen[self._agent_index[agent]] = value
+        # Every agent is live until the episode ends, so agent order is drone order.
+        chosen = [actions[a] for a in agents]
+        for i, value in enumerate(chosen):
+            if type(value) is not int or not 0 <= value < N_ACTIONS:  # else the common case
+                chosen[i] = self._check_action(agents[i], value)
         return chosen
 
+    @staticmethod
+    def _check_action(agent: str, value: Any) -> int:
+        if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
+            value = value.reshape(())[()]  # a one-element array counts as its element
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            raise TypeError(
+                f"action of {agent} must be an int in [0, {N_ACTIONS}), got "
+                f"{type(value).__name__} {value!r}"
+            )
+        if not 0 <= value < N_ACTIONS:
+            raise ValueError(
+                f"action of {agent} must be in [0, {N_ACTIONS}) (Discrete({N_ACTIONS})), "
+                f"got {value!r}"
+            )
+        return int(value)
+
     def _compute_views(self) -> None:
-        """Footprints, areas, k and cell masks of the current states."""
+        """Footprints, areas, k and cell masks of the current states (numpy backend)."""
         cfg = self.config
         self._state_array = self._states.as_array(self.lattice)
         self._footprints = footprint(self._state_array, cfg.sensor_width, cfg.sensor_height)
         self._areas = polygon_area(self._footprints)
         self._k = penalty(self._areas, cfg.k_corners)
         self._masks = footprint_masks(self._footprints, cfg.width, cfg.height, cfg.map_shape)
+
+    def _observed_masks(self) -> np.ndarray:
+        """``(N, m, n)`` bool: the cells each drone observes now."""
+        return self._masks if self._world is None else self._world.masks(0)
 
     @staticmethod
     def _exclusive_ctor(masks: np.ndarray, k: np.ndarray, relevance: np.ndarray) -> np.ndarray:
@@ -406,7 +512,7 @@ class SwarmPatrolEnv(ParallelEnv):
         self._require_reset()
         out = np.empty(self.state_space.shape, dtype=np.float32)
         out[0] = self._relevance * self._mask / self._max_relevance
-        out[1:] = self._masks
+        out[1:] = self._observed_masks()
         return out
 
     # Rendering --------------------------------------------------------------------------

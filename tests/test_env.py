@@ -11,6 +11,9 @@ import shapely
 import swarm_patrol
 from swarm_patrol.core import Action, random_relevance_map
 
+#: Every test here runs under both backends (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("backend")
+
 K = 32
 NADIR = math.pi / 2
 

@@ -20,6 +20,9 @@ from pettingzoo.test import (
 
 import swarm_patrol
 
+#: Every test here runs under both backends (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("backend")
+
 #: One row per configuration: N = 1, 3, 8; static and dynamic; square and non-square
 #: maps (non-square areas and maps catch axis mix-ups); observe_others on and off.
 CONFIGS = {

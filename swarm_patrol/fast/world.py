@@ -1,0 +1,204 @@
+"""E copies of the patrol world in flat arrays, stepped by the compiled kernels.
+
+:class:`FastWorld` turns an :class:`~swarm_patrol.config.EnvConfig` into the constants the
+kernels of :mod:`swarm_patrol.fast.kernels` take, holds every copy's map, temporal mask,
+drone states and footprint spans, and steps all drones of all copies in one call. It
+knows nothing of agents, seeding or episodes: :class:`swarm_patrol.SwarmPatrolEnv`
+(``E = 1``) and :class:`swarm_patrol.vector.BatchedSwarmPatrol` drive it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.camera import CORNER_SIGNS
+from swarm_patrol.core.coverage import TIE_TOLERANCE, cell_centres
+from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, Lattice
+from swarm_patrol.core.observation import BORDER_NUDGE, crop_offsets
+from swarm_patrol.fast import kernels as kn
+
+#: The columns of :attr:`FastWorld.values`.
+VALUE_NAMES = ("footprint_area", "k", "observed_relevance", "ctor", "reward")
+
+
+def _parameters(config: EnvConfig, lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
+    """The kernels' float parameters and flags, each computed as the reference computes it."""
+    rows, cols = config.map_shape
+    par = np.zeros(kn.N_PAR)
+    par[kn.WIDTH], par[kn.HEIGHT] = config.width, config.height
+    par[kn.CELL_W], par[kn.CELL_H] = config.width / cols, config.height / rows
+    par[kn.TOL] = TIE_TOLERANCE * max(config.width, config.height)
+    par[kn.DELTA] = lattice.delta
+    par[kn.EDGE_X], par[kn.EDGE_Y] = EDGE_TOLERANCE * np.array([config.width, config.height])
+    par[kn.A0 : kn.A3 + 1] = [float(a) for a in config.k_corners]
+    par[kn.FLOOR], par[kn.RECOVERY] = config.mask_floor, config.mask_recovery
+    par[kn.SEPARATION] = config.min_separation
+    par[kn.SCALE_C], par[kn.SCALE_R] = cols / config.width, rows / config.height
+    par[kn.NUDGE] = BORDER_NUDGE
+    par[kn.REWARD_SCALE] = config.reward_scale
+    flags = np.zeros(kn.N_FLAGS, dtype=np.int64)
+    flags[kn.DYNAMIC] = config.mode == "dynamic"
+    flags[kn.PAPER_RULE] = config.temporal_update == "paper"
+    flags[kn.DIFFERENCE] = config.reward == "difference"
+    flags[kn.OTHERS] = config.observe_others
+    return par, flags
+
+
+class FastWorld:
+    """Buffers and constants of ``num_envs`` copies of one configuration.
+
+    After :meth:`load` or :meth:`step`, the per-drone arrays ``states (E, N, 6)``,
+    ``corners (E, N, 4, 2)``, ``values (E, N, 5)`` (columns :data:`VALUE_NAMES`: footprint
+    area, k, observed relevance and CTOR of the new state on M_t, and the step's reward),
+    ``blocked (E, N)`` and ``score (E,)`` describe the new states; the next call overwrites
+    them. ``relevance``, ``mask`` and the spans ``lo``, ``hi`` are the world itself.
+
+    Args:
+        config: the configuration every copy shares.
+        lattice: its lattice.
+        num_envs: E, the number of copies.
+        threads: how many threads step the copies (each a contiguous share of them; at
+            most E). The kernels release the GIL; waiting threads sleep rather than spin,
+            so a busy machine slows a step down but does not stall it.
+    """
+
+    def __init__(
+        self, config: EnvConfig, lattice: Lattice, num_envs: int, *, threads: int = 1
+    ) -> None:
+        rows, cols = config.map_shape
+        e, n = num_envs, config.n_drones
+        self.config = config
+        self.num_envs = num_envs
+        self.par, self.flags = _parameters(config, lattice)
+        self.lat = np.ascontiguousarray(
+            np.stack(
+                [
+                    lattice.z,
+                    lattice.psi,
+                    lattice.phi,
+                    lattice.f,
+                    np.cos(lattice.psi),
+                    np.sin(lattice.psi),
+                    np.cos(lattice.phi),
+                    np.sin(lattice.phi),
+                ]
+            )
+        )
+        self.directions = np.ascontiguousarray(lattice.directions)
+        self.steps = np.ascontiguousarray(INDEX_STEPS)
+        self.corner = np.ascontiguousarray(
+            np.stack(
+                [
+                    CORNER_SIGNS[:, 0] * (config.sensor_width / 2.0),
+                    CORNER_SIGNS[:, 1] * (config.sensor_height / 2.0),
+                ]
+            )
+        )
+        self.xs, self.ys = cell_centres(config.width, config.height, config.map_shape)
+        size = config.obs_size
+        forward, right = crop_offsets(size, config.pixel_size)
+        self.fwd = forward.reshape(size, size)[:, 0].copy()
+        self.right = right.reshape(size, size)[0, :].copy()
+        self.obs_shape = (e, n, config.n_channels, size, size)
+        self.relevance = np.zeros((e, rows, cols))
+        self.mask = np.ones((e, rows, cols))
+        self._spare_mask = np.ones((e, rows, cols))  # the temporal update writes here, then swaps
+        # Per copy: the flat map M / max(R) of channel 0 and a footprint scratch grid, each
+        # with one more cell, always 0, that samples outside the map read.
+        self.grids = np.zeros((e, 2, rows * cols + 1), dtype=np.float32)
+        self.max_rel = np.ones(e)
+        self.sum_rel = np.ones(e)
+        self.xy = np.zeros((e, n, 2))
+        self.idx = np.zeros((e, n, 4), dtype=np.int64)
+        self.lo = np.zeros((e, n, rows), dtype=np.int64)
+        self.hi = np.zeros((e, n, rows), dtype=np.int64)
+        self.corners = np.zeros((e, n, 4, 2))
+        self.states = np.zeros((e, n, 6))
+        self.values = np.zeros((e, n, kn.N_VALUES))
+        self.blocked = np.zeros((e, n), dtype=bool)
+        self.score = np.ones(e)
+        self.threads = max(1, min(int(threads), num_envs))
+        bounds = np.linspace(0, num_envs, self.threads + 1).round().astype(int).tolist()
+        self._shares = list(itertools.pairwise(bounds))
+        self._pool = None
+        if self.threads > 1:
+            self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="swarm_patrol")
+
+    def new_observations(self) -> np.ndarray:
+        """An uninitialised ``(E, N, C, S, S)`` float32 observation array."""
+        return np.empty(self.obs_shape, dtype=np.float32)
+
+    def load(
+        self,
+        copies: Sequence[int],
+        relevance: Sequence[np.ndarray],
+        xy: Sequence[np.ndarray],
+        index: Sequence[np.ndarray],
+        obs: np.ndarray,
+    ) -> None:
+        """Start new episodes in ``copies``: their maps, drone positions and lattice indices.
+
+        Writes those copies' observations into ``obs`` and their views into the buffers.
+        """
+        for e, r, p, i in zip(copies, relevance, xy, index, strict=True):
+            self.relevance[e] = r
+            self.max_rel[e] = float(r.max())
+            self.sum_rel[e] = np.sum(r)
+            self.xy[e] = p
+            self.idx[e] = i
+            self.blocked[e] = False
+            self.score[e] = 1.0
+        kn.load_copies(
+            np.asarray(copies, dtype=np.int64), self.par, self.flags, self.lat, self.corner,
+            self.xs, self.ys, self.fwd, self.right, self.relevance, self.mask, self.grids,
+            self.max_rel, self.xy, self.idx, self.lo, self.hi, self.corners, self.values,
+            self.states, obs,
+        )  # fmt: skip
+
+    def step(self, actions: np.ndarray, obs: np.ndarray, *, new_mask: bool = False) -> None:
+        """Step every copy with ``actions (E, N)``; the observations go into ``obs``.
+
+        Args:
+            actions: valid action ids, int64.
+            obs: the ``(E, N, C, S, S)`` float32 output.
+            new_mask: write the updated temporal mask into a new array rather than into
+                the spare buffer (the one before the last), so that views of earlier
+                masks stay as they were.
+        """
+        mask_in = mask_out = self.mask
+        if self.flags[kn.DYNAMIC]:
+            # Never in place: the update loop vectorises only on distinct arrays, so the
+            # mask alternates between two buffers.
+            mask_out = np.empty_like(mask_in) if new_mask else self._spare_mask
+        args = (
+            actions, self.par, self.flags, self.lat, self.directions, self.steps, self.corner,
+            self.xs, self.ys, self.fwd, self.right, self.relevance, self.max_rel,
+            self.sum_rel, mask_in, mask_out, self.grids, self.xy, self.idx, self.lo,
+            self.hi, self.corners, self.values, self.states, self.blocked, self.score, obs,
+        )  # fmt: skip
+        if self._pool is None:
+            kn.step_copies(0, self.num_envs, *args)
+        else:
+            others = [self._pool.submit(kn.step_copies, a, b, *args) for a, b in self._shares[1:]]
+            kn.step_copies(*self._shares[0], *args)
+            for future in others:
+                future.result()
+        if mask_out is not mask_in:
+            self.mask = mask_out
+            if not new_mask:
+                self._spare_mask = mask_in
+
+    def close(self) -> None:
+        """Stop the worker threads (if any)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def masks(self, copy: int) -> np.ndarray:
+        """Dense ``(N, m, n)`` observed-cell masks of one copy."""
+        return kn.spans_to_masks(self.lo[copy], self.hi[copy], self.relevance.shape[2])
