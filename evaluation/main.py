@@ -27,14 +27,9 @@ import swarm_patrol
 from swarm_patrol.baselines import make_baseline
 from swarm_patrol.experiments import StaticArgs, run_static
 from swarm_patrol.render import record_episode
-from swarm_patrol.reporting import (
-    markdown_table,
-    prepare_out,
-    save_figure_atomic,
-    write_text_atomic,
-)
+from swarm_patrol.reporting import markdown_table, prepare_out, write_text_atomic
 from swarm_patrol.seeds import map_seeds
-from swarm_patrol.training import TrainConfig, train
+from swarm_patrol.training import TrainConfig, plot_learning_curve, train
 
 
 @dataclasses.dataclass
@@ -62,27 +57,13 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
-def _learning_curve(metrics: list[dict[str, str]], path: Path) -> list[tuple[int, float]]:
-    """Plot validation CTOR / K=8 optimum against env steps; returns the points."""
-    import matplotlib.pyplot as plt
-
-    points = [
+def _validation_points(metrics: list[dict[str, str]]) -> list[tuple[int, float]]:
+    """(env steps, validation CTOR / K=8 optimum) of every validation round."""
+    return [
         (int(row["env_steps"]), float(row["val_ctor_frac"]))
         for row in metrics
         if row.get("val_ctor_frac")
     ]
-    figure, ax = plt.subplots(figsize=(6, 3.5))
-    if points:
-        steps, fracs = zip(*points, strict=True)
-        ax.plot(steps, fracs, marker="o")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("validation CTOR / optimum (K=8)")
-    ax.set_ylim(0, 1.05)
-    ax.grid(alpha=0.3)
-    figure.tight_layout()
-    save_figure_atomic(figure, path, dpi=110)
-    plt.close(figure)
-    return points
 
 
 def main(args: Args) -> Path:
@@ -104,7 +85,8 @@ def main(args: Args) -> Path:
     run_dir = train(config)
     best = run_dir / "checkpoints" / "best.pt"
     train_seconds = time.perf_counter() - started
-    points = _learning_curve(_read_csv(run_dir / "metrics.csv"), out / "learning_curve.png")
+    plot_learning_curve(run_dir, out / "learning_curve.png", title="quick run, N = 1, static")
+    points = _validation_points(_read_csv(run_dir / "metrics.csv"))
 
     # 2. Evaluate against the optimum and the baselines on test maps.
     static_dir = run_static(

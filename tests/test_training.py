@@ -1,0 +1,327 @@
+"""The training entry point: determinism, outputs, resume, errors (swarm_patrol.training).
+
+Runs are tiny (a few hundred environment steps, a handful of validation runs) so the
+file stays well under a minute and a half on two cores; the end-to-end tests run
+``python -m training.train`` in a subprocess, as a user would.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from swarm_patrol import seeds
+from swarm_patrol.agents import CheckpointError, load_checkpoint, load_policy
+from swarm_patrol.env import parallel_env
+from swarm_patrol.training import (
+    METRIC_FIELDS,
+    TrainConfig,
+    train,
+    validation_map_seeds,
+)
+from training.train import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: A tiny run: 4 copies x 25 steps = 100 environment steps per round.
+TINY = {
+    "num_envs": 4,
+    "episode_length": 25,
+    "batch_size": 16,
+    "learning_starts": 50,
+    "replay_capacity": 1_000,
+    "eps_decay": 200.0,
+    "eval_maps": 1,
+    "eval_starts": 2,
+    "eval_steps": 20,
+    "eval_every": 100,
+    "checkpoint_every": 100,
+    "eval_greedy": False,
+    "progress": False,
+    # One torch thread: on a shared 2-core machine two threads can be 30x slower.
+    "threads": 1,
+}
+TINY_ARGS = [
+    f"--{k.replace('_', '-')}={v}" for k, v in TINY.items() if k not in ("eval_greedy", "progress")
+]
+TINY_ARGS += ["--no-eval-greedy", "--no-progress"]
+
+
+def tiny(tmp_path: Path, name: str, **changes: object) -> TrainConfig:
+    return TrainConfig(**{**TINY, "out": tmp_path, "run_name": name, **changes})  # type: ignore[arg-type]
+
+
+def rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run(
+        [sys.executable, "-m", "training.train", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One CLI run of 200 steps (two rounds); tests copy it before changing it."""
+    out = tmp_path_factory.mktemp("cli")
+    result = run_cli("--total-steps", "200", "--out", str(out), "--run-name", "cli", *TINY_ARGS)
+    assert result.returncode == 0, result.stderr
+    return out / "cli"
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One in-process run of 100 steps; tests copy it before changing it."""
+    return train(tiny(tmp_path_factory.mktemp("small"), "small", total_steps=100))
+
+
+def copy_run(run: Path, tmp_path: Path) -> Path:
+    return Path(shutil.copytree(run, tmp_path / run.name))
+
+
+# Determinism --------------------------------------------------------------------------
+
+
+def test_same_seed_gives_byte_identical_metrics_and_another_seed_differs(tmp_path: Path) -> None:
+    a = train(tiny(tmp_path, "a", seed=3, total_steps=200))
+    b = train(tiny(tmp_path, "b", seed=3, total_steps=200))
+    c = train(tiny(tmp_path, "c", seed=4, total_steps=200))
+    text = (a / "metrics.csv").read_bytes()
+    assert text == (b / "metrics.csv").read_bytes()
+    assert text != (c / "metrics.csv").read_bytes()
+    table = rows(a / "metrics.csv")
+    assert list(table[0]) == list(METRIC_FIELDS)
+    assert [int(r["env_steps"]) for r in table] == [0, 100, 200]
+    assert float(table[-1]["updates"]) > 0 and table[-1]["loss"] != ""
+    # Validation at 0 and after every round here; its fraction of the optimum is sane.
+    assert all(0.0 < float(r["val_ctor_frac"]) <= 1.0 + 1e-9 for r in table)
+    # train() leaves torch's global settings as it found them.
+    assert not torch.are_deterministic_algorithms_enabled()
+
+
+def test_resume_with_saved_replay_is_bit_identical_to_an_uninterrupted_run(
+    tmp_path: Path,
+) -> None:
+    whole = train(tiny(tmp_path, "whole", seed=5, total_steps=400, save_replay=True))
+    part = train(tiny(tmp_path, "part", seed=5, total_steps=200, save_replay=True))
+    train(TrainConfig(resume=part, total_steps=400, progress=False))
+    assert (part / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
+
+
+# The command line, end to end ---------------------------------------------------------
+
+
+def test_cli_writes_every_output_and_best_checkpoint_drives_parallel_env(cli_run: Path) -> None:
+    run = cli_run
+    for name in ("config.json", "metrics.csv", "speed.csv", "validation.json"):
+        assert (run / name).is_file(), name
+    assert (run / "checkpoints" / "latest.pt").is_file()
+    assert (run / "checkpoints" / "best.pt").is_file()
+    assert list(run.glob("events.out.tfevents.*"))
+    config = json.loads((run / "config.json").read_text())
+    assert config["train"]["total_steps"] == 200 and config["env"]["max_cycles"] == 25
+    assert config["ddqn"]["batch_size"] == 16 and config["run_name"] == "cli"
+    speed = rows(run / "speed.csv")
+    assert float(speed[-1]["env_steps_per_s"]) > 0 and float(speed[-1]["updates_per_s"]) > 0
+    validation = json.loads((run / "validation.json").read_text())
+    assert validation["map_seeds"] == [seeds.VALIDATION.start]
+
+    policy = load_policy(run / "checkpoints" / "best.pt")
+    env = parallel_env(max_cycles=10)
+    obs, infos = env.reset(seed=0, options={"map_seed": seeds.TEST.start})
+    steps = 0
+    while env.agents:
+        actions = policy(obs, infos)
+        assert set(actions) == {"drone_0"} and 0 <= actions["drone_0"] < 12
+        obs, _, _, _, infos = env.step(actions)
+        steps += 1
+    assert steps == 10
+
+
+def test_cli_resume_continues_counters_without_duplicate_rows(
+    cli_run: Path, tmp_path: Path
+) -> None:
+    run = copy_run(cli_run, tmp_path)
+    before = load_checkpoint(run / "checkpoints" / "latest.pt")
+    assert before["learner"]["counters"]["env_steps"] == 200
+    # A row written after the checkpoint by a run that then crashed must not survive.
+    with open(run / "metrics.csv", "a") as f:
+        f.write("300" + "," * (len(METRIC_FIELDS) - 1) + "\n")
+
+    second = run_cli("--resume", str(run), "--total-steps", "400", "--no-progress")
+    assert second.returncode == 0, second.stderr
+    after = load_checkpoint(run / "checkpoints" / "latest.pt")
+    assert after["learner"]["counters"]["env_steps"] == 400
+    assert after["learner"]["counters"]["n_updates"] > before["learner"]["counters"]["n_updates"]
+    assert after["extra"]["run"]["episodes"] == 16 and after["extra"]["run"]["resumes"] == 1
+    steps = [int(r["env_steps"]) for r in rows(run / "metrics.csv")]
+    assert steps == [0, 100, 200, 300, 400]
+    assert [int(r["env_steps"]) for r in rows(run / "speed.csv")] == steps
+    # The replay was not saved: it refilled, updates waited for learning_starts steps.
+    table = rows(run / "metrics.csv")
+    assert int(table[3]["updates"]) - int(table[2]["updates"]) < 100 // 8
+    config = json.loads((run / "config.json").read_text())
+    assert config["train"]["total_steps"] == 200  # the file records the original run
+
+
+# Errors -------------------------------------------------------------------------------
+
+
+def test_corrupt_latest_checkpoint_gives_a_clear_error(
+    small_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = copy_run(small_run, tmp_path)
+    latest = run / "checkpoints" / "latest.pt"
+    latest.write_bytes(latest.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        train(TrainConfig(resume=run, total_steps=200, progress=False))
+    assert main(["--resume", str(run), "--total-steps", "200"]) == 2
+    assert "corrupt" in capsys.readouterr().err
+    latest.unlink()
+    assert main(["--resume", str(run)]) == 2
+    assert "latest.pt" in capsys.readouterr().err
+
+
+def test_resume_refuses_to_change_the_run(
+    small_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = small_run
+    assert main(["--resume", str(run), "--gamma", "0.5"]) == 2
+    assert "--gamma" in capsys.readouterr().err
+    assert main(["--resume", str(tmp_path / "missing")]) == 2
+    assert "config.json" in capsys.readouterr().err
+    # A second run into the same folder without --resume is refused too.
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(tiny(run.parent, run.name, total_steps=100))
+
+
+def test_help_lists_the_options(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for flag in (
+        "--n-drones",
+        "--weights",
+        "--mode",
+        "--network",
+        "--map-file",
+        "--total-steps",
+        "--seed",
+        "--device",
+        "--out",
+        "--resume",
+        "--run-name",
+    ):
+        assert flag in text, flag
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--n-drones", "0"], "n_drones"),
+        (["--weights", "both"], "weights"),
+        (["--mode", "patrol"], "mode"),
+        (["--gamma", "1.5"], "gamma"),
+        (["--device", "tpu"], "device"),
+    ],
+)
+def test_bad_options_give_clear_errors(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_config_validation_and_json_round_trip() -> None:
+    with pytest.raises(ValueError, match=r"TrainConfig\.num_envs"):
+        TrainConfig(num_envs=0)
+    with pytest.raises(ValueError, match="eval_burn_in"):
+        TrainConfig(mode="dynamic", eval_steps=50, eval_burn_in=50)
+    config = TrainConfig(map_file=Path("m.npy"), total_steps=10, grad_clip=None)
+    assert TrainConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    assert config.ddqn_config().actions_per_epoch == 8
+
+
+def test_validation_maps_never_overlap_training_maps() -> None:
+    chosen = validation_map_seeds(1000)
+    assert chosen[0] == seeds.VALIDATION.start and all(s not in seeds.TRAIN for s in chosen)
+    drawn = seeds.training_map_seeds(np.random.default_rng(0), 10_000)
+    assert set(drawn.tolist()).isdisjoint(chosen)
+
+
+# Other tasks ----------------------------------------------------------------------------
+
+
+def test_dynamic_swarm_with_independent_weights_on_a_map_file(tmp_path: Path) -> None:
+    relevance = np.random.default_rng(0).random((40, 60))
+    np.save(tmp_path / "map.npy", relevance)
+    config = tiny(
+        tmp_path,
+        "swarm",
+        n_drones=2,
+        weights="independent",
+        mode="dynamic",
+        map_file=tmp_path / "map.npy",
+        observe_others=True,
+        total_steps=100,
+        eval_steps=30,
+        eval_burn_in=10,
+    )
+    run = train(config)
+    table = rows(run / "metrics.csv")
+    assert 0.0 < float(table[-1]["val_coverage"]) <= 1.0
+    assert float(table[-1]["coverage_score"]) < 1.0
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["env"]["map_shape"] == [40, 60] and saved["env"]["observe_others"]
+    policy = load_policy(run / "checkpoints" / "best.pt")
+    assert policy.n_drones == 2 and policy.weights == "independent"
+    assert dataclasses.replace(config, total_steps=None).planned_steps == 200_000
+
+
+def test_a_missing_map_file_fails_cleanly_and_leaves_no_run_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--map-file", str(tmp_path / "nope.npy"), "--out", str(tmp_path), "--run-name", "m"]
+    assert main(argv) == 2
+    assert "nope.npy" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
+
+
+def test_time_limit_stops_after_one_round_and_resume_goes_on(
+    small_run: Path, tmp_path: Path
+) -> None:
+    run = copy_run(small_run, tmp_path)
+    train(TrainConfig(resume=run, total_steps=400, time_limit=1e-6, progress=False))
+    assert [int(r["env_steps"]) for r in rows(run / "metrics.csv")] == [0, 100, 200]
+    assert rows(run / "metrics.csv")[-1]["val_ctor_frac"] != ""  # validated on stopping
+    train(TrainConfig(resume=run, total_steps=300, progress=False))
+    assert load_checkpoint(run / "checkpoints" / "latest.pt")["extra"]["run"]["resumes"] == 2
+
+
+def test_plot_writes_a_learning_curve(small_run: Path, tmp_path: Path) -> None:
+    from training.plot import main as plot_main
+
+    out = tmp_path / "curve.png"
+    assert plot_main([str(small_run), str(small_run), "--labels", "a", "b", "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
