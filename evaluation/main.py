@@ -10,7 +10,7 @@ Usage: ``python -m evaluation.main --out runs/main`` (``--help`` lists every opt
    dynamic map.
 4. Writes ``report.md`` with the learning curve, the table and links to everything.
 
-About five minutes on two CPU cores with the defaults; ``--quick`` is a one-minute smoke.
+About six minutes on two CPU cores with the defaults; ``--quick`` is a one-minute smoke.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ class Args:
 
     out: Path = Path("runs/main")
     """Folder for the report, the training run and the GIFs (must be new or empty)."""
-    total_steps: int = 60_000
+    total_steps: int = 40_000
     """Training environment steps (all env copies together)."""
     maps: int = 5
     """Test maps of the static evaluation."""
