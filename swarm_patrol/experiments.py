@@ -60,8 +60,8 @@ class CommonArgs:
     """Options shared by the three evaluation entry points."""
 
     policy: str = "greedy"
-    """Checkpoint path (loaded with swarm_patrol.agents.load_policy) or a baseline name:
-    zigzag, greedy, random."""
+    """Checkpoint path (loaded with swarm_patrol.agents.load_policy), an RLlib checkpoint
+    folder (training/train_rllib.py), or a baseline name: zigzag, greedy, random."""
     maps: int = 100
     """Number of held-out maps: the first M seeds of --split."""
     split: Literal["test", "validation"] = "test"
@@ -78,6 +78,10 @@ class CommonArgs:
     """Allow writing into a non-empty --out."""
     env_config: Path | None = None
     """JSON file of an EnvConfig to start from (default: DESIGN section 10's defaults)."""
+    executor: Literal["process", "ray"] = "process"
+    """Where tasks run: local processes (--workers) or a Ray cluster (needs ray)."""
+    address: str | None = None
+    """With --executor ray: the cluster address (None starts or joins a local Ray)."""
 
 
 @dataclasses.dataclass
@@ -158,7 +162,7 @@ def base_config(args: CommonArgs) -> EnvConfig:
         return EnvConfig.from_json(Path(args.env_config).read_text())
     if not is_baseline(args.policy):
         paths = [args.policy.replace("{n}", str(n)) for n in (1, 2, 4, 8)]
-        path = next((p for p in paths if Path(p).exists()), None)
+        path = next((p for p in paths if Path(p).is_file()), None)  # RLlib ones are folders
         saved = getattr(load_checkpoint_policy(path), "env_config", None) if path else None
         if saved:
             known = set(EnvConfig.field_names())
@@ -200,6 +204,12 @@ def make_policy(spec: str, env: Any, seed: int, n_drones: int = 1) -> Any:
             f"policy {spec!r} is neither a baseline ({', '.join(BASELINES)}) nor an existing "
             f"checkpoint path ({path!r})"
         )
+    if (Path(path) / "learner_group").is_dir():  # an RLlib algorithm checkpoint
+        from swarm_patrol.integrations.rllib import RLlibPolicy, module_path
+
+        if module_path(path, "shared").is_dir():
+            return RLlibPolicy(path)
+        return RLlibPolicy(path, {f"drone_{i}": f"drone_{i}" for i in range(n_drones)})
     return load_checkpoint_policy(path)
 
 
@@ -344,9 +354,21 @@ def _worker_init() -> None:
 
 
 def run_tasks(
-    function: Callable[[Any], Any], tasks: Sequence[Any], workers: int, desc: str
+    function: Callable[[Any], Any],
+    tasks: Sequence[Any],
+    workers: int,
+    desc: str,
+    executor: str = "process",
+    address: str | None = None,
 ) -> list[Any]:
-    """``[function(t) for t in tasks]``, in a spawn process pool when ``workers > 1``."""
+    """``[function(t) for t in tasks]``: in a spawn process pool when ``workers > 1``, or
+    as Ray tasks with ``executor="ray"`` (:mod:`swarm_patrol.integrations.ray_executor`)."""
+    if executor == "ray":
+        from swarm_patrol.integrations.ray_executor import run_tasks_ray
+
+        return run_tasks_ray(function, tasks, desc, address)
+    if executor != "process":
+        raise ValueError(f"executor must be 'process' or 'ray', got {executor!r}")
     from tqdm import tqdm
 
     results: list[Any] = [None] * len(tasks)
@@ -468,7 +490,9 @@ def run_static(args: StaticArgs) -> Path:
         _StaticTask(s, args.seed, cfg, policies, args.runs, tuple(args.optimum_k), threads)
         for s in seeds
     ]
-    results = run_tasks(_static_task, tasks, args.workers, "static maps")
+    results = run_tasks(
+        _static_task, tasks, args.workers, "static maps", args.executor, args.address
+    )
     seconds = time.perf_counter() - started
     ks = tuple(args.optimum_k)
 
@@ -681,7 +705,9 @@ def run_patrol(args: PatrolArgs) -> Path:
     )
     seeds = map_seeds(args.split, args.maps)
     tasks = [_DynamicTask(s, args.seed, cfg, policies, args.runs) for s in seeds]
-    results = run_tasks(_dynamic_task, tasks, args.workers, "patrol maps")
+    results = run_tasks(
+        _dynamic_task, tasks, args.workers, "patrol maps", args.executor, args.address
+    )
     seconds = time.perf_counter() - started
 
     rows = []
@@ -836,7 +862,9 @@ def run_swarm(args: SwarmArgs) -> Path:
         for n in args.n_drones
         for s in seeds
     ]
-    results = run_tasks(_dynamic_task, tasks, args.workers, "swarm episodes")
+    results = run_tasks(
+        _dynamic_task, tasks, args.workers, "swarm episodes", args.executor, args.address
+    )
     seconds = time.perf_counter() - started
 
     rows = []

@@ -1,11 +1,17 @@
 """Checkpoints and the greedy policy that evaluation loads from them.
 
 A checkpoint is one ``torch.save`` file holding only tensors and JSON-compatible
-values, so :func:`load_checkpoint` can use ``torch.load(weights_only=True)``:
+values, so :func:`load_checkpoint` can use ``torch.load(weights_only=True)`` and a
+crafted file cannot run code:
 
-    {"format": "swarm_patrol.agents.checkpoint", "version": 1,
+    {"format": "swarm_patrol.agents.checkpoint", "version": 2,
      "learner": MultiDroneDDQN.state_dict(...),   # weights, optimisers, counters, RNG
-     "env_config": {...}, "extra": {...}}         # what the caller records
+     "env_config": {...}, "extra": {...},         # what the caller records
+     "sha256": "..."}                             # of the entries above (see _digest)
+
+The checksum covers the content (every key, tensor dtype, shape and bytes, and plain
+value), not torch's archive bytes, so it is checked after loading and catches damage
+that still unpickles. Version 1 files (no checksum) are still read.
 
 :func:`save_checkpoint` is atomic: it writes a temporary file in the same folder,
 flushes and fsyncs it, then ``os.replace``-s it over the target, so a crash leaves the
@@ -18,6 +24,7 @@ It needs only this package (numpy and torch), not the training code or the envir
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import pickle
@@ -35,7 +42,10 @@ from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
 from swarm_patrol.atomic import atomic_write
 
 CHECKPOINT_FORMAT = "swarm_patrol.agents.checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+#: Versions :func:`load_checkpoint` reads; version 1 predates the checksum.
+READABLE_VERSIONS = (1, 2)
+_CHECKED = ("format", "version", "learner", "env_config", "extra")
 _AGENT_NAME = re.compile(r"drone_(\d+)")
 
 
@@ -54,6 +64,37 @@ def _json_compatible(value: Mapping[str, Any] | None, name: str) -> dict[str, An
         raise TypeError(
             f"{name} must be JSON-compatible (plain dicts/lists/str/numbers): {err}"
         ) from err
+
+
+def _feed(hasher: Any, value: Any) -> None:
+    """Hash ``value`` canonically: type tags, sorted dict keys, tensor dtype/shape/bytes."""
+    if isinstance(value, torch.Tensor):
+        tensor = value.detach().cpu().contiguous()
+        hasher.update(f"T{tensor.dtype}{tuple(tensor.shape)}".encode())
+        try:
+            data = tensor.numpy().tobytes()
+        except TypeError:  # bfloat16 and the like: numpy lacks the dtype, hash the bits
+            same_size = {1: torch.uint8, 2: torch.int16, 4: torch.int32, 8: torch.int64}
+            data = tensor.view(same_size[tensor.element_size()]).numpy().tobytes()
+        hasher.update(data)
+    elif isinstance(value, Mapping):
+        hasher.update(f"D{len(value)}".encode())
+        for key in sorted(value, key=repr):
+            hasher.update(f"K{key!r}".encode())
+            _feed(hasher, value[key])
+    elif isinstance(value, (list, tuple)):
+        hasher.update(f"L{len(value)}".encode())
+        for item in value:
+            _feed(hasher, item)
+    else:  # str, int, float, bool, None
+        hasher.update(f"V{type(value).__name__}:{value!r}".encode())
+
+
+def _digest(payload: Mapping[str, Any]) -> str:
+    """sha256 of a checkpoint's checked entries (everything but the checksum)."""
+    hasher = hashlib.sha256()
+    _feed(hasher, {k: payload[k] for k in _CHECKED if k in payload})
+    return hasher.hexdigest()
 
 
 def save_checkpoint(
@@ -89,6 +130,7 @@ def save_checkpoint(
         "env_config": _json_compatible(env_config, "env_config"),
         "extra": _json_compatible(extra, "extra"),
     }
+    payload["sha256"] = _digest(payload)
     with atomic_write(path) as handle:
         torch.save(payload, handle)
     return path
@@ -99,7 +141,8 @@ def load_checkpoint(path: str | os.PathLike[str], device: torch.device | str = "
 
     Raises:
         FileNotFoundError: If ``path`` does not exist.
-        CheckpointError: If the file is corrupt, truncated or not such a checkpoint.
+        CheckpointError: If the file is corrupt, truncated, fails its sha256 checksum
+            or is not such a checkpoint.
     """
     path = Path(path)
     if not path.is_file():
@@ -116,11 +159,22 @@ def load_checkpoint(path: str | os.PathLike[str], device: torch.device | str = "
         ) from err
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{str(path)!r} is not a {CHECKPOINT_FORMAT} file")
-    if data.get("version") != CHECKPOINT_VERSION:
+    if data.get("version") not in READABLE_VERSIONS:
         raise CheckpointError(
             f"{str(path)!r} has checkpoint version {data.get('version')!r}; "
-            f"this code reads version {CHECKPOINT_VERSION}"
+            f"this code reads versions {READABLE_VERSIONS}"
         )
+    if data["version"] >= 2:
+        recorded = data.get("sha256")
+        if not isinstance(recorded, str):
+            raise CheckpointError(f"{str(path)!r} lacks its sha256 checksum")
+        actual = _digest(data)
+        if actual != recorded:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} fails its checksum (recorded sha256 "
+                f"{recorded[:12]}..., content {actual[:12]}...): the file is corrupt or "
+                f"was altered"
+            )
     missing = [k for k in ("learner", "env_config", "extra") if k not in data]
     learner_keys = ("n_drones", "in_channels", "n_actions", "weights", "config", "online")
     if not missing and isinstance(data["learner"], dict):

@@ -289,7 +289,7 @@ def test_identity_task_is_solved(weights: str) -> None:
 def test_agents_import_only_numpy_torch_and_stdlib() -> None:
     allowed = {"numpy", "torch", "swarm_patrol"}
     stdlib = {
-        "__future__", "argparse", "collections", "copy", "dataclasses", "json", "math",
+        "__future__", "argparse", "collections", "copy", "dataclasses", "hashlib", "json", "math",
         "os", "pathlib", "pickle", "re", "tempfile", "time", "typing",
     }  # fmt: skip
     for path in AGENTS_DIR.glob("*.py"):
