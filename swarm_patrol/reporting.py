@@ -28,6 +28,14 @@ def prepare_out(out: str | os.PathLike[str], overwrite: bool = False) -> Path:
     if path.exists() and not path.is_dir():
         raise NotADirectoryError(f"--out {str(path)!r} is a file, not a folder")
     if path.is_dir() and any(path.iterdir()) and not overwrite:
+        # Every suite writes report.md last, so a folder without it holds an interrupted run.
+        if not (path / "report.md").exists():
+            found = sorted(p.name for p in path.iterdir())
+            raise FileExistsError(
+                f"--out {str(path)!r} is not empty and holds an interrupted run: report.md "
+                f"is missing (found: {', '.join(found)}); pass --overwrite to run it again, "
+                "or choose another folder"
+            )
         raise FileExistsError(
             f"--out {str(path)!r} is not empty: pass --overwrite to replace its reports, or "
             "choose another folder"

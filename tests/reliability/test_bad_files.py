@@ -154,3 +154,17 @@ def test_existing_results_are_never_overwritten(run: Path, tmp_path: Path, asser
     (tmp_path / "file").write_text("x")
     with pytest.raises(NotADirectoryError):
         prepare_out(tmp_path / "file")
+
+
+def test_an_interrupted_evaluation_says_what_is_missing(tmp_path: Path, assert_clear) -> None:
+    """A suite writes report.md last: a folder with tables but no report was interrupted."""
+    out = tmp_path / "static"
+    out.mkdir()
+    (out / "runs.csv").write_text("policy,best_ctor\n")
+    with pytest.raises(FileExistsError) as excinfo:
+        prepare_out(out)
+    assert_clear(excinfo, "interrupted", "report.md is missing", "runs.csv", "--overwrite")
+    (out / "report.md").write_text("# done\n")
+    with pytest.raises(FileExistsError) as excinfo:
+        prepare_out(out)
+    assert "holds an interrupted run" not in str(excinfo.value)
