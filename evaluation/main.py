@@ -10,7 +10,7 @@ Usage: ``python -m evaluation.main --out runs/main`` (``--help`` lists every opt
    dynamic map.
 4. Writes ``report.md`` with the learning curve, the table and links to everything.
 
-About six minutes on two CPU cores with the defaults; ``--quick`` is a one-minute smoke.
+About seven minutes on two CPU cores with the defaults; ``--quick`` is a two-minute smoke.
 """
 
 from __future__ import annotations
