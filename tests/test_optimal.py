@@ -179,9 +179,12 @@ def test_min_actions_hand_made_k8(start, end, moves, expected) -> None:
     assert result.total == expected
 
 
-def _bfs_depths(k: int, depth: int) -> dict[tuple, int]:
-    """Every (net moves, heading) reachable within ``depth`` moves/rotations, from heading 0."""
-    half = k // 2
+def _bfs_depths(k: int, depth: int, half: int | None = None) -> dict[tuple, int]:
+    """Every (net moves, heading) reachable within ``depth`` moves/rotations, from heading 0.
+
+    ``half`` is half the number of distinct move directions: K / 2 for K a power of two.
+    """
+    half = k // 2 if half is None else half
     first: dict[tuple, int] = {((0,) * half, 0): 0}
     queue = deque(first)
     while queue:
@@ -217,28 +220,7 @@ def test_min_actions_equals_breadth_first_search(k: int, depth: int) -> None:
 def test_min_actions_is_a_lower_bound_for_other_k() -> None:
     """K = 6: moves on the 12-direction grid have extra relations; a bound, never above."""
     k = 6
-    half = 6  # L = 12
-    first: dict[tuple, int] = {((0,) * half, 0): 0}
-    queue = deque(first)
-    while queue:
-        node = queue.popleft()
-        d = first[node]
-        if d == 4:
-            continue
-        counts, heading = node
-        nexts = [(counts, (heading + 1) % k), (counts, (heading - 1) % k)]
-        for action in range(4):
-            j = move_direction(action, heading, k)
-            step = list(counts)
-            if j < half:
-                step[j] += 1
-            else:
-                step[j - half] -= 1
-            nexts.append((tuple(step), heading))
-        for nxt in nexts:
-            if nxt not in first:
-                first[nxt] = d + 1
-                queue.append(nxt)
+    first = _bfs_depths(k, 4, half=6)  # 12 move directions for K = 6
     for (counts, heading), d in first.items():
         result = min_actions((0, 0, 0, 0), (0, heading, 0, 0), np.array(counts), k)
         assert not result.exact
