@@ -12,10 +12,13 @@ Random actions, observations included:
   envs stepped one after the other;
 - startup: a fresh process importing the package and taking its first steps (with the
   compiled kernels cached; ``--cold-compile`` also times an empty cache);
+- the exact optimum at K = 32 on one test map; its reference is the plain evaluation of
+  every lattice state by the numpy core (timed on a sample of states, extrapolated to
+  all K^6 of them);
+- the training loop end to end (CPU network, default options): env steps/s, updates/s
+  and the share of time each side is busy, with the env stepped in its own thread
+  (``overlap``, the default) and, as the reference, strictly in turn;
 - the time to render and write a GIF.
-
-The exact optimum and the training loop report their own figures (``swarm_patrol.optimal``
-and the training script).
 """
 
 from __future__ import annotations
@@ -62,11 +65,18 @@ class Args:
     """Also time the first steps with an empty numba cache (compiles every kernel)."""
     gif_frames: int = 1000
     """Frames of the GIF benchmark (0 skips it)."""
+    optimum_k: int = 32
+    """Lattice size K of the exact-optimum figure (0 skips it)."""
+    training_rounds: int = 3
+    """Rounds (16 copies x 128 steps each) of each training figure (0 skips them); the
+    last round's rates count (the first ones hold the replay warm-up)."""
     seed: int = 0
 
 
 #: The issue's targets: (figure, unit, minimum of the fast path).
 TARGETS = {"api-1": 20_000, "api-n": 60_000, "batched": 100_000}
+#: The exact optimum's target: at most this many seconds at K = 32.
+OPTIMUM_SECONDS = 60.0
 
 
 def api_window(env, actions: list[list[int]], seconds: float) -> float:
@@ -206,6 +216,60 @@ def gif_time(frames: int, n_drones: int = 4, seed: int = 0) -> tuple[float, floa
     return rendered, written
 
 
+def optimum_figure(k: int, seed: int, sample: int = 2_000) -> tuple[float, float, float]:
+    """(seconds of :func:`exact_optimum` at K, seconds per state of the plain numpy
+    evaluation, its extrapolation to all K^6 states) on the first test map."""
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.core.camera import footprint, polygon_area
+    from swarm_patrol.core.coverage import footprint_masks, observed_relevance, penalty
+    from swarm_patrol.core.kinematics import DroneStates, Lattice
+    from swarm_patrol.core.maps import random_relevance_map
+    from swarm_patrol.optimal import exact_optimum
+    from swarm_patrol.seeds import map_seeds
+
+    config = EnvConfig(lattice_size=k)
+    relevance = random_relevance_map(config.map_shape, map_seeds("test", 1)[0])
+    relevance = relevance / relevance.sum()
+    fast = exact_optimum(relevance, k, top=1).seconds
+    lattice = Lattice.from_config(config)
+    states = DroneStates.random(sample, lattice, np.random.default_rng(seed)).as_array(lattice)
+    start = time.perf_counter()
+    for chunk in np.array_split(states, max(1, sample // 100)):  # the core's batch size
+        corners = footprint(chunk, config.sensor_width, config.sensor_height)
+        masks = footprint_masks(corners, config.width, config.height, relevance.shape)
+        _ = penalty(polygon_area(corners), config.k_corners) * observed_relevance(masks, relevance)
+    per_state = (time.perf_counter() - start) / sample
+    return fast, per_state, per_state * float(k) ** 6
+
+
+def training_figure(rounds: int, overlap: bool, seed: int) -> dict[str, float]:
+    """The last round's speed.csv row of a short default training run."""
+    import csv
+
+    from swarm_patrol.training import TrainConfig, train
+
+    with tempfile.TemporaryDirectory() as tmp:
+        config = TrainConfig(
+            total_steps=rounds * 16 * 128,
+            seed=seed + 1,
+            out=Path(tmp),
+            run_name="bench",
+            eval_maps=1,
+            eval_starts=1,
+            eval_steps=10,
+            eval_every=10**9,
+            checkpoint_every=10**9,
+            eval_greedy=False,
+            progress=False,
+            replay_capacity=rounds * 16 * 128,
+            overlap=overlap,
+        )
+        run = train(config)
+        with (run / "speed.csv").open(newline="") as handle:
+            last = list(csv.DictReader(handle))[-1]
+    return {key: float(value) for key, value in last.items() if value not in ("", None)}
+
+
 def row(
     figure: str, unit: str, reference: list[float], fast: list[float], target: int | None
 ) -> None:
@@ -242,7 +306,34 @@ def main(args: Args) -> None:
         TARGETS["batched"])  # fmt: skip
     row(f"batched {shape}, 1 thread", "agent-steps/s", batched["numpy"], batched["serial"], None)
     print(f"load average {os.getloadavg()[0]:.1f} at the end of the throughput figures")
-    print("exact optimum K=32: reported by swarm_patrol.optimal; training: by the training script")
+    if args.optimum_k:
+        k = args.optimum_k
+        fast, per_state, plain = optimum_figure(k, args.seed)
+        verdict = ""
+        if k == 32:
+            verdict = f"<= {OPTIMUM_SECONDS:.0f} s {'ok' if fast <= OPTIMUM_SECONDS else 'MISSED'}"
+        reference = f"{plain / 3600:,.1f} h" if plain >= 3600 else f"{plain:,.1f} s"
+        print(
+            f"{f'exact optimum, K={k}':<30} {'time per map':<14} {reference:>10} "
+            f"{f'{fast:.1f} s':>10} {plain / fast:>6,.0f}x  {verdict}  (reference: every "
+            f"lattice state by the numpy core, {1e6 * per_state:.0f} us each, extrapolated; "
+            "the paper estimated ~180 h)"
+        )
+    if args.training_rounds:
+        seq = training_figure(args.training_rounds, False, args.seed)
+        over = training_figure(args.training_rounds, True, args.seed)
+        for unit, key in (("env steps/s", "env_steps_per_s"), ("updates/s", "updates_per_s")):
+            print(
+                f"{'training, CPU network':<30} {unit:<14} {seq[key]:>10,.1f} {over[key]:>10,.1f} "
+                f"{over[key] / seq[key]:>6.2f}x"
+            )
+        for name, rates in (("in turn", seq), ("overlapped", over)):
+            print(
+                f"  training {name}: learner busy {rates['update_fraction']:.0%}, env busy "
+                f"{rates['env_fraction']:.0%}, learner waiting for the env "
+                f"{rates['wait_fraction']:.0%} of the round"
+            )
+        print("  (reference column: env and learner in turn; fast column: env in its own thread)")
     if args.startup:
         imp, first_env, first_batch = startup_times(cold=False)
         print(

@@ -38,6 +38,7 @@ is restored and what is not (the replay, unless ``save_replay``).
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import csv
 import dataclasses
@@ -102,6 +103,8 @@ SPEED_FIELDS = (
     "updates_per_s",
     "update_ms",
     "update_fraction",
+    "env_fraction",
+    "wait_fraction",
     "val_s",
 )
 
@@ -235,6 +238,11 @@ class TrainConfig:
     """torch.use_deterministic_algorithms(True) on CPU (same seed, same metrics.csv)."""
     progress: bool = True
     """Show a tqdm progress bar with live metrics on stderr."""
+    overlap: bool = True
+    """Step the environment copies in a second thread while the learner runs the gradient
+    steps of the step before, so neither waits for the other; the actions of a step then
+    come from the weights before the latest epoch's update (a one-epoch lag). False: the
+    strictly sequential act, step, observe, update loop."""
 
     def __post_init__(self) -> None:
         _positive_int("n_drones", self.n_drones)
@@ -282,7 +290,14 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.time_limit must be a number of minutes > 0, got {self.time_limit!r}"
             )
-        for name in ("observe_others", "eval_greedy", "save_replay", "deterministic", "progress"):
+        for name in (
+            "observe_others",
+            "eval_greedy",
+            "save_replay",
+            "deterministic",
+            "progress",
+            "overlap",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"TrainConfig.{name} must be a bool, got {getattr(self, name)!r}")
         # Validate the DDQN and environment fields here, so a bad option fails before any work.
@@ -865,6 +880,33 @@ def _train(config: TrainConfig) -> Path:
         file=sys.stderr,
     )
     postfix: dict[str, str] = {}
+
+    def timed_step(actions: np.ndarray) -> tuple[tuple[Any, ...], float]:
+        tick = time.perf_counter()
+        result = envs.step(actions)
+        return result, time.perf_counter() - tick
+
+    def run_updates(losses: list[float], q_means: list[float], grad_norms: list[float]) -> float:
+        """The gradient steps due now (the epoch schedule); returns the seconds spent."""
+        nonlocal refill
+        tick = time.perf_counter()
+        if refill and learner.env_steps < gate.learning_starts:
+            with _learner_config(learner, gate):
+                info = learner.maybe_update()
+        else:
+            refill = False
+            info = learner.maybe_update()
+        if info is not None:
+            losses.append(info["loss"])
+            q_means.append(info["q_mean"])
+            grad_norms.append(info["grad_norm"])
+        return time.perf_counter() - tick
+
+    stepper = (
+        concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="swarm-patrol-env")
+        if config.overlap
+        else None
+    )
     clock = session_start = time.perf_counter()
     try:
         if not resuming:
@@ -888,9 +930,26 @@ def _train(config: TrainConfig) -> Path:
             returns = np.zeros((config.num_envs, config.n_drones))
             coverage = np.zeros(config.num_envs)
             losses, q_means, grad_norms = [], [], []
+            env_s = wait_s = 0.0
+            pending = False  # the updates due after the previous observe have not run
             for t in range(config.episode_length):
                 actions = learner.act(obs)
-                next_obs, rewards, terminations, truncations, infos = envs.step(actions)
+                if stepper is not None:
+                    # The copies step in the other thread while this one runs the updates
+                    # due after the previous step; numba's kernels and torch's ops release
+                    # the GIL, so both cores work.
+                    future = stepper.submit(timed_step, actions)
+                    if pending:
+                        update_s += run_updates(losses, q_means, grad_norms)
+                        pending = False
+                    tick = time.perf_counter()
+                    (next_obs, rewards, terminations, truncations, infos), spent = future.result()
+                    wait_s += time.perf_counter() - tick
+                else:
+                    (next_obs, rewards, terminations, truncations, infos), spent = timed_step(
+                        actions
+                    )
+                env_s += spent
                 last = t == config.episode_length - 1
                 if truncations.any() != last:
                     raise RuntimeError("training episodes must all end after episode_length")
@@ -902,18 +961,10 @@ def _train(config: TrainConfig) -> Path:
                 returns += rewards
                 ctor_best = np.maximum(ctor_best, now["ctor"])
                 coverage += now["coverage_score"]
-                tick = time.perf_counter()
-                if refill and learner.env_steps < gate.learning_starts:
-                    with _learner_config(learner, gate):
-                        info = learner.maybe_update()
+                if stepper is None or last:  # a round ends with no update left pending
+                    update_s += run_updates(losses, q_means, grad_norms)
                 else:
-                    refill = False
-                    info = learner.maybe_update()
-                update_s += time.perf_counter() - tick
-                if info is not None:
-                    losses.append(info["loss"])
-                    q_means.append(info["q_mean"])
-                    grad_norms.append(info["grad_norm"])
+                    pending = True
                 obs = next_obs
                 bar.update(config.num_envs)
             state.episodes += config.num_envs
@@ -940,6 +991,8 @@ def _train(config: TrainConfig) -> Path:
                 "updates_per_s": n_updates / round_s,
                 "update_ms": 1e3 * update_s / n_updates if n_updates else None,
                 "update_fraction": update_s / round_s,
+                "env_fraction": env_s / round_s,
+                "wait_fraction": wait_s / round_s,
             }
             step = learner.env_steps
             out_of_time = (
@@ -984,6 +1037,8 @@ def _train(config: TrainConfig) -> Path:
             if out_of_time:
                 break
     finally:
+        if stepper is not None:
+            stepper.shutdown(wait=True)
         bar.close()
         writer.close()
         metrics.close()

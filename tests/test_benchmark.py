@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -9,6 +10,7 @@ import sys
 def test_benchmark_prints_every_figure() -> None:
     args = ["--seconds", "0.05", "--rounds", "1", "--max-rounds", "1", "--gif-frames", "0"]
     args += ["--swarm", "2", "--batch-envs", "2", "--batch-drones", "2"]
+    args += ["--optimum-k", "8", "--training-rounds", "1"]
     out = subprocess.run(
         [sys.executable, "-m", "evaluation.benchmark", *args],
         capture_output=True,
@@ -16,6 +18,9 @@ def test_benchmark_prints_every_figure() -> None:
         check=True,
         timeout=300,
     ).stdout
-    for figure in ("env API, N=1", "env API, N=2", "batched E=2 x N=2, 2 threads", "startup"):
+    figures = ("env API, N=1", "env API, N=2", "batched E=2 x N=2, 2 threads", "startup")
+    figures += ("exact optimum, K=8", "training, CPU network", "learner waiting for the env")
+    for figure in figures:
         assert figure in out, out
-    assert out.count("x  ") >= 4, "every throughput figure has its ratio"
+    ratios = re.findall(r"\d[\d,]*(?:\.\d+)?x(?=\s|$)", out, re.MULTILINE)
+    assert len(ratios) >= 7, "every throughput figure has its ratio"

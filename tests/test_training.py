@@ -126,6 +126,24 @@ def test_resume_with_saved_replay_is_bit_identical_to_an_uninterrupted_run(
     assert (part / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
 
 
+def test_overlapped_env_thread_keeps_the_schedule_and_is_deterministic(tmp_path: Path) -> None:
+    over = [train(tiny(tmp_path, f"over{i}", seed=6, total_steps=300)) for i in range(2)]
+    seq = train(tiny(tmp_path, "seq", seed=6, total_steps=300, overlap=False))
+    # Threads or not, the same seed writes the same file.
+    assert (over[0] / "metrics.csv").read_bytes() == (over[1] / "metrics.csv").read_bytes()
+    a, b = rows(over[0] / "metrics.csv"), rows(seq / "metrics.csv")
+    # The epoch schedule is the same: every round ends with the same counters (no update
+    # is left pending across a round, where checkpoints fall).
+    for key in ("env_steps", "episodes", "updates", "epsilon"):
+        assert [r[key] for r in a] == [r[key] for r in b], key
+    # The actions lag the weights by one epoch, so learning differs from the first update.
+    assert [r["loss"] for r in a] != [r["loss"] for r in b]
+    speed = rows(over[0] / "speed.csv")
+    for row in speed[1:]:
+        for key in ("update_fraction", "env_fraction", "wait_fraction"):
+            assert 0.0 <= float(row[key]) <= 1.0, (key, row)
+
+
 # The command line, end to end ---------------------------------------------------------
 
 
