@@ -17,11 +17,15 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
 
 import tyro
+
+# Sleeping, not spinning, OpenMP workers (see training/train.py); before torch loads.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import swarm_patrol
 from swarm_patrol.baselines import make_baseline

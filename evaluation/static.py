@@ -6,7 +6,11 @@ Usage: ``python -m evaluation.static --policy greedy --maps 20 --out runs/eval/s
 
 from __future__ import annotations
 
+import os
 import sys
+
+# Sleeping, not spinning, OpenMP workers (see training/train.py); before torch loads.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from swarm_patrol.experiments import StaticArgs, cli_main, run_static
 

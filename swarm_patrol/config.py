@@ -129,6 +129,10 @@ class EnvConfig:
     """Metres per observation pixel; None means one map cell (the smaller cell side)."""
     observe_others: bool = False
     """Add a third observation channel with the other drones' footprints."""
+    observe_camera: bool = False
+    """Add three constant observation channels after the others: the drone's altitude,
+    tilt and focal length as lattice fractions index / (K - 1) in [0, 1] (a documented
+    deviation from the paper, whose network infers them from the footprint)."""
     min_separation: float = 0.0
     """Minimum 3-D distance between drones, metres; moves that would break it are blocked.
     0 disables the check."""
@@ -210,6 +214,8 @@ class EnvConfig:
             _positive("obs_pixel", self.obs_pixel)
         if not isinstance(self.observe_others, bool):
             raise TypeError(f"observe_others must be a bool, got {self.observe_others!r}")
+        if not isinstance(self.observe_camera, bool):
+            raise TypeError(f"observe_camera must be a bool, got {self.observe_camera!r}")
         _finite("min_separation", self.min_separation)
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
@@ -236,8 +242,14 @@ class EnvConfig:
 
     @property
     def n_channels(self) -> int:
-        """Observation channels: map, own footprint, and optionally the others' footprints."""
-        return 3 if self.observe_others else 2
+        """Observation channels: map, own footprint, optionally the others' footprints and
+        the camera's altitude, tilt and focal length."""
+        return 2 + int(self.observe_others) + 3 * int(self.observe_camera)
+
+    @property
+    def camera_channel(self) -> int | None:
+        """Index of the first camera channel (``observe_camera``), else None."""
+        return 2 + int(self.observe_others) if self.observe_camera else None
 
     @property
     def pixel_size(self) -> float:

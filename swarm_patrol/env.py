@@ -29,7 +29,7 @@ from swarm_patrol.core.kinematics import (
     propose,
 )
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
-from swarm_patrol.core.observation import crop_indices, crop_offsets, gather
+from swarm_patrol.core.observation import camera_values, crop_indices, crop_offsets, gather
 from swarm_patrol.core.temporal import coverage_score, temporal_update
 from swarm_patrol.fast import resolve_backend
 
@@ -125,8 +125,9 @@ class SwarmPatrolEnv(ParallelEnv):
     Per drone, ``Box(0, 1, (C, 64, 64), float32)``, a crop centred on the drone and rotated
     so that its heading points to row 0: channel 0 the current map ``M_t / max(R)``,
     channel 1 the drone's footprint mask, channel 2 (``observe_others=True``) the union of
-    the other drones' footprints. Outside the map is 0. The raw state and the scores are
-    in ``infos``.
+    the other drones' footprints; with ``observe_camera=True`` three more channels, each
+    constant, hold the altitude, tilt and focal length as lattice fractions in [0, 1].
+    Outside the map is 0. The raw state and the scores are in ``infos``.
 
     ## Action Space
     ``Discrete(12)``: 0 MoveForward, 1 MoveBackward, 2 MoveLeft, 3 MoveRight, 4 MoveUp,
@@ -483,6 +484,9 @@ class SwarmPatrolEnv(ParallelEnv):
         if cfg.observe_others:
             others = (self._masks.sum(axis=0)[None] - self._masks) > 0
             obs[:, 2] = gather(others, index, inside)
+        if cfg.camera_channel is not None:
+            c = cfg.camera_channel
+            obs[:, c : c + 3] = camera_values(self._states.index, self.lattice.size)[..., None]
         obs = obs.reshape(n, cfg.n_channels, size, size)
         return {a: obs[self._agent_index[a]] for a in self.agents}
 

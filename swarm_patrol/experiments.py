@@ -30,7 +30,7 @@ import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Literal
@@ -318,6 +318,134 @@ def run_episode(
     )
 
 
+#: Per-agent keys of ``SwarmPatrolEnv``'s infos that the batched runner hands to policies.
+_INFO_KEYS = ("state", "footprint", "footprint_area", "k", "observed_relevance", "ctor", "blocked")
+
+
+class _CopyView:
+    """What a baseline reads from its environment, for copy ``e`` of a batch."""
+
+    def __init__(self, batch: Any, e: int) -> None:
+        self._batch, self._e = batch, e
+        self.config = batch.config
+        self.lattice = batch.lattice
+        self.possible_agents = list(batch.possible_agents)
+        self.agents = list(batch.possible_agents)
+
+    @property
+    def relevance_map(self) -> np.ndarray:
+        return self._batch.relevance_maps[self._e]
+
+    @property
+    def dynamic_map(self) -> np.ndarray:  # M_t = R * S, as SwarmPatrolEnv.dynamic_map
+        return self._batch.relevance_maps[self._e] * self._batch.temporal_masks[self._e]
+
+
+def _copy_infos(infos: Mapping[str, Any], e: int, agents: list[str]) -> dict[str, dict]:
+    shared = {"coverage_score": float(infos["coverage_score"][e])}
+    return {a: {key: infos[key][e, i] for key in _INFO_KEYS} | shared for i, a in enumerate(agents)}
+
+
+def run_episodes(
+    config: EnvConfig,
+    spec: str,
+    relevance_maps: Sequence[np.ndarray],
+    starts: Sequence[np.ndarray],
+    seeds: Sequence[int],
+    *,
+    idleness: bool = False,
+) -> list[Episode]:
+    """E episodes of ``config.episode_length`` steps stepped together, one per map/start.
+
+    Episode ``e`` is what :func:`run_episode` records for policy ``spec`` with
+    ``relevance_maps[e]``, ``starts[e]`` and ``seed=seeds[e]`` (tested equal), but the
+    copies step in one :class:`~swarm_patrol.vector.BatchedSwarmPatrol` and a checkpoint
+    policy chooses every drone's action of every copy in one forward pass; a greedy
+    baseline on one shared static map evaluates all its lookahead states in one call.
+    Other policies act copy by copy, each instance seeded as :func:`run_episode` seeds it.
+    """
+    from swarm_patrol.agents.policy import Policy
+    from swarm_patrol.baselines import GreedyPolicy
+    from swarm_patrol.vector import BatchedSwarmPatrol
+
+    e_count = len(relevance_maps)
+    if not (len(starts) == len(seeds) == e_count) or e_count == 0:
+        raise ValueError("run_episodes needs one start and one seed per map, and a map")
+    batch = BatchedSwarmPatrol(e_count, config=config, threads=1)
+    obs, infos = batch.reset(
+        seed=[int(s) for s in seeds],
+        options={"relevance_map": list(relevance_maps), "states": list(starts)},
+    )
+    agents = list(batch.possible_agents)
+    n, steps = len(agents), config.episode_length
+    views = [_CopyView(batch, e) for e in range(e_count)]
+    shared = None if is_baseline(spec) else make_policy(spec, views[0], int(seeds[0]), n)
+    if isinstance(shared, Policy):
+        policies: list[Any] = []
+    else:
+        shared = None
+        policies = [make_policy(spec, views[e], int(seeds[e]), n) for e in range(e_count)]
+        for policy, seed in zip(policies, seeds, strict=True):
+            _reset_policy(policy, int(seed))
+    one_map = (
+        config.mode == "static"
+        and all(type(p) is GreedyPolicy and not p.coordinate for p in policies)
+        and all(np.array_equal(m, relevance_maps[0]) for m in relevance_maps[1:])
+    )
+    states = np.zeros((steps + 1, e_count, n, 6))
+    ctor = np.zeros((steps + 1, e_count, n))
+    score = np.ones((steps + 1, e_count))
+    actions = np.zeros((steps, e_count, n), dtype=np.int64)
+    blocked = np.zeros((steps, e_count, n), dtype=bool)
+    rewards = np.zeros((steps, e_count, n))
+    trackers = [IdlenessTracker(m.copy()) for m in batch.relevance_maps] if idleness else []
+    min_k = 0.0 if config.temporal_update == "resolution" else None
+    idle = np.zeros((2, steps + 1, e_count))
+
+    def record(t: int, now: Mapping[str, Any]) -> None:
+        states[t], ctor[t], score[t] = now["state"], now["ctor"], now["coverage_score"]
+
+    record(0, infos)
+    for t in range(steps):
+        if shared is not None:
+            chosen = shared.act_batch(obs)
+        elif one_map:
+            flat = DroneStates.from_array(infos["state"].reshape(-1, 6), batch.lattice, config)
+            values = policies[0].candidate_ctor(flat, views[0].dynamic_map).reshape(e_count, n, -1)
+            chosen = np.array(
+                [[p._pick(values[e, i]) for i in range(n)] for e, p in enumerate(policies)]
+            )
+        else:
+            chosen = np.zeros((e_count, n), dtype=np.int64)
+            for e, policy in enumerate(policies):
+                picked = policy({a: obs[e, i] for i, a in enumerate(agents)},
+                                _copy_infos(infos, e, agents))  # fmt: skip
+                chosen[e] = [int(picked[a]) for a in agents]
+        obs, reward, _, _, infos = batch.step(chosen)
+        now = infos["final_info"] if t == steps - 1 else infos
+        record(t + 1, now)
+        actions[t], blocked[t], rewards[t] = chosen, now["blocked"], reward
+        for e, tracker in enumerate(trackers):
+            tracker.update(
+                observed_cells(now["footprint"][e], config, config.map_shape, min_k=min_k)
+            )
+            idle[0, t + 1, e], idle[1, t + 1, e] = tracker.weighted_mean(), tracker.worst()
+    batch.close()
+    return [
+        Episode(
+            states[:, e],
+            ctor[:, e],
+            score[:, e],
+            actions[:, e],
+            blocked[:, e],
+            rewards[:, e],
+            idle[0, :, e].copy() if idleness else None,
+            idle[1, :, e].copy() if idleness else None,
+        )
+        for e in range(e_count)
+    ]
+
+
 def best_along(episode: Episode, config: EnvConfig) -> dict[str, Any]:
     """Drone 0's best CTOR along a static episode and the actions ratio to reach it."""
     ctor = episode.ctor[:, 0]
@@ -453,25 +581,21 @@ class _StaticTask:
 
 
 def _static_task(task: _StaticTask) -> dict[str, Any]:
-    from swarm_patrol.env import SwarmPatrolEnv
-
     cfg = task.config
     relevance = random_relevance_map(cfg.map_shape, task.map_seed)
     optima = {}
     for k in task.optimum_k:
         result = exact_optimum(relevance, k, config=cfg, top=1, threads=task.optimum_threads)
         optima[k] = {"ctor": result.ctor, "state": result.state, "seconds": result.seconds}
-    env = SwarmPatrolEnv(config=cfg)
+    starts = [start_states(task.seed, task.map_seed, run, cfg) for run in range(task.runs)]
+    run_seeds = [task.seed + run for run in range(task.runs)]
     runs = []
-    for spec in task.policies:
-        policy = make_policy(spec, env, task.seed)
-        for run in range(task.runs):
-            start = start_states(task.seed, task.map_seed, run, cfg)
-            episode = run_episode(env, policy, relevance, start, seed=task.seed + run)
+    for spec in task.policies:  # every run of a policy on this map stepped together
+        episodes = run_episodes(cfg, spec, [relevance] * task.runs, starts, run_seeds)
+        for run, (start, episode) in enumerate(zip(starts, episodes, strict=True)):
             row = best_along(episode, cfg)
             row.update(policy=spec, run=run, map_seed=task.map_seed, start_state=start[0])
             runs.append(row)
-    env.close()
     return {"map_seed": task.map_seed, "relevance": relevance, "optima": optima, "runs": runs}
 
 
@@ -645,27 +769,41 @@ def _static_figure(
 
 @dataclasses.dataclass(frozen=True)
 class _DynamicTask:
-    map_seed: int
+    map_seeds: tuple[int, ...]
     seed: int
     config: EnvConfig
     policies: tuple[str, ...]
     runs: int
 
 
-def _dynamic_task(task: _DynamicTask) -> dict[str, Any]:
-    from swarm_patrol.env import SwarmPatrolEnv
+#: Maps whose episodes one dynamic task steps together (one batch per policy).
+MAPS_PER_TASK = 10
 
+
+def _dynamic_tasks(
+    seeds: Sequence[int], seed: int, config: EnvConfig, policies: tuple[str, ...], runs: int
+) -> list[_DynamicTask]:
+    chunks = [tuple(seeds[i : i + MAPS_PER_TASK]) for i in range(0, len(seeds), MAPS_PER_TASK)]
+    return [_DynamicTask(chunk, seed, config, policies, runs) for chunk in chunks]
+
+
+def _dynamic_task(task: _DynamicTask) -> list[dict[str, Any]]:
+    """Every map's episodes (``runs`` each) of every policy; per policy one batch."""
     cfg = task.config
-    relevance = random_relevance_map(cfg.map_shape, task.map_seed)
-    env = SwarmPatrolEnv(config=cfg)
-    out: dict[str, Any] = {"map_seed": task.map_seed, "n_drones": cfg.n_drones, "episodes": {}}
+    keys = [(m, run) for m in task.map_seeds for run in range(task.runs)]
+    maps = {m: random_relevance_map(cfg.map_shape, m) for m in task.map_seeds}
+    starts = [start_states(task.seed, m, run, cfg) for m, run in keys]
+    run_seeds = [task.seed + run for _, run in keys]
+    out = [
+        {"map_seed": m, "n_drones": cfg.n_drones, "episodes": {spec: [] for spec in task.policies}}
+        for m in task.map_seeds
+    ]
     for spec in task.policies:
-        policy = make_policy(spec, env, task.seed, cfg.n_drones)
-        episodes = []
-        for run in range(task.runs):
-            start = start_states(task.seed, task.map_seed, run, cfg)
-            ep = run_episode(env, policy, relevance, start, seed=task.seed + run, idleness=True)
-            episodes.append(
+        episodes = run_episodes(
+            cfg, spec, [maps[m] for m, _ in keys], starts, run_seeds, idleness=True
+        )
+        for (m, _), ep in zip(keys, episodes, strict=True):
+            out[task.map_seeds.index(m)]["episodes"][spec].append(
                 {
                     "score": ep.score,
                     "idleness_mean": ep.idleness_mean,
@@ -674,9 +812,11 @@ def _dynamic_task(task: _DynamicTask) -> dict[str, Any]:
                     "ctor_per_drone": float(ep.ctor[1:].mean()),
                 }
             )
-        out["episodes"][spec] = episodes
-    env.close()
     return out
+
+
+def _flatten(results: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    return [res for chunk in results for res in chunk]
 
 
 def _episode_summary(ep: dict[str, Any], burn_in: int) -> dict[str, float]:
@@ -704,9 +844,9 @@ def run_patrol(args: PatrolArgs) -> Path:
         mode="dynamic", max_cycles=args.steps, temporal_update=args.temporal_update
     )
     seeds = map_seeds(args.split, args.maps)
-    tasks = [_DynamicTask(s, args.seed, cfg, policies, args.runs) for s in seeds]
-    results = run_tasks(
-        _dynamic_task, tasks, args.workers, "patrol maps", args.executor, args.address
+    tasks = _dynamic_tasks(seeds, args.seed, cfg, policies, args.runs)
+    results = _flatten(
+        run_tasks(_dynamic_task, tasks, args.workers, "patrol maps", args.executor, args.address)
     )
     seconds = time.perf_counter() - started
 
@@ -858,12 +998,12 @@ def run_swarm(args: SwarmArgs) -> Path:
     seeds = map_seeds(args.split, args.maps)
     specs = tuple(dict.fromkeys(entries.values()))
     tasks = [
-        _DynamicTask(s, args.seed, base.replace(n_drones=n), specs, 1)
+        task
         for n in args.n_drones
-        for s in seeds
+        for task in _dynamic_tasks(seeds, args.seed, base.replace(n_drones=n), specs, 1)
     ]
-    results = run_tasks(
-        _dynamic_task, tasks, args.workers, "swarm episodes", args.executor, args.address
+    results = _flatten(
+        run_tasks(_dynamic_task, tasks, args.workers, "swarm tasks", args.executor, args.address)
     )
     seconds = time.perf_counter() - started
 

@@ -170,6 +170,9 @@ class TrainConfig:
     """Reward = scale x (CTOR(s') - CTOR(s)) (eq. 20 with a scale; the paper uses 1)."""
     observe_others: bool = False
     """Add the other drones' footprints as a third observation channel."""
+    observe_camera: bool = False
+    """Add the drone's altitude, tilt and focal length as three constant observation
+    channels (EnvConfig.observe_camera; a deviation from the paper's observation)."""
     env_config: Path | None = None
     """JSON file of an EnvConfig for every other environment option (camera, penalty k,
     temporal update, separation, ...); the options above override its fields."""
@@ -292,6 +295,7 @@ class TrainConfig:
             )
         for name in (
             "observe_others",
+            "observe_camera",
             "eval_greedy",
             "save_replay",
             "deterministic",
@@ -357,6 +361,7 @@ class TrainConfig:
             "max_cycles": self.episode_length,
             "reward_scale": self.reward_scale,
             "observe_others": self.observe_others,
+            "observe_camera": self.observe_camera,
         }
         if map_shape is not None:
             changes["map_shape"] = tuple(map_shape)
@@ -520,17 +525,16 @@ class Validator:
     def reference(self) -> dict[str, Any]:
         """The greedy one-step baseline on the same runs (static mode), computed once."""
         if self.greedy is None and self.mode == "static":
-            from swarm_patrol.env import SwarmPatrolEnv
-            from swarm_patrol.experiments import make_policy, run_episode
+            from swarm_patrol.experiments import run_episodes
 
-            env = SwarmPatrolEnv(self.fixed_map, config=self.env_config)
-            policy = make_policy("greedy", env, 0)
-            fractions = []
-            for (m, r), start in zip(self.runs, self.starts, strict=True):
-                episode = run_episode(env, policy, self.maps[m], start, seed=r)
-                best = episode.ctor.max(axis=0)  # per drone
-                fractions.append(float(np.mean(best / self.optima[m])))
-            env.close()
+            maps = [self.maps[m] for m, _ in self.runs]
+            episodes = run_episodes(
+                self.env_config, "greedy", maps, self.starts, [r for _, r in self.runs]
+            )
+            fractions = [
+                float(np.mean(episode.ctor.max(axis=0) / self.optima[m]))  # per drone
+                for (m, _), episode in zip(self.runs, episodes, strict=True)
+            ]
             self.greedy = {"greedy_ctor_frac": float(np.mean(fractions))}
         return self.greedy or {}
 
@@ -1118,4 +1122,102 @@ def plot_learning_curve(
     out.parent.mkdir(parents=True, exist_ok=True)
     save_figure_atomic(fig, out)
     plt.close(fig)
+    return out
+
+
+# Shipping a run ---------------------------------------------------------------------------
+
+#: Fields that say where a run is written or how it is shown, not what it learns.
+_COMMAND_SKIP = ("out", "run_name", "resume", "progress")
+
+
+def train_command(config: TrainConfig) -> str:
+    """The ``python -m training.train`` command line of ``config`` (options that differ
+    from the defaults, in field order; where and how it is written is left out)."""
+    default = TrainConfig()
+    parts = ["python -m training.train"]
+    for field in dataclasses.fields(TrainConfig):
+        value = getattr(config, field.name)
+        if field.name in _COMMAND_SKIP or value == getattr(default, field.name):
+            continue
+        flag = "--" + field.name.replace("_", "-")
+        if isinstance(value, bool):
+            parts.append(flag if value else "--no-" + field.name.replace("_", "-"))
+        else:
+            parts.append(f"{flag} {value}")
+    return " ".join(parts)
+
+
+def export_run(
+    run: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    checkpoint: str = "best.pt",
+    command: str | None = None,
+) -> Path:
+    """Ship a training run's policy: ``out/policy.pt`` (policy-only, see
+    :func:`swarm_patrol.agents.export_policy`) with the run's config.json, metrics.csv,
+    speed.csv and validation.json, its learning curve and a README.md that gives the
+    training command and where the exported checkpoint stands. Returns ``out``.
+
+    Raises:
+        FileNotFoundError: ``run`` lacks config.json or the checkpoint.
+        ValueError: ``out`` exists and is not a folder.
+    """
+    from swarm_patrol.agents import export_policy
+    from swarm_patrol.reporting import write_text_atomic
+
+    run, out = Path(run), Path(out)
+    source = run / "checkpoints" / checkpoint
+    for path in (run / "config.json", source):
+        if not path.is_file():
+            raise FileNotFoundError(f"{str(run)!r} is not a finished training run: no {path}")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    recorded = json.loads((run / "config.json").read_text())
+    # Runs recorded before the overlap option existed stepped the env in turn.
+    config = TrainConfig.from_dict({"overlap": False, **recorded["train"]})
+    command = command or train_command(config)
+    data = load_checkpoint(source)
+    state = RunState.from_dict(data["extra"]["run"])
+    policy = export_policy(
+        source, out / "policy.pt", {"train_command": command, "checkpoint": checkpoint}
+    )
+    for name in ("config.json", "metrics.csv", "speed.csv", "validation.json"):
+        if (run / name).is_file():
+            write_text_atomic(out / name, (run / name).read_text())
+    plot_learning_curve(run, out / "learning_curve.png", labels=[out.name])
+    metrics = read_metrics(run / "metrics.csv")
+    key = "val_ctor_frac" if config.mode == "static" else "val_coverage"
+    what = "best CTOR / K=8 optimum" if config.mode == "static" else "mean coverage score S"
+    speed = read_metrics(run / "speed.csv") if (run / "speed.csv").is_file() else []
+    minutes = (speed[-1]["elapsed_s"] or 0.0) / 60.0 if speed else float("nan")
+    best = state.best_score if config.mode == "static" else -state.best_score
+    reached = int(metrics[-1]["env_steps"] or 0)
+    lines = [
+        f"# {out.name}\n",
+        f"Double DQN, {config.n_drones} drone(s), {config.mode} maps, {config.weights} weights, "
+        f"`{config.network}` network; trained on random maps from the training seed split.\n",
+        "Trained with:\n",
+        f"```\n{command}\n```\n",
+        *(
+            [
+                f"It stopped at its `--time-limit`, after {reached:,} environment steps; "
+                f"`--total-steps {reached}` in place of `--time-limit` replays it exactly (same "
+                "seed, same `metrics.csv` on CPU).\n"
+            ]
+            if config.time_limit is not None and reached < config.planned_steps
+            else []
+        ),
+        f"- run: `{recorded.get('run_name', run.name)}`, {reached:,} "
+        f"environment steps, {int(metrics[-1]['updates'] or 0):,} updates, {minutes:.1f} "
+        "minutes of training (validation included)",
+        f"- `policy.pt`: `{checkpoint}` at step {state.best_step:,}, validation {what} "
+        f"{best:.4f} ({config.eval_maps} validation maps x {config.eval_starts} starts); "
+        f"{policy.stat().st_size / 1e6:.1f} MB, `swarm_patrol.agents.load_policy` on CPU",
+        f"- validation curve: `{key}` in metrics.csv, plotted in learning_curve.png",
+        "",
+        "![learning curve](learning_curve.png)\n",
+    ]
+    write_text_atomic(out / "README.md", "\n".join(lines))
     return out

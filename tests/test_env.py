@@ -225,6 +225,27 @@ def test_observation_is_heading_aligned() -> None:
         assert col - 31.5 == pytest.approx(0.0, abs=0.5), ipsi
 
 
+def test_camera_channels_show_altitude_tilt_and_focal_length() -> None:
+    """observe_camera: three constant channels after the others, each the parameter's
+    place in its range, (v - min) / (max - min), computed here from the info state."""
+    env = swarm_patrol.parallel_env(n_drones=2, observe_others=True, observe_camera=True)
+    cfg = env.config
+    ranges = [(cfg.z_min, cfg.z_max), (cfg.phi_min, NADIR), (cfg.f_min, cfg.f_max)]
+    obs, infos = env.reset(seed=3)
+    for action in [None, Action.MOVE_UP, Action.TILT_UP, Action.ZOOM_IN, Action.MOVE_DOWN]:
+        if action is not None:
+            obs, _, _, _, infos = env.step({a: int(action) for a in env.agents})
+        for agent in env.agents:
+            o, state = obs[agent], infos[agent]["state"]
+            assert o.shape == (6, 64, 64)
+            for channel, value, (lo, hi) in zip(o[3:], state[[2, 4, 5]], ranges, strict=True):
+                assert np.all(channel == channel[0, 0])
+                assert channel[0, 0] == pytest.approx((value - lo) / (hi - lo), abs=1e-6)
+    plain = swarm_patrol.parallel_env(n_drones=2, observe_others=True)
+    assert plain.observation_space("drone_0").shape == (3, 64, 64)
+    assert env.observation_space("drone_0").shape == (6, 64, 64)
+
+
 def test_difference_reward() -> None:
     """Two drones on the same state: neither gets credit for cells both see."""
     x = np.linspace(0, 100, K)

@@ -24,7 +24,8 @@ import swarm_patrol
 pytestmark = pytest.mark.usefixtures("backend")
 
 #: One row per configuration: N = 1, 3, 8; static and dynamic; square and non-square
-#: maps (non-square areas and maps catch axis mix-ups); observe_others on and off.
+#: maps (non-square areas and maps catch axis mix-ups); observe_others and observe_camera
+#: on and off.
 CONFIGS = {
     "n1-static-square": dict(n_drones=1, mode="static"),
     "n1-dynamic-nonsquare": dict(
@@ -33,7 +34,9 @@ CONFIGS = {
     "n3-static-nonsquare-others": dict(
         n_drones=3, mode="static", width=90.0, height=60.0, map_shape=(30, 45), observe_others=True
     ),
-    "n3-dynamic-square-paper-rule": dict(n_drones=3, mode="dynamic", temporal_update="paper"),
+    "n3-dynamic-square-paper-rule-camera": dict(
+        n_drones=3, mode="dynamic", temporal_update="paper", observe_camera=True
+    ),
     "n8-dynamic-nonsquare-others": dict(
         n_drones=8,
         mode="dynamic",
@@ -41,6 +44,7 @@ CONFIGS = {
         height=70.0,
         map_shape=(35, 50),
         observe_others=True,
+        observe_camera=True,
     ),
     "n8-static-square-difference": dict(
         n_drones=8, mode="static", map_shape=(50, 50), reward="difference", min_separation=3.0

@@ -343,3 +343,43 @@ def test_plot_writes_a_learning_curve(small_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "curve.png"
     assert plot_main([str(small_run), str(small_run), "--labels", "a", "b", "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_export_ships_a_small_policy_with_the_command_that_trained_it(
+    small_run: Path, tmp_path: Path
+) -> None:
+    import shlex
+
+    import tyro
+
+    from swarm_patrol.training import train_command
+    from training.export import main as export_main
+
+    out = tmp_path / "models" / "tiny"
+    assert export_main([str(small_run), "--out", str(out)]) == 0
+    for name in ("policy.pt", "config.json", "metrics.csv", "README.md", "learning_curve.png"):
+        assert (out / name).is_file(), name
+    full = small_run / "checkpoints" / "best.pt"
+    assert (out / "policy.pt").stat().st_size < 0.5 * full.stat().st_size
+    # Same greedy actions as the full checkpoint, and the env config travels with it.
+    shipped, original = load_policy(out / "policy.pt"), load_policy(full)
+    assert shipped.env_config == original.env_config
+    obs = {"drone_0": np.random.default_rng(0).random((2, 64, 64), dtype=np.float32)}
+    assert np.array_equal(shipped.q_values(obs)["drone_0"], original.q_values(obs)["drone_0"])
+    from swarm_patrol.agents import MultiDroneDDQN
+
+    with pytest.raises(ValueError, match="only policy weights"):  # cannot resume from it
+        MultiDroneDDQN.from_state_dict(load_checkpoint(out / "policy.pt")["learner"])
+    # The recorded command parses back to the run's config (up to where it is written).
+    command = train_command(
+        TrainConfig.from_dict(json.loads((out / "config.json").read_text())["train"])
+    )
+    assert f"```\n{command}\n```" in (out / "README.md").read_text()
+    parsed = tyro.cli(TrainConfig, args=shlex.split(command)[3:])
+    saved = TrainConfig.from_dict(json.loads((small_run / "config.json").read_text())["train"])
+    assert (
+        dataclasses.replace(parsed, out=saved.out, run_name=saved.run_name, progress=False) == saved
+    )
+    assert load_policy(out / "policy.pt").extra["train_command"] == command
+    # A folder that is not a run is refused by name.
+    assert export_main([str(tmp_path), "--out", str(tmp_path / "x")]) == 2

@@ -26,6 +26,7 @@ from swarm_patrol.agents.networks import (
 from swarm_patrol.agents.policy import (
     CheckpointError,
     Policy,
+    export_policy,
     load_checkpoint,
     load_policy,
     save_checkpoint,
@@ -47,6 +48,7 @@ __all__ = [
     "count_parameters",
     "double_dqn_target",
     "epsilon_at",
+    "export_policy",
     "load_checkpoint",
     "load_policy",
     "make_q_network",

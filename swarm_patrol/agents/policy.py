@@ -184,6 +184,45 @@ def load_checkpoint(path: str | os.PathLike[str], device: torch.device | str = "
     return data
 
 
+#: Keys of a learner state that a policy-only checkpoint keeps (``resumable=False``).
+POLICY_KEYS = ("version", "n_drones", "in_channels", "n_actions", "weights", "seed", "config",
+               "online", "counters")  # fmt: skip
+
+
+def export_policy(
+    source: str | os.PathLike[str],
+    destination: str | os.PathLike[str],
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write the policy-only checkpoint of ``source`` to ``destination`` (atomically).
+
+    The result holds the online weights, the environment config and ``source``'s extra
+    metadata updated with ``extra``: what :func:`load_policy` needs, about a quarter of
+    a resumable checkpoint (no target network, optimiser state, RNG states or replay).
+    It cannot resume training.
+
+    Raises:
+        FileNotFoundError: If ``source`` does not exist.
+        CheckpointError: If ``source`` is not a readable checkpoint.
+    """
+    data = load_checkpoint(source)
+    learner = data["learner"]
+    kept = {key: learner[key] for key in POLICY_KEYS if key in learner}
+    kept["resumable"] = False
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "learner": kept,
+        "env_config": _json_compatible(data["env_config"], "env_config"),
+        "extra": _json_compatible({**data["extra"], **(extra or {})}, "extra"),
+    }
+    payload["sha256"] = _digest(payload)
+    destination = Path(destination)
+    with atomic_write(destination) as handle:
+        torch.save(payload, handle)
+    return destination
+
+
 class Policy:
     """Greedy multi-drone policy: ``policy(observations, infos) -> actions``.
 
@@ -304,6 +343,27 @@ class Policy:
             q[torch.as_tensor(order)] = q_sorted
         q_np = q.cpu().numpy()
         return {name: q_np[i] for i, name in enumerate(names)}
+
+    @torch.no_grad()
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        """Greedy actions ``(E, N)`` of ``(E, N, C, 64, 64)`` observations (E copies of the
+        N drones ``drone_0 .. drone_{N-1}``, as :class:`swarm_patrol.vector.
+        BatchedSwarmPatrol` returns them), in one forward pass; ties go to the lowest id."""
+        x_np = np.asarray(observations, dtype=np.float32)
+        shape = (self.in_channels, OBS_SIZE, OBS_SIZE)
+        if x_np.ndim != 5 or x_np.shape[2:] != shape:
+            raise ValueError(f"observations must have shape (E, N, *{shape}), got {x_np.shape}")
+        e, n = x_np.shape[:2]
+        if self.weights == "independent" and n != self.n_drones:
+            raise ValueError(
+                f"this checkpoint has independent weights for {self.n_drones} drones, got {n}"
+            )
+        x = torch.as_tensor(x_np, device=self.network.device)
+        if self.weights == "shared":
+            q = self.network.forward_all(x.reshape(1, e * n, *shape)).reshape(e, n, -1)
+        else:
+            q = self.network.forward_all(x.transpose(0, 1)).transpose(0, 1)
+        return q.argmax(dim=-1).cpu().numpy().astype(np.int64)
 
     def __call__(
         self, observations: Mapping[str, np.ndarray], infos: Mapping[str, Any] | None = None

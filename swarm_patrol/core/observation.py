@@ -58,3 +58,14 @@ def gather(values: np.ndarray, index: np.ndarray, inside: np.ndarray) -> np.ndar
     else:
         sampled = np.take_along_axis(values.reshape(len(values), -1), index, axis=1)
     return np.where(inside, sampled, 0)
+
+
+#: Columns of ``DroneStates.index`` that the camera channels show: z, phi and f.
+CAMERA_INDEX_COLUMNS = (0, 2, 3)
+
+
+def camera_values(index: np.ndarray, lattice_size: int) -> np.ndarray:
+    """``(..., 3)`` float32 altitude, tilt and focal length as lattice fractions
+    ``index / (K - 1)`` of lattice indices ``(..., 4)`` (z, psi, phi, f)."""
+    chosen = np.asarray(index)[..., list(CAMERA_INDEX_COLUMNS)]
+    return (chosen / float(lattice_size - 1)).astype(np.float32)

@@ -19,7 +19,7 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.camera import CORNER_SIGNS
 from swarm_patrol.core.coverage import TIE_TOLERANCE, cell_centres
 from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, Lattice
-from swarm_patrol.core.observation import BORDER_NUDGE, crop_offsets
+from swarm_patrol.core.observation import BORDER_NUDGE, camera_values, crop_offsets
 from swarm_patrol.fast import kernels as kn
 
 #: The columns of :attr:`FastWorld.values`.
@@ -105,6 +105,8 @@ class FastWorld:
         self.fwd = forward.reshape(size, size)[:, 0].copy()
         self.right = right.reshape(size, size)[0, :].copy()
         self.obs_shape = (e, n, config.n_channels, size, size)
+        self.camera_channel = config.camera_channel
+        self.lattice_size = lattice.size
         self.relevance = np.zeros((e, rows, cols))
         self.mask = np.ones((e, rows, cols))
         self._spare_mask = np.ones((e, rows, cols))  # the temporal update writes here, then swaps
@@ -159,6 +161,19 @@ class FastWorld:
             self.max_rel, self.xy, self.idx, self.lo, self.hi, self.corners, self.values,
             self.states, obs,
         )  # fmt: skip
+        self._camera(obs, np.asarray(copies, dtype=np.int64))
+
+    def _camera(self, obs: np.ndarray, copies: np.ndarray | None = None) -> None:
+        """The constant camera channels (``observe_camera``) of ``copies`` (None: all)."""
+        if self.camera_channel is None:
+            return
+        c = self.camera_channel
+        index = self.idx if copies is None else self.idx[copies]
+        values = camera_values(index, self.lattice_size)[..., None, None]
+        if copies is None:
+            obs[:, :, c : c + 3] = values
+        else:
+            obs[copies, :, c : c + 3] = values
 
     def step(self, actions: np.ndarray, obs: np.ndarray, *, new_mask: bool = False) -> None:
         """Step every copy with ``actions (E, N)``; the observations go into ``obs``.
@@ -188,6 +203,7 @@ class FastWorld:
             kn.step_copies(*self._shares[0], *args)
             for future in others:
                 future.result()
+        self._camera(obs)
         if mask_out is not mask_in:
             self.mask = mask_out
             if not new_mask:

@@ -44,6 +44,8 @@ def test_pixel_size_is_the_smaller_cell_side() -> None:
     assert EnvConfig(width=100.0, height=60.0, map_shape=(20, 50)).pixel_size == 2.0
     assert EnvConfig(obs_pixel=0.5).pixel_size == 0.5
     assert EnvConfig(observe_others=True).n_channels == 3
+    assert EnvConfig(observe_camera=True).n_channels == 5
+    assert EnvConfig(observe_others=True, observe_camera=True).camera_channel == 3
 
 
 BAD_VALUES: list[tuple[dict[str, Any], type[Exception], list[str]]] = [
@@ -116,6 +118,7 @@ BAD_VALUES: list[tuple[dict[str, Any], type[Exception], list[str]]] = [
     ({"mask_recovery": -0.01}, ValueError, ["mask_recovery"]),
     ({"observe_others": "yes"}, TypeError, ["observe_others"]),
     ({"observe_others": 1}, TypeError, ["observe_others"]),
+    ({"observe_camera": "no"}, TypeError, ["observe_camera"]),
     ({"min_separation": -1.0}, ValueError, ["min_separation"]),
     ({"min_separation": math.inf}, ValueError, ["min_separation"]),
     ({"width": "100"}, TypeError, ["width"]),
@@ -205,7 +208,7 @@ def test_from_dict_validates() -> None:
             f_max=15.0, sensor_width=7.0, sensor_height=5.0, lattice_size=16,
             k_corners=(10.0, 20.0, 300.0, 900.0), reward_scale=2.5, reward="difference",
             temporal_update="paper", mask_floor=0.2, mask_recovery=0.05, obs_size=32,
-            obs_pixel=1.5, observe_others=True, min_separation=3.0,
+            obs_pixel=1.5, observe_others=True, observe_camera=True, min_separation=3.0,
         ),
     ],
     ids=["defaults", "every-field-changed"],
@@ -235,7 +238,8 @@ def test_every_field_changed_case_covers_every_field() -> None:
                 "sensor_height": 5.0, "lattice_size": 16, "k_corners": [10, 20, 300, 900],
                 "reward_scale": 2.5, "reward": "difference", "temporal_update": "paper",
                 "mask_floor": 0.2, "mask_recovery": 0.05, "obs_size": 32, "obs_pixel": 1.5,
-                "observe_others": True, "min_separation": 3.0, "backend": "numpy",
+                "observe_others": True, "observe_camera": True, "min_separation": 3.0,
+                "backend": "numpy",
             }
         )
     )  # fmt: skip

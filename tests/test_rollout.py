@@ -1,0 +1,67 @@
+"""The batched evaluation runner records exactly what the one-episode runner records.
+
+``swarm_patrol.experiments.run_episodes`` steps E episodes in one batched env, with one
+forward pass for a checkpoint policy and one lookahead call for greedy on a shared static
+map; ``run_episode`` (one ``SwarmPatrolEnv``, one policy call per step) is its reference.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_patrol.agents import DDQNConfig, MultiDroneDDQN, save_checkpoint
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.maps import random_relevance_map
+from swarm_patrol.env import SwarmPatrolEnv
+from swarm_patrol.experiments import make_policy, run_episode, run_episodes, start_states
+
+FIELDS = ("states", "ctor", "score", "actions", "blocked", "rewards")
+
+
+def _checkpoint(tmp_path: Path, n: int, weights: str) -> str:
+    learner = MultiDroneDDQN(n, 2, DDQNConfig(), weights=weights, seed=11)
+    config = EnvConfig(n_drones=n).to_dict()
+    return str(save_checkpoint(tmp_path / f"{weights}.pt", learner, env_config=config))
+
+
+def _compare(config: EnvConfig, spec: str, map_seeds: list[int], idleness: bool) -> None:
+    maps = [random_relevance_map(config.map_shape, s) for s in map_seeds]
+    starts = [start_states(0, s, run, config) for run, s in enumerate(map_seeds)]
+    seeds = [3 + run for run in range(len(map_seeds))]
+    batched = run_episodes(config, spec, maps, starts, seeds, idleness=idleness)
+    env = SwarmPatrolEnv(config=config)
+    policy = make_policy(spec, env, 0, config.n_drones)
+    for e, got in enumerate(batched):
+        want = run_episode(env, policy, maps[e], starts[e], seed=seeds[e], idleness=idleness)
+        fields = FIELDS + (("idleness_mean", "idleness_worst") if idleness else ())
+        for field in fields:
+            assert np.array_equal(getattr(got, field), getattr(want, field)), (spec, e, field)
+        assert len(got.actions) == config.episode_length
+    # The runs are not all alike (else equality would prove little).
+    assert len({ep.states[-1].tobytes() for ep in batched}) > 1
+
+
+@pytest.mark.parametrize("spec", ["greedy", "random", "policy"])
+def test_static_runs_on_one_map_match_the_reference(spec: str, tmp_path: Path) -> None:
+    config = EnvConfig(mode="static", max_cycles=40)
+    if spec == "policy":
+        spec = _checkpoint(tmp_path, 1, "shared")
+    _compare(config, spec, [2_000_000] * 4, idleness=False)
+
+
+@pytest.mark.parametrize("spec", ["greedy", "random", "zigzag", "shared", "independent"])
+def test_dynamic_swarm_runs_on_several_maps_match_the_reference(spec: str, tmp_path: Path) -> None:
+    config = EnvConfig(mode="dynamic", n_drones=2, max_cycles=30)
+    if spec in ("shared", "independent"):
+        spec = _checkpoint(tmp_path, 2, spec)
+    _compare(config, spec, [2_000_000, 2_000_001, 2_000_002], idleness=True)
+
+
+def test_bad_arguments_are_refused() -> None:
+    config = EnvConfig(mode="static", max_cycles=5)
+    relevance = random_relevance_map(config.map_shape, 0)
+    with pytest.raises(ValueError, match="one start and one seed per map"):
+        run_episodes(config, "greedy", [relevance], [], [0])
