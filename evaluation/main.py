@@ -1,16 +1,23 @@
-"""The main job: a quick train-and-evaluate on the embedded defaults.
+"""The main job: a quick reproduction with the shipped policies, or a quick train-and-evaluate.
 
 Usage: ``python -m evaluation.main --out runs/main`` (``--help`` lists every option).
 
-1. Trains the CPU Double-DQN drone on static random maps (N = 1, the paper's task) for
-   ``--total-steps`` environment steps, validating on held-out maps.
-2. Evaluates the best checkpoint against the exact optimum and the greedy and random
-   baselines on ``--maps`` test maps (paper Table 1, the ``evaluation.static`` suite).
-3. Records a GIF of the trained drone, and one of four greedy drones patrolling a
-   dynamic map.
-4. Writes ``report.md`` with the learning curve, the table and links to everything.
+With the shipped policies (``models/``, the default):
 
-About seven minutes on two CPU cores with the defaults; ``--quick`` is a two-minute smoke.
+1. Static maps (paper Table 1): the static N = 1 policy against the exact optimum (K = 8
+   and K = 32) and the greedy and random baselines on ``--maps`` test maps.
+2. Patrol (paper Fig. 7): the dynamic N = 1 policy against zig-zag and greedy.
+3. Swarm: four drones with shared and with independent weights against the partitioned
+   zig-zag and independent greedy drones.
+4. GIFs of the static drone and of the four shared-weight drones patrolling, and
+   ``report.md`` with the tables and links to each suite's full report.
+
+With ``--train``: trains the CPU Double-DQN drone on static random maps (N = 1) for
+``--total-steps`` environment steps, then runs step 1 with its best checkpoint and writes
+the learning curve (about seven minutes on two CPU cores; ``--quick`` is a smoke run).
+
+The full evaluation on 100 test maps and the training of each shipped policy are the
+commands in ``results/README.md`` and ``models/*/README.md``.
 """
 
 from __future__ import annotations
@@ -28,12 +35,27 @@ import tyro
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import swarm_patrol
-from swarm_patrol.baselines import make_baseline
-from swarm_patrol.experiments import StaticArgs, run_static
+from swarm_patrol.experiments import (
+    PatrolArgs,
+    StaticArgs,
+    SwarmArgs,
+    run_patrol,
+    run_static,
+    run_swarm,
+)
 from swarm_patrol.render import record_episode
 from swarm_patrol.reporting import markdown_table, prepare_out, write_text_atomic
 from swarm_patrol.seeds import map_seeds
 from swarm_patrol.training import TrainConfig, plot_learning_curve, train
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The shipped policies under ``models/``, by setting.
+SHIPPED = {
+    "static": "static_n1",
+    "patrol": "dynamic_n1",
+    "shared": "dynamic_n4_shared",
+    "independent": "dynamic_n4_independent",
+}
 
 
 @dataclasses.dataclass
@@ -41,17 +63,23 @@ class Args:
     """Options of the main job."""
 
     out: Path = Path("runs/main")
-    """Folder for the report, the training run and the GIFs (must be new or empty)."""
+    """Folder for the report, the suites' reports and the GIFs (must be new or empty)."""
+    models: Path = ROOT / "models"
+    """Folder of the shipped policies (one sub-folder per setting, each with policy.pt)."""
+    train: bool = False
+    """Train a static N = 1 policy from scratch first and evaluate it instead of the
+    shipped ones (static maps only)."""
     total_steps: int = 40_000
-    """Training environment steps (all env copies together)."""
+    """With --train: training environment steps (all env copies together)."""
     maps: int = 5
-    """Test maps of the static evaluation."""
+    """Test maps of each suite."""
     runs: int = 20
-    """Runs from random lattice starts per map."""
+    """Static runs from random lattice starts per map."""
     seed: int = 0
     """Seed of training and evaluation."""
     quick: bool = False
-    """A smoke run: 4,000 training steps, 2 maps, 5 runs per map."""
+    """A smoke run: 2 maps, 5 static runs per map, shorter patrols (and 4,000 training
+    steps with --train)."""
     overwrite: bool = False
     """Allow a non-empty --out."""
 
@@ -70,32 +98,32 @@ def _validation_points(metrics: list[dict[str, str]]) -> list[tuple[int, float]]
     ]
 
 
-def main(args: Args) -> Path:
-    if args.quick:
-        args = dataclasses.replace(args, total_steps=4_000, maps=2, runs=5)
-    out = prepare_out(args.out, args.overwrite)
-    started = time.perf_counter()
+def _numbers(row: dict[str, str], columns: list[str]) -> list[object]:
+    out: list[object] = []
+    for c in columns:
+        try:
+            out.append(float(row[c]))
+        except (TypeError, ValueError):
+            out.append(row[c])
+    return out
 
-    # 1. Train.
-    quick_eval = dict(eval_every=max(1_000, args.total_steps // 6), eval_maps=4, eval_starts=2)
-    config = TrainConfig(
-        total_steps=args.total_steps,
-        seed=args.seed,
-        out=out,
-        run_name="train",
-        checkpoint_every=max(1_000, args.total_steps // 6),
-        **quick_eval,
-    )
-    run_dir = train(config)
-    best = run_dir / "checkpoints" / "best.pt"
-    train_seconds = time.perf_counter() - started
-    plot_learning_curve(run_dir, out / "learning_curve.png", title="quick run, N = 1, static")
-    points = _validation_points(_read_csv(run_dir / "metrics.csv"))
 
-    # 2. Evaluate against the optimum and the baselines on test maps.
+def shipped_policies(models: Path) -> dict[str, Path]:
+    """The shipped ``policy.pt`` of every setting, or a clear error naming what is missing."""
+    paths = {key: models / name / "policy.pt" for key, name in SHIPPED.items()}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"shipped policies not found: {', '.join(missing)}; pass --models DIR, or --train "
+            "to train one from scratch"
+        )
+    return paths
+
+
+def _static_section(out: Path, policy: Path, args: Args, label: str) -> list[str]:
     static_dir = run_static(
         StaticArgs(
-            policy=str(best),
+            policy=str(policy),
             maps=args.maps,
             runs=args.runs,
             seed=args.seed,
@@ -103,61 +131,134 @@ def main(args: Args) -> Path:
             compare=("greedy", "random"),
         )
     )
-    summary = _read_csv(static_dir / "summary.csv")
+    columns = ["policy", "runs", "best_ctor", "ratio_k8", "ratio_k32", "actions_ratio"]
+    rows = [_numbers(r, columns) for r in _read_csv(static_dir / "summary.csv")]
+    return [
+        "## Static maps against the exact optimum (paper Table 1)\n",
+        f"{label}. A run's CTOR is the best along its 200-step trajectory; ratios are to the "
+        "exact optimum over the K^6 lattice at K = 8 (the paper's setting) and K = 32. The "
+        "actions ratio is actions taken to reach the best state over the minimum needed.\n",
+        markdown_table(columns, rows),
+        "\nFull report: [static/report.md](static/report.md).\n",
+    ]
 
-    # 3. GIFs: the trained drone on a test map, and a greedy swarm on a dynamic map.
+
+def _dynamic_sections(out: Path, paths: dict[str, Path], args: Args) -> list[str]:
+    steps = {"steps": 300, "burn_in": 50} if args.quick else {}
+    patrol_dir = run_patrol(
+        PatrolArgs(
+            policy=str(paths["patrol"]), maps=args.maps, seed=args.seed, out=out / "patrol",
+            **steps,
+        )
+    )  # fmt: skip
+    columns = ["policy", "mean_S", "improvement_vs_zigzag", "idleness_mean", "idleness_worst"]
+    patrol_rows = [_numbers(r, columns) for r in _read_csv(patrol_dir / "summary.csv")]
+    swarm_dir = run_swarm(
+        SwarmArgs(
+            policy=str(paths["shared"]), independent=str(paths["independent"]), maps=args.maps,
+            n_drones=(4,), seed=args.seed, out=out / "swarm", compare=("zigzag", "greedy"),
+            **steps,
+        )
+    )  # fmt: skip
+    swarm_columns = ["n_drones", "policy", "mean_S", "idleness_mean", "idleness_worst"]
+    swarm_rows = [_numbers(r, swarm_columns) for r in _read_csv(swarm_dir / "summary.csv")]
+    return [
+        "## Patrolling one dynamic map (paper Fig. 7)\n",
+        "Mean coverage score S over the episode after its burn-in (lower is better), the "
+        "resolution-aware temporal update; improvement = 1 - S / S(zig-zag).\n",
+        markdown_table(columns, patrol_rows),
+        "\nFull report: [patrol/report.md](patrol/report.md).\n",
+        "## Four drones on one dynamic map\n",
+        "Shared and independent weights against the partitioned zig-zag and independent "
+        "greedy drones.\n",
+        markdown_table(swarm_columns, swarm_rows),
+        "\nFull report: [swarm/report.md](swarm/report.md).\n",
+    ]
+
+
+def _gif(policy_path: Path, out: Path, seed: int, map_seed: int, **env: object) -> Path:
     from swarm_patrol.agents import load_policy
 
-    test_seed = map_seeds("test", 1)[0]
-    policy = load_policy(best)
-    env_options = {k: v for k, v in policy.env_config.items() if k != "max_cycles"}
-    env = swarm_patrol.parallel_env(render_mode="rgb_array", **env_options)
-    record_episode(
-        env, policy, out / "policy_static.gif", seed=args.seed, options={"map_seed": test_seed}
-    )
-    swarm = swarm_patrol.parallel_env(
-        n_drones=4, mode="dynamic", max_cycles=400, render_mode="rgb_array"
-    )
-    greedy = make_baseline("greedy", swarm, seed=args.seed)
-    record_episode(
-        swarm, greedy, out / "swarm_greedy_patrol.gif", seed=args.seed,
-        options={"map_seed": test_seed}, fps=20,
-    )  # fmt: skip
+    policy = load_policy(policy_path)
+    options = {k: v for k, v in policy.env_config.items() if k != "max_cycles"} | env
+    frames = swarm_patrol.parallel_env(render_mode="rgb_array", **options)
+    record_episode(frames, policy, out, seed=seed, options={"map_seed": map_seed}, fps=20)
+    return out
 
-    # 4. Report.
-    columns = ["policy", "runs", "best_ctor", "ratio_k8", "ratio_k32", "actions_ratio"]
-    rows = [
-        [row[c] if c in ("policy", "runs") else float(row[c]) for c in columns] for row in summary
-    ]
-    curve = [[s, f] for s, f in points]
-    text = [
-        "# swarm_patrol: quick train and evaluate\n",
-        f"Trained the CPU Double-DQN drone (N = 1, static random training maps) for "
-        f"{args.total_steps:,} environment steps with seed {args.seed} in "
-        f"{train_seconds / 60:.1f} min; evaluated its best checkpoint (by validation) on "
-        f"{args.maps} held-out test maps, {args.runs} runs each from random lattice starts. "
-        f"Total time {(time.perf_counter() - started) / 60:.1f} min.\n",
-        "## Static maps against the exact optimum (paper Table 1)\n",
-        "A run's CTOR is the best along its 200-step trajectory; ratios are to the exact "
-        "optimum over the K^6 lattice at K = 8 (the paper's setting) and K = 32. The actions "
-        "ratio is actions taken to reach the best state over the minimum needed.\n",
-        markdown_table(columns, rows),
-        "\nFull tables: [static/report.md](static/report.md).\n",
-        "## Learning curve\n",
-        "![validation CTOR over the optimum](learning_curve.png)\n",
-        markdown_table(["env steps", "validation CTOR / optimum K=8"], curve),
-        "\n## Pictures\n",
-        f"- [policy_static.gif](policy_static.gif): the trained drone on test map {test_seed}.",
-        "- [swarm_greedy_patrol.gif](swarm_greedy_patrol.gif): four greedy one-step-lookahead "
-        "drones patrolling the same map in dynamic mode.",
-        "- [static/solutions.png](static/solutions.png): solutions on the first map.\n",
-        "Training run (config, metrics, TensorBoard, checkpoints): [train/](train/).\n",
-    ]
+
+def main(args: Args) -> Path:
+    if args.quick:
+        changes = {"maps": 2, "runs": 5}
+        if args.train:
+            changes["total_steps"] = 4_000
+        args = dataclasses.replace(args, **changes)
+    paths = None if args.train else shipped_policies(args.models)
+    out = prepare_out(args.out, args.overwrite)
+    started = time.perf_counter()
+    test_seed = map_seeds("test", 1)[0]
+    text = ["# swarm_patrol: quick reproduction\n"]
+
+    if args.train:
+        quick_eval = dict(eval_every=max(1_000, args.total_steps // 6), eval_maps=4, eval_starts=2)
+        config = TrainConfig(
+            total_steps=args.total_steps,
+            seed=args.seed,
+            out=out,
+            run_name="train",
+            checkpoint_every=max(1_000, args.total_steps // 6),
+            **quick_eval,
+        )
+        run_dir = train(config)
+        best = run_dir / "checkpoints" / "best.pt"
+        train_minutes = (time.perf_counter() - started) / 60
+        plot_learning_curve(run_dir, out / "learning_curve.png", title="quick run, N = 1, static")
+        label = (
+            f"The CPU Double-DQN drone trained here (N = 1, static random training maps, "
+            f"{args.total_steps:,} environment steps, seed {args.seed}, "
+            f"{train_minutes:.1f} min), its best checkpoint by validation"
+        )
+        text += _static_section(out, best, args, label)
+        curve = [[s, f] for s, f in _validation_points(_read_csv(run_dir / "metrics.csv"))]
+        text += [
+            "## Learning curve\n",
+            "![validation CTOR over the optimum](learning_curve.png)\n",
+            markdown_table(["env steps", "validation CTOR / optimum K=8"], curve),
+            "\nTraining run (config, metrics, TensorBoard, checkpoints): [train/](train/).\n",
+        ]
+        static_gif = _gif(best, out / "policy_static.gif", args.seed, test_seed)
+        pictures = [f"- [{static_gif.name}]({static_gif.name}): the trained drone, test map "
+                    f"{test_seed}."]  # fmt: skip
+    else:
+        assert paths is not None
+        text += _static_section(out, paths["static"], args, f"Shipped policy `{paths['static']}`")
+        text += _dynamic_sections(out, paths, args)
+        static_gif = _gif(paths["static"], out / "policy_static.gif", args.seed, test_seed)
+        swarm_gif = _gif(
+            paths["shared"], out / "swarm_shared_patrol.gif", args.seed, test_seed,
+            max_cycles=150 if args.quick else 400,
+        )  # fmt: skip
+        pictures = [
+            f"- [{static_gif.name}]({static_gif.name}): the static policy, test map {test_seed}.",
+            f"- [{swarm_gif.name}]({swarm_gif.name}): four drones with the shared-weights "
+            "policy patrolling the same map in dynamic mode.",
+        ]
+    text.insert(
+        1,
+        f"{args.maps} held-out test maps per suite, seed {args.seed}; total time "
+        f"{(time.perf_counter() - started) / 60:.1f} min. Policies act greedily on their own "
+        "observations (argmax of the Q-network).\n",
+    )
+    text += ["## Pictures\n", *pictures, "- [static/solutions.png](static/solutions.png): "
+             "solutions on the first map.\n"]  # fmt: skip
     write_text_atomic(out / "report.md", "\n".join(text))
     return out
 
 
 if __name__ == "__main__":
-    result = main(tyro.cli(Args, description=__doc__))
+    try:
+        result = main(tyro.cli(Args, description=__doc__))
+    except (FileNotFoundError, FileExistsError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
     print(f"report written to {result / 'report.md'}")
     sys.exit(0)

@@ -889,6 +889,13 @@ def run_patrol(args: PatrolArgs) -> Path:
                 pooled(spec, "reward_per_drone"),
             ]
         )
+    summary_fields = ["policy", "mean_S", "improvement_vs_zigzag", "idleness_mean",
+                      "idleness_worst", "reward_per_drone"]  # fmt: skip
+    write_csv_atomic(
+        out / "summary.csv",
+        [dict(zip(summary_fields, [spec, *row[1:]], strict=True))
+         for spec, row in zip(policies, summary, strict=True)],
+    )  # fmt: skip
     per_map = []
     for res in results:
         row: list[Any] = [res["map_seed"]]
@@ -934,8 +941,8 @@ def run_patrol(args: PatrolArgs) -> Path:
         ),
         f"\n![coverage]({figure.name})\n\n",
         _settings_block(args, cfg, seeds, seconds),
-        "\nFiles: episodes.csv (per episode), curves.csv (S_t: mean over all episodes, and "
-        "the first map's).\n",
+        "\nFiles: episodes.csv (per episode), summary.csv (the summary above), curves.csv "
+        "(S_t: mean over all episodes, and the first map's).\n",
     ]
     write_text_atomic(out / "report.md", "\n".join(text))
     return out

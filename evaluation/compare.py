@@ -1,0 +1,188 @@
+"""Our figures beside the paper's: ``python -m evaluation.compare --results results``.
+
+Reads the summaries that the evaluation suites wrote under ``--results`` (``static/``,
+``patrol/``, ``patrol_paper/``, ``swarm/``, ``swarm_n4/``, made by the commands in
+:data:`COMMANDS`) and writes ``--results/README.md``: one table per claim with the
+paper's figure, the target, our policy's figure, the baselines' and whether the target
+holds, each number as the suite measured it, and the commands that regenerate each.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import sys
+from pathlib import Path
+
+import tyro
+
+from swarm_patrol.reporting import markdown_table, write_text_atomic
+
+#: The commands that make every report the page reads (run from the repository root).
+COMMANDS = {
+    "static": "python -m evaluation.static --policy models/static_n1/policy.pt --maps 100 "
+    "--workers 2 --out results/static",
+    "patrol": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt --maps 100 "
+    "--workers 2 --out results/patrol",
+    "patrol_paper": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt "
+    "--maps 100 --temporal-update paper --workers 2 --out results/patrol_paper",
+    "swarm": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
+    "--maps 20 --n-drones 1 2 4 8 --workers 2 --out results/swarm",
+    "swarm_n4": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
+    "--independent models/dynamic_n4_independent/policy.pt --maps 100 --n-drones 4 "
+    "--compare zigzag greedy --workers 2 --out results/swarm_n4",
+    "page": "python -m evaluation.compare --results results",
+}
+
+
+@dataclasses.dataclass
+class Args:
+    """Options of the comparison page."""
+
+    results: Path = Path("results")
+    """Folder holding the suites' output folders; README.md is written there."""
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: run the command that makes it first")
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _pick(rows: list[dict[str, str]], policy: str, **where: str) -> dict[str, str]:
+    for row in rows:
+        if row["policy"] == policy and all(row[k] == v for k, v in where.items()):
+            return row
+    raise ValueError(f"no row for policy {policy!r} {where} in the summary")
+
+
+def _verdict(value: float, target: float, higher_is_better: bool) -> str:
+    met = value >= target if higher_is_better else value <= target
+    if met:
+        return "met"
+    return f"missed by {abs(value - target):.3f}"
+
+
+def _static(results: Path) -> list[str]:
+    rows = _rows(results / "static" / "summary.csv")
+    policy, greedy, random = rows[0], _pick(rows, "greedy"), _pick(rows, "random")
+    k8, k32, actions = (float(policy[k]) for k in ("ratio_k8", "ratio_k32", "actions_ratio"))
+    table = [
+        ["CTOR / optimum K=8", "92.27%", ">= 0.95", k8, float(greedy["ratio_k8"]),
+         float(random["ratio_k8"]), _verdict(k8, 0.95, True)],
+        ["CTOR / optimum K=32", "-", "(reported)", k32, float(greedy["ratio_k32"]),
+         float(random["ratio_k32"]), "-"],
+        ["actions ratio", "1.71", "<= 1.5", actions, float(greedy["actions_ratio"]),
+         float(random["actions_ratio"]), _verdict(actions, 1.5, False)],
+    ]  # fmt: skip
+    return [
+        "## Static maps, one drone (paper Table 1)\n",
+        f"{policy['runs']} runs: 100 test maps x 50 random lattice starts, 200 actions each; "
+        "a run's CTOR is the best along its trajectory. The paper's figures are on its own "
+        "maps and optimum (its K = 32 lattice with doubled steps, our K = 8).\n",
+        markdown_table(
+            ["figure", "paper", "target", "policy", "greedy", "random", "target holds"], table
+        ),
+        f"\n[static/report.md](static/report.md) · `{COMMANDS['static']}`\n",
+    ]
+
+
+def _patrol(results: Path, name: str, title: str) -> list[str]:
+    rows = _rows(results / name / "summary.csv")
+    policy, zigzag, greedy = rows[0], _pick(rows, "zigzag"), _pick(rows, "greedy")
+    s_p, s_z, s_g = (float(r["mean_S"]) for r in (policy, zigzag, greedy))
+    vs_z, vs_g = 1 - s_p / s_z, 1 - s_p / s_g
+    default = name == "patrol"
+    table = [
+        ["mean S (lower is better)", "-", "-", s_p, s_z, s_g, "-"],
+        ["improvement vs zig-zag", "~20%", ">= 25%" if default else "(reported)", vs_z,
+         1 - s_g / s_z, "-", _verdict(vs_z, 0.25, True) if default else "-"],
+        ["improvement vs greedy", "-", ">= 10%" if default else "(reported)", vs_g, "-", "-",
+         _verdict(vs_g, 0.10, True) if default else "-"],
+    ]  # fmt: skip
+    return [
+        f"## {title}\n",
+        "100 test maps, one 1,000-step episode each from the same start for every policy; "
+        "mean S over steps 101-1000.\n",
+        markdown_table(
+            ["figure", "paper", "target", "policy", "zig-zag", "greedy", "target holds"], table
+        ),
+        f"\n[{name}/report.md]({name}/report.md) · `{COMMANDS[name]}`\n",
+    ]
+
+
+def _swarm(results: Path) -> list[str]:
+    four = _rows(results / "swarm_n4" / "summary.csv")
+    s = {p: float(_pick(four, p, n_drones="4")["mean_S"]) for p in
+         ("shared", "independent", "zigzag", "greedy")}  # fmt: skip
+    table = [
+        [label, s[label], 1 - s[label] / s["greedy"], 1 - s[label] / s["zigzag"],
+         _verdict(1 - s[label] / s["greedy"], 0.10, True)]
+        for label in ("shared", "independent")
+    ]  # fmt: skip
+    better = min(("shared", "independent"), key=lambda p: s[p])
+    other = "independent" if better == "shared" else "shared"
+    lines = [
+        "## Four drones on one dynamic map\n",
+        "100 test maps, one 1,000-step episode each; independent greedy drones and the "
+        "zig-zag partitioned into one strip per drone as baselines.\n",
+        markdown_table(
+            ["weights", "mean S", "vs greedy (target >= 10%)", "vs zig-zag", "target holds"],
+            table,
+        ),
+        f"\nGreedy {s['greedy']:.4f}, zig-zag {s['zigzag']:.4f}. {better.capitalize()} weights "
+        f"win: mean S {s[better]:.4f} against {s[other]:.4f} "
+        f"({1 - s[better] / s[other]:.1%} lower).\n",
+        f"[swarm_n4/report.md](swarm_n4/report.md) · `{COMMANDS['swarm_n4']}`\n",
+    ]
+    sizes = _rows(results / "swarm" / "summary.csv")
+    ns = sorted({int(r["n_drones"]) for r in sizes})
+    labels = list(dict.fromkeys(r["policy"] for r in sizes))
+    grid = [[n, *[float(_pick(sizes, p, n_drones=str(n))["mean_S"]) for p in labels]] for n in ns]
+    shared = [row[1 + labels.index(labels[0])] for row in grid]
+    falls = all(b < a for a, b in itertools.pairwise(shared))
+    lines += [
+        "### Mean S as the swarm grows\n",
+        f"The N = 4 shared-weights policy flown by N drones ({len(ns)} sizes, the maps of "
+        "the swarm report).\n",
+        markdown_table(["N", *labels], grid),
+        f"\nS {'falls' if falls else 'does not fall'} at every step from N = {ns[0]} to "
+        f"N = {ns[-1]} for the {labels[0]} policy. "
+        f"[swarm/report.md](swarm/report.md) · `{COMMANDS['swarm']}`\n",
+    ]
+    return lines
+
+
+PATROL_TITLE = "Patrolling, one drone (paper Fig. 7), resolution-aware update (default)"
+
+
+def main(args: Args) -> Path:
+    results = args.results
+    text = [
+        "# Results: the shipped policies against the paper and the baselines\n",
+        "Every figure is read from the suites' summary.csv files as measured, on held-out "
+        "test maps (seeds 2,000,000 on) never used in training or tuning; policies act "
+        "greedily on their own observations. The policies are in `models/` (each with its "
+        "training command); the exact optimum and the greedy baseline read the whole map "
+        "and are references, not policies.\n",
+        *_static(results),
+        *_patrol(results, "patrol", PATROL_TITLE),
+        *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
+        *_swarm(results),
+        "## Regenerate\n",
+        "```bash\n" + "\n".join(COMMANDS.values()) + "\n```\n",
+    ]
+    out = results / "README.md"
+    write_text_atomic(out, "\n".join(text))
+    return out
+
+
+if __name__ == "__main__":
+    try:
+        path = main(tyro.cli(Args, description=__doc__))
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    print(f"page written to {path}")

@@ -1,0 +1,72 @@
+"""The results page reads the suites' summaries and judges each target by hand-made numbers."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from evaluation.compare import Args, main
+
+
+def _write(path: Path, rows: list[dict[str, object]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _static_row(policy: str, k8: float, actions: float) -> dict[str, object]:
+    return {"policy": policy, "runs": 5000, "best_ctor": 0.1, "ratio_k8": k8,
+            "ratio_k32": k8 - 0.02, "actions_ratio": actions}  # fmt: skip
+
+
+def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
+    root = tmp_path / "results"
+    _write(root / "static" / "summary.csv", [_static_row("policy (policy.pt)", 0.96, 1.6),
+           _static_row("greedy", 0.80, 1.2), _static_row("random", 0.3, 3.5)])  # fmt: skip
+    for name in ("patrol", "patrol_paper"):
+        _write(root / name / "summary.csv", [
+            {"policy": "models/x.pt", "mean_S": patrol_s},
+            {"policy": "zigzag", "mean_S": 0.8},
+            {"policy": "greedy", "mean_S": 0.7},
+        ])  # fmt: skip
+    _write(root / "swarm_n4" / "summary.csv", [
+        {"n_drones": 4, "policy": p, "mean_S": s}
+        for p, s in (("shared", shared_s), ("independent", 0.38), ("zigzag", 0.6), ("greedy", 0.4))
+    ])  # fmt: skip
+    _write(root / "swarm" / "summary.csv", [
+        {"n_drones": n, "policy": p, "mean_S": s / n}
+        for n in (1, 2, 4, 8) for p, s in (("policy", 0.8), ("greedy", 0.9))
+    ])  # fmt: skip
+    return root
+
+
+def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
+    text = main(Args(results=_results(tmp_path, patrol_s=0.6, shared_s=0.36))).read_text()
+    # Static: 0.96 >= 0.95 met; actions 1.6 > 1.5 missed by 0.1.
+    assert "| CTOR / optimum K=8 | 92.27% | >= 0.95 | 0.9600 | 0.8000 | 0.3000 | met |" in text
+    assert "missed by 0.100" in text
+    # Patrol: 1 - 0.6/0.8 = 25% vs zig-zag (met), 1 - 0.6/0.7 = 14.3% vs greedy (met).
+    assert "| improvement vs zig-zag | ~20% | >= 25% | 0.2500 | 0.1250 | - | met |" in text
+    assert "| improvement vs greedy | - | >= 10% | 0.1429 | - | - | met |" in text
+    # Swarm: shared 0.36 is 10% below greedy 0.4 (met), independent 0.38 is 5% (missed).
+    assert "| shared | 0.3600 | 0.1000 | 0.4000 | met |" in text and "missed by 0.050" in text
+    assert "Shared weights win: mean S 0.3600 against 0.3800 (5.3% lower)" in text
+    assert "S falls at every step from N = 1 to N = 8 for the policy policy" in text
+    assert "python -m evaluation.static --policy models/static_n1/policy.pt" in text
+
+
+def test_a_missed_patrol_target_says_by_how_much(tmp_path: Path) -> None:
+    text = main(Args(results=_results(tmp_path, patrol_s=0.7, shared_s=0.39))).read_text()
+    # 1 - 0.7/0.8 = 0.125: 0.125 short of 0.25; vs greedy 0: 0.1 short.
+    assert "missed by 0.125" in text and "missed by 0.100" in text
+
+
+def test_a_missing_report_is_named(tmp_path: Path) -> None:
+    root = _results(tmp_path, 0.6, 0.36)
+    (root / "swarm_n4" / "summary.csv").unlink()
+    with pytest.raises(FileNotFoundError, match="swarm_n4"):
+        main(Args(results=root))
