@@ -209,6 +209,9 @@ class TrainConfig:
     gradient steps (paper: 20)."""
     updates_per_epoch: int = 1
     """Gradient steps per network per epoch."""
+    n_step: int = 1
+    """Steps n of the returns in the Double-DQN target (1: eq. 12 as written; n > 1 sums n
+    discounted rewards and bootstraps with gamma^n; docs/agents.md)."""
 
     # --- validation, checkpoints, logging ----------------------------------------------
     eval_every: int = 20_000
@@ -347,6 +350,13 @@ class TrainConfig:
             learning_starts=self.learning_starts,
             actions_per_epoch=self.actions_per_epoch,
             updates_per_epoch=self.updates_per_epoch,
+            n_step=self.n_step,
+            # The camera channels are constant planes: the replay keeps one value each.
+            replay_constant_channels=(
+                tuple(range(2 + int(self.observe_others), 5 + int(self.observe_others)))
+                if self.observe_camera
+                else ()
+            ),
         )
 
     def make_env_config(self, map_shape: tuple[int, int] | None = None) -> EnvConfig:
@@ -961,7 +971,7 @@ def _train(config: TrainConfig) -> Path:
                 # observation, not terminal (truncation), as the learner expects.
                 final_obs = infos["final_obs"] if last else next_obs
                 now = infos["final_info"] if last else infos
-                learner.observe(obs, actions, rewards, final_obs, terminations)
+                learner.observe(obs, actions, rewards, final_obs, terminations, truncations)
                 returns += rewards
                 ctor_best = np.maximum(ctor_best, now["ctor"])
                 coverage += now["coverage_score"]

@@ -383,3 +383,22 @@ def test_export_ships_a_small_policy_with_the_command_that_trained_it(
     assert load_policy(out / "policy.pt").extra["train_command"] == command
     # A folder that is not a run is refused by name.
     assert export_main([str(tmp_path), "--out", str(tmp_path / "x")]) == 2
+
+
+def test_camera_channels_and_n_step_returns_train_end_to_end(tmp_path: Path) -> None:
+    run = train(
+        tiny(tmp_path, "cam", total_steps=200, observe_camera=True, n_step=3, save_replay=True)
+    )
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["env"]["observe_camera"] is True
+    assert saved["ddqn"]["n_step"] == 3 and saved["ddqn"]["replay_constant_channels"] == [2, 3, 4]
+    policy = load_policy(run / "checkpoints" / "latest.pt")
+    assert policy.in_channels == 5
+    env = parallel_env(**{k: v for k, v in policy.env_config.items() if k != "max_cycles"})
+    obs, infos = env.reset(seed=0)
+    assert obs["drone_0"].shape == (5, 64, 64)
+    assert policy(obs, infos)["drone_0"] in range(12)
+    # Each 25-step episode of the 4 copies loses its last n - 1 = 2 steps' transitions.
+    state = load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]
+    assert state["counters"]["env_steps"] == 200
+    assert state["replays"][0]["size"] == 2 * 4 * (25 - 2)

@@ -77,7 +77,13 @@ class DDQNConfig:
         eps_decay: e-folding time of epsilon in environment steps, > 0.
         replay_capacity: Transitions per replay memory, >= 1.
         replay_binary_channels: Observation channels stored as bits in the replay;
-            None = every channel but 0 (DESIGN section 7: channel 0 is the map).
+            None = every channel but 0 (DESIGN section 7: channel 0 is the map) and the
+            constant ones.
+        replay_constant_channels: Observation channels that are one value over the
+            plane (``observe_camera``), stored in the replay as that value.
+        n_step: Steps n of the return in the target, >= 1: a transition stores
+            r_t + gamma r_{t+1} + ... + gamma^(n-1) r_{t+n-1} and s_{t+n}, and the target
+            bootstraps with gamma^n (1 is eq. 12 as written).
         learning_starts: Environment steps before the first gradient step, >= 0.
         actions_per_epoch: Environment steps per epoch (paper: 20), >= 1.
         updates_per_epoch: Gradient steps per network at the end of an epoch, >= 1.
@@ -98,6 +104,8 @@ class DDQNConfig:
     eps_decay: float = 10_000.0
     replay_capacity: int = 100_000
     replay_binary_channels: tuple[int, ...] | None = None
+    replay_constant_channels: tuple[int, ...] = ()
+    n_step: int = 1
     learning_starts: int = 1_000
     actions_per_epoch: int = 20
     updates_per_epoch: int = 1
@@ -127,6 +135,15 @@ class DDQNConfig:
                     "DDQNConfig.replay_binary_channels must be None or a tuple of ints "
                     f">= 0, got {channels!r}"
                 )
+        channels = self.replay_constant_channels
+        if not isinstance(channels, tuple) or not all(
+            isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in channels
+        ):
+            raise ValueError(
+                "DDQNConfig.replay_constant_channels must be a tuple of ints >= 0, got "
+                f"{channels!r}"
+            )
+        _check_int("n_step", self.n_step, 1)
         _check_int("learning_starts", self.learning_starts, 0)
         _check_int("actions_per_epoch", self.actions_per_epoch, 1)
         _check_int("updates_per_epoch", self.updates_per_epoch, 1)
@@ -142,6 +159,7 @@ class DDQNConfig:
         out = dataclasses.asdict(self)
         if self.replay_binary_channels is not None:
             out["replay_binary_channels"] = list(self.replay_binary_channels)
+        out["replay_constant_channels"] = list(self.replay_constant_channels)
         return out
 
     @classmethod
@@ -158,6 +176,8 @@ class DDQNConfig:
         kwargs = dict(data)
         if kwargs.get("replay_binary_channels") is not None:
             kwargs["replay_binary_channels"] = tuple(kwargs["replay_binary_channels"])
+        if "replay_constant_channels" in kwargs:
+            kwargs["replay_constant_channels"] = tuple(kwargs["replay_constant_channels"])
         return cls(**kwargs)
 
 
@@ -244,14 +264,15 @@ def ddqn_loss(
         Q(s, a) values it compared against the targets.
     """
     q_taken = online(batch.obs).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
+    discount = config.gamma**config.n_step  # the transitions hold n-step returns
     with torch.no_grad():
         q_target_next = target(batch.next_obs)
         if config.target == "double":
             y = double_dqn_target(
-                online(batch.next_obs), q_target_next, batch.rewards, batch.dones, config.gamma
+                online(batch.next_obs), q_target_next, batch.rewards, batch.dones, discount
             )
         else:
-            y = max_target(q_target_next, batch.rewards, batch.dones, config.gamma)
+            y = max_target(q_target_next, batch.rewards, batch.dones, discount)
     return td_loss(q_taken, y, config.loss, config.huber_delta), q_taken
 
 

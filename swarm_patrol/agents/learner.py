@@ -22,6 +22,7 @@ transitions to updates.
 
 from __future__ import annotations
 
+import collections
 import copy
 from collections.abc import Mapping
 from typing import Any
@@ -103,6 +104,7 @@ class MultiDroneDDQN:
                 (in_channels, OBS_SIZE, OBS_SIZE),
                 binary_channels=binary,
                 seed=_seed_int(s),
+                constant_channels=cfg.replay_constant_channels,
             )
             for s in replay_seqs
         ]
@@ -110,6 +112,7 @@ class MultiDroneDDQN:
         self.env_steps = 0
         self.n_updates = 0
         self._epochs_seen = 0
+        self._window: collections.deque[tuple[np.ndarray, ...]] = collections.deque()
 
     # ----------------------------------------------------------------- structure
 
@@ -202,6 +205,7 @@ class MultiDroneDDQN:
         rewards: np.ndarray,
         next_obs: np.ndarray,
         dones: np.ndarray,
+        truncations: np.ndarray | None = None,
     ) -> None:
         """Store one joint step of every drone (and of every environment copy).
 
@@ -209,6 +213,14 @@ class MultiDroneDDQN:
         ``dones`` are terminations (no bootstrap), not time-limit truncations; at a
         final step pass the real last observation as ``next_obs``. Adds E to
         :attr:`env_steps`.
+
+        With ``config.n_step`` = n > 1 the steps wait in a window of the last n: each
+        stored transition is ``(s_t, a_t, r_t + gamma r_{t+1} + ... + gamma^(n-1)
+        r_{t+n-1}, s_{t+n}, done)``, its sum cut after a termination (then ``done``).
+        Pass ``truncations`` (episodes ended by a time limit, every copy on the same
+        step): the window then empties, dropping the last n - 1 steps' transitions,
+        which have no n steps left in their episode. Checkpoints taken between episodes
+        lose nothing; the window is not saved.
         """
         tail = self._obs_tail()
         o = self._as_env_drone(obs, "obs", tail)
@@ -222,6 +234,39 @@ class MultiDroneDDQN:
                 raise ValueError(f"{name} has {arr.shape[0]} environment copies, obs has {e}")
         if not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= self.n_actions:
             raise ValueError(f"actions must be integers in [0, {self.n_actions})")
+        ended = False
+        if truncations is not None:
+            t = self._as_env_drone(truncations, "truncations", ()).astype(bool)
+            if t.any() and not t.all() and self.config.n_step > 1:
+                raise ValueError(
+                    "with n_step > 1 every copy must reach its time limit on the same step "
+                    "(truncations all true or all false)"
+                )
+            ended = bool(t.any())
+        self.env_steps += e
+        n_step = self.config.n_step
+        if n_step == 1:
+            self._store(o, a, r, o2, d)
+            return
+        self._window.append((o.copy(), a.copy(), r.copy(), d.copy()))  # callers reuse buffers
+        if len(self._window) == n_step:
+            first_obs, first_actions = self._window[0][0], self._window[0][1]
+            returns = np.zeros(r.shape, dtype=np.float64)
+            alive = np.ones(r.shape, dtype=bool)
+            for k, (_, _, rk, dk) in enumerate(self._window):
+                returns += np.where(alive, self.config.gamma**k * rk, 0.0)
+                alive &= ~dk.astype(bool)
+            self._store(first_obs, first_actions, returns, o2, ~alive)
+            self._window.popleft()
+        if ended:
+            self._window.clear()
+
+    def _store(
+        self, o: np.ndarray, a: np.ndarray, r: np.ndarray, o2: np.ndarray, d: np.ndarray
+    ) -> None:
+        """Add ``(E, N, ...)`` transitions to the replay memories."""
+        tail = self._obs_tail()
+        e = o.shape[0]
         if self.weights == "shared":
             n = e * self.n_drones
             self.replays[0].add(
@@ -230,7 +275,6 @@ class MultiDroneDDQN:
         else:
             for g, memory in enumerate(self.replays):
                 memory.add(o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g])
-        self.env_steps += e
 
     def update(self) -> dict[str, float]:
         """One Double-DQN gradient step of every network, then the soft update (eq. 13).

@@ -12,9 +12,12 @@ as float32, 100,000 transitions with both observations would take 6.6 GB. Here:
   rounding error is at most 2**-12 (about 2.4e-4) absolute and 2**-11 relative for
   values >= 2**-14, and at most 2**-25 absolute below: far under any difference
   that matters to a Q-network (the map itself is a normalised density).
-- *binary* channels (by default every channel but 0) are bit-packed, 512 bytes for
-  64 x 64; :meth:`ReplayMemory.add` rejects values other than 0 and 1 in them so
-  nothing is silently thresholded.
+- *binary* channels (by default every channel but 0 and the constant ones) are
+  bit-packed, 512 bytes for 64 x 64; :meth:`ReplayMemory.add` rejects values other than
+  0 and 1 in them so nothing is silently thresholded.
+- *constant* channels (none by default; the camera channels of ``observe_camera``) hold
+  one value over the whole plane and are stored as that one float32;
+  :meth:`ReplayMemory.add` rejects a plane that is not constant.
 
 Both ``obs`` and ``next_obs`` are stored (no cross-references between transitions),
 so any order of adds from any number of drones and environment copies is correct:
@@ -55,8 +58,9 @@ class ReplayMemory:
         capacity: Maximum number of transitions; the oldest are overwritten.
         obs_shape: ``(C, H, W)`` of one observation.
         binary_channels: Channels stored as packed bits (values must be exactly 0 or
-            1). ``None`` means every channel except channel 0.
+            1). ``None`` means every channel except channel 0 and the constant ones.
         seed: Seed of the sampling generator.
+        constant_channels: Channels whose plane is one value, stored as that value.
     """
 
     def __init__(
@@ -65,6 +69,7 @@ class ReplayMemory:
         obs_shape: Sequence[int] = (2, 64, 64),
         binary_channels: Sequence[int] | None = None,
         seed: int | None = None,
+        constant_channels: Sequence[int] = (),
     ) -> None:
         if not isinstance(capacity, (int, np.integer)) or capacity < 1:
             raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
@@ -72,18 +77,28 @@ class ReplayMemory:
         if len(obs_shape) != 3 or min(obs_shape) < 1:
             raise ValueError(f"obs_shape must be (C, H, W) with sizes >= 1, got {obs_shape}")
         n_channels, height, width = obs_shape
+        constant = sorted({int(c) for c in constant_channels})
+        if any(not 0 <= c < n_channels for c in constant):
+            raise ValueError(
+                f"constant_channels must lie in [0, {n_channels}), got {list(constant_channels)}"
+            )
         if binary_channels is None:
-            binary_channels = range(1, n_channels)
+            binary_channels = [c for c in range(1, n_channels) if c not in constant]
         binary = sorted({int(c) for c in binary_channels})
         if any(not 0 <= c < n_channels for c in binary):
             raise ValueError(
                 f"binary_channels must lie in [0, {n_channels}), got {list(binary_channels)}"
             )
+        if set(binary) & set(constant):
+            raise ValueError(
+                f"channels {sorted(set(binary) & set(constant))} cannot be both binary and constant"
+            )
         self.capacity = int(capacity)
         self.obs_shape: tuple[int, int, int] = obs_shape
         self.binary_channels: tuple[int, ...] = tuple(binary)
+        self.constant_channels: tuple[int, ...] = tuple(constant)
         self.dense_channels: tuple[int, ...] = tuple(
-            c for c in range(n_channels) if c not in binary
+            c for c in range(n_channels) if c not in binary and c not in constant
         )
         self._n_pixels = height * width
         self._n_bytes = (self._n_pixels + 7) // 8
@@ -92,6 +107,8 @@ class ReplayMemory:
         self._next_dense = np.zeros((cap, nd, height, width), dtype=np.float16)
         self._obs_bits = np.zeros((cap, nb, self._n_bytes), dtype=np.uint8)
         self._next_bits = np.zeros((cap, nb, self._n_bytes), dtype=np.uint8)
+        self._obs_const = np.zeros((cap, len(constant)), dtype=np.float32)
+        self._next_const = np.zeros((cap, len(constant)), dtype=np.float32)
         self._actions = np.zeros(cap, dtype=np.int64)
         self._rewards = np.zeros(cap, dtype=np.float32)
         self._dones = np.zeros(cap, dtype=np.uint8)
@@ -113,12 +130,21 @@ class ReplayMemory:
             "next_dense": self._next_dense,
             "obs_bits": self._obs_bits,
             "next_bits": self._next_bits,
+            "obs_const": self._obs_const,
+            "next_const": self._next_const,
             "actions": self._actions,
             "rewards": self._rewards,
             "dones": self._dones,
         }
 
-    def _encode(self, obs: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+    def _encode(self, obs: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        planes = obs[:, self.constant_channels].reshape(obs.shape[0], -1, self._n_pixels)
+        constant = planes[..., 0].astype(np.float32)
+        if planes.size and np.any(planes != planes[..., :1]):
+            raise ValueError(
+                f"{name}: channels {list(self.constant_channels)} are stored as one value "
+                "each and must be constant over the plane"
+            )
         dense = obs[:, self.dense_channels].astype(np.float16)
         if not np.isfinite(dense).all():
             raise ValueError(f"{name}: dense channels must be finite and within float16 range")
@@ -131,7 +157,7 @@ class ReplayMemory:
             )
         flat = binary.reshape(binary.shape[0], binary.shape[1], self._n_pixels)
         bits = np.packbits(flat.astype(np.uint8), axis=-1)
-        return dense, bits
+        return dense, bits, constant
 
     def add(
         self,
@@ -181,22 +207,26 @@ class ReplayMemory:
                 a[-self.capacity :] for a in (obs, next_obs, actions, rewards, dones)
             )
             m = self.capacity
-        obs_dense, obs_bits = self._encode(obs, "obs")
-        next_dense, next_bits = self._encode(next_obs, "next_obs")
+        obs_dense, obs_bits, obs_const = self._encode(obs, "obs")
+        next_dense, next_bits, next_const = self._encode(next_obs, "next_obs")
         idx = (self._pos + np.arange(m)) % self.capacity
         self._obs_dense[idx] = obs_dense
         self._next_dense[idx] = next_dense
         self._obs_bits[idx] = obs_bits
         self._next_bits[idx] = next_bits
+        self._obs_const[idx] = obs_const
+        self._next_const[idx] = next_const
         self._actions[idx] = actions
         self._rewards[idx] = rewards
         self._dones[idx] = dones.astype(bool)
         self._pos = int((self._pos + m) % self.capacity)
         self._size = min(self._size + m, self.capacity)
 
-    def _decode(self, dense: np.ndarray, bits: np.ndarray) -> np.ndarray:
+    def _decode(self, dense: np.ndarray, bits: np.ndarray, constant: np.ndarray) -> np.ndarray:
         out = np.empty((dense.shape[0], *self.obs_shape), dtype=np.float32)
         out[:, self.dense_channels] = dense
+        if self.constant_channels:
+            out[:, self.constant_channels] = constant[:, :, None, None]
         if self.binary_channels:
             unpacked = np.unpackbits(bits, axis=-1, count=self._n_pixels)
             out[:, self.binary_channels] = unpacked.reshape(
@@ -209,8 +239,8 @@ class ReplayMemory:
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size and (idx.min() < 0 or idx.max() >= self._size):
             raise IndexError(f"indices must lie in [0, {self._size})")
-        obs = self._decode(self._obs_dense[idx], self._obs_bits[idx])
-        next_obs = self._decode(self._next_dense[idx], self._next_bits[idx])
+        obs = self._decode(self._obs_dense[idx], self._obs_bits[idx], self._obs_const[idx])
+        next_obs = self._decode(self._next_dense[idx], self._next_bits[idx], self._next_const[idx])
         return ReplaySample(
             obs=torch.from_numpy(obs).to(device),
             actions=torch.from_numpy(self._actions[idx]).to(device),
@@ -238,6 +268,7 @@ class ReplayMemory:
             "capacity": self.capacity,
             "obs_shape": list(self.obs_shape),
             "binary_channels": list(self.binary_channels),
+            "constant_channels": list(self.constant_channels),
             "pos": self._pos,
             "size": n,
             "rng": self.rng.bit_generator.state,
@@ -250,15 +281,22 @@ class ReplayMemory:
         Raises:
             ValueError: If capacity, observation shape or binary channels differ.
         """
-        layout = (state["capacity"], tuple(state["obs_shape"]), tuple(state["binary_channels"]))
-        if layout != (self.capacity, self.obs_shape, self.binary_channels):
+        layout = (
+            state["capacity"],
+            tuple(state["obs_shape"]),
+            tuple(state["binary_channels"]),
+            tuple(state.get("constant_channels", ())),
+        )
+        mine = (self.capacity, self.obs_shape, self.binary_channels, self.constant_channels)
+        if layout != mine:
             raise ValueError(
-                f"replay layout (capacity, obs_shape, binary_channels) = {layout} does not "
-                f"match {(self.capacity, self.obs_shape, self.binary_channels)}"
+                "replay layout (capacity, obs_shape, binary_channels, constant_channels) = "
+                f"{layout} does not match {mine}"
             )
         n = int(state["size"])
         for k, a in self._arrays().items():
-            a[:n] = state["arrays"][k].numpy()
+            if k in state["arrays"]:  # memories saved before constant channels lack them
+                a[:n] = state["arrays"][k].numpy()
         self._size = n
         self._pos = int(state["pos"])
         self.rng.bit_generator.state = state["rng"]

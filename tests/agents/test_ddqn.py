@@ -137,6 +137,8 @@ def test_epsilon_schedule_values() -> None:
         ("actions_per_epoch", 0, r"DDQNConfig.actions_per_epoch must be an int >= 1"),
         ("learning_starts", -1, r"DDQNConfig.learning_starts"),
         ("replay_binary_channels", [1], r"DDQNConfig.replay_binary_channels"),
+        ("replay_constant_channels", [2], r"DDQNConfig.replay_constant_channels"),
+        ("n_step", 0, r"DDQNConfig.n_step must be an int >= 1, got 0"),
     ],
 )
 def test_config_validation_names_field_value_and_range(field: str, value, match: str) -> None:

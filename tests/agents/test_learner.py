@@ -306,3 +306,63 @@ def test_agents_import_only_numpy_torch_and_stdlib() -> None:
                     assert name.startswith(("swarm_patrol.agents", "swarm_patrol.atomic")), (
                         f"{path.name} imports {name}"
                     )
+
+
+def _scalar_obs(value: float) -> np.ndarray:
+    """A (1, 1, 2, 64, 64) observation that encodes one number (to identify states)."""
+    obs = np.zeros((1, 1, 2, 64, 64), dtype=np.float32)
+    obs[..., 0, 0, 0] = value
+    return obs
+
+
+def test_n_step_returns_by_hand() -> None:
+    """n = 3, gamma = 0.5: the stored return of step t is r_t + r_{t+1}/2 + r_{t+2}/4 with
+    s_{t+3}; a termination cuts the sum and sets done; a time limit empties the window."""
+    learner = MultiDroneDDQN(1, 2, _config(n_step=3, gamma=0.5), seed=0)
+    rewards = [1.0, 2.0, 4.0, 8.0, 16.0]
+    dones = [0, 0, 0, 1, 0]
+    for t, (r, d) in enumerate(zip(rewards, dones, strict=True)):
+        learner.observe(
+            _scalar_obs(t / 10), np.array([[t]]), np.array([[r]]), _scalar_obs((t + 1) / 10),
+            np.array([[d]]),
+        )  # fmt: skip
+    memory = learner.replays[0]
+    assert learner.env_steps == 5 and len(memory) == 3  # steps 0, 1, 2 have 3 steps ahead
+    got = memory.get(np.arange(3))
+    assert got.obs[:, 0, 0, 0].tolist() == pytest.approx([0.0, 0.1, 0.2], abs=1e-3)
+    assert got.actions.tolist() == [0, 1, 2]
+    assert got.rewards.tolist() == [1 + 2 / 2 + 4 / 4, 2 + 4 / 2 + 8 / 4, 4 + 8 / 2]
+    assert got.next_obs[:, 0, 0, 0].tolist() == pytest.approx([0.3, 0.4, 0.5], abs=1e-3)
+    assert got.dones.tolist() == [0.0, 1.0, 1.0]  # step 3 terminates
+    # A time limit on the next step: its transition is not yet 3 steps long; all dropped.
+    learner.observe(_scalar_obs(0.5), np.array([[5]]), np.array([[32.0]]), _scalar_obs(0.6),
+                    np.array([[0]]), truncations=np.array([[True]]))  # fmt: skip
+    assert len(memory) == 4  # step 3 ends its episode (done): its return is its own 8
+    assert memory.get(np.array([3])).rewards.tolist() == [8.0]
+    learner.observe(_scalar_obs(0.0), np.array([[0]]), np.array([[1.0]]), _scalar_obs(0.1),
+                    np.array([[0]]))  # fmt: skip
+    assert len(memory) == 4 and len(learner._window) == 1  # a fresh window
+    with pytest.raises(ValueError, match="same step"):
+        two = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
+        obs = np.zeros((2, 1, 2, 64, 64), dtype=np.float32)
+        two.observe(obs, np.zeros((2, 1), int), np.zeros((2, 1)), obs, np.zeros((2, 1)),
+                    truncations=np.array([[True], [False]]))  # fmt: skip
+
+
+def test_n_step_target_bootstraps_with_gamma_to_the_n() -> None:
+    from swarm_patrol.agents.ddqn import ddqn_loss
+    from swarm_patrol.agents.replay import ReplaySample
+
+    class Constant(torch.nn.Module):
+        def __init__(self, value: float) -> None:
+            super().__init__()
+            self.value = torch.nn.Parameter(torch.tensor(value))
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return self.value * torch.ones(x.shape[0], 12)
+
+    obs = torch.zeros(1, 2, 64, 64)
+    batch = ReplaySample(obs, torch.tensor([0]), torch.tensor([1.0]), obs, torch.tensor([0.0]))
+    for n in (1, 3):
+        loss, _ = ddqn_loss(Constant(0.0), Constant(4.0), batch, _config(gamma=0.5, n_step=n))
+        assert loss.item() == pytest.approx((1.0 + 0.5**n * 4.0) ** 2)  # MSE against y

@@ -99,3 +99,33 @@ def test_state_dict_round_trip_via_weights_only() -> None:
         assert torch.equal(x, y)
     with pytest.raises(ValueError, match="layout"):
         ReplayMemory(51).load_state_dict(memory.state_dict())
+
+
+def test_constant_channels_store_one_exact_value_per_plane() -> None:
+    rng = np.random.default_rng(5)
+    obs = _obs(6, rng, channels=5)  # 0 dense, 1 binary, 2-4 constant planes
+    values = rng.random((6, 3), dtype=np.float32)
+    obs[:, 2:] = values[:, :, None, None]
+    memory = ReplayMemory(10, (5, 64, 64), constant_channels=(2, 3, 4), seed=0)
+    assert memory.binary_channels == (1,) and memory.dense_channels == (0,)
+    # Three float32 per observation instead of three 64 x 64 float16 planes.
+    plain = ReplayMemory(10, (5, 64, 64), binary_channels=(1,), seed=0)
+    assert plain.nbytes - memory.nbytes == 10 * 2 * 3 * (64 * 64 * 2 - 4)
+    memory.add(obs, np.arange(6), np.zeros(6), obs[::-1].copy(), np.zeros(6))
+    batch = memory.get(np.arange(6))
+    assert torch.equal(batch.obs[:, 2:], torch.from_numpy(obs[:, 2:]))  # bit for bit
+    assert torch.equal(batch.next_obs[:, 2:], torch.from_numpy(obs[::-1, 2:].copy()))
+    assert torch.equal(batch.obs[:, 1], torch.from_numpy(obs[:, 1]))
+    # A plane that varies is refused, not averaged.
+    bad = obs.copy()
+    bad[0, 3, 5, 5] += 0.5
+    with pytest.raises(ValueError, match=r"channels \[2, 3, 4\] .* constant"):
+        memory.add(bad, np.arange(6), np.zeros(6), obs, np.zeros(6))
+    with pytest.raises(ValueError, match="both binary and constant"):
+        ReplayMemory(10, (5, 64, 64), binary_channels=(1, 2), constant_channels=(2,))
+    # The layout is part of the saved state.
+    clone = ReplayMemory(10, (5, 64, 64), constant_channels=(2, 3, 4), seed=1)
+    clone.load_state_dict(memory.state_dict())
+    assert torch.equal(clone.get(np.arange(6)).obs, batch.obs)
+    with pytest.raises(ValueError, match="layout"):
+        plain.load_state_dict(memory.state_dict())

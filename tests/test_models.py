@@ -1,0 +1,56 @@
+"""The shipped policies in models/: small, loadable on CPU, and driving their own env."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_patrol.agents import load_policy
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.maps import random_relevance_map
+from swarm_patrol.experiments import run_episodes, start_states
+from swarm_patrol.seeds import map_seeds
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Setting -> (drones, mode, weights) of each shipped policy.
+SHIPPED = {
+    "static_n1": (1, "static", "shared"),
+    "dynamic_n1": (1, "dynamic", "shared"),
+    "dynamic_n4_shared": (4, "dynamic", "shared"),
+    "dynamic_n4_independent": (4, "dynamic", "independent"),
+}
+MAX_BYTES = 20 * 1024 * 1024
+
+
+@pytest.mark.parametrize("name", list(SHIPPED))
+def test_shipped_policy_loads_and_acts(name: str) -> None:
+    folder = ROOT / "models" / name
+    path = folder / "policy.pt"
+    assert path.is_file(), f"{path} is missing"
+    assert path.stat().st_size <= MAX_BYTES
+    policy = load_policy(path, device="cpu")
+    n, mode, weights = SHIPPED[name]
+    assert (policy.n_drones, policy.weights) == (n, weights)
+    config = EnvConfig.from_dict(policy.env_config)
+    assert (config.n_drones, config.mode) == (n, mode)
+    assert policy.in_channels == config.n_channels
+    # The records travel with it, and the README gives the command that trained it.
+    recorded = json.loads((folder / "config.json").read_text())
+    assert recorded["env"] == policy.env_config
+    command = policy.extra["train_command"]
+    assert (
+        command.startswith("python -m training.train")
+        and command in (folder / "README.md").read_text()
+    )
+    # A few greedy steps on a test map: valid actions, the drones move.
+    config = config.replace(max_cycles=20)
+    seed = map_seeds("test", 1)[0]
+    relevance = random_relevance_map(config.map_shape, seed)
+    starts = [start_states(0, seed, run, config) for run in range(2)]
+    episodes = run_episodes(config, str(path), [relevance] * 2, starts, [0, 1])
+    for episode in episodes:
+        assert episode.actions.min() >= 0 and episode.actions.max() < 12
+        assert not np.array_equal(episode.states[0], episode.states[-1])
