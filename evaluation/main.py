@@ -101,9 +101,13 @@ def _validation_points(metrics: list[dict[str, str]]) -> list[tuple[int, float]]
 def _numbers(row: dict[str, str], columns: list[str]) -> list[object]:
     out: list[object] = []
     for c in columns:
-        try:
-            out.append(float(row[c]))
-        except (TypeError, ValueError):
+        for kind in (int, float):
+            try:
+                out.append(kind(row[c]))
+                break
+            except (TypeError, ValueError):
+                continue
+        else:
             out.append(row[c])
     return out
 

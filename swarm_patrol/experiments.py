@@ -893,8 +893,7 @@ def run_patrol(args: PatrolArgs) -> Path:
                       "idleness_worst", "reward_per_drone"]  # fmt: skip
     write_csv_atomic(
         out / "summary.csv",
-        [dict(zip(summary_fields, [spec, *row[1:]], strict=True))
-         for spec, row in zip(policies, summary, strict=True)],
+        [dict(zip(summary_fields, row, strict=True)) for row in summary],
     )  # fmt: skip
     per_map = []
     for res in results:
