@@ -149,7 +149,7 @@ def _swarm(results: Path) -> list[str]:
         "the swarm report).\n",
         markdown_table(["N", *labels], grid),
         f"\nS {'falls' if falls else 'does not fall'} at every step from N = {ns[0]} to "
-        f"N = {ns[-1]} for the {labels[0]} policy. "
+        f"N = {ns[-1]} for the learned policy. "
         f"[swarm/report.md](swarm/report.md) · `{COMMANDS['swarm']}`\n",
     ]
     return lines

@@ -55,7 +55,7 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     # Swarm: shared 0.36 is 10% below greedy 0.4 (met), independent 0.38 is 5% (missed).
     assert "| shared | 0.3600 | 0.1000 | 0.4000 | met |" in text and "missed by 0.050" in text
     assert "Shared weights win: mean S 0.3600 against 0.3800 (5.3% lower)" in text
-    assert "S falls at every step from N = 1 to N = 8 for the policy policy" in text
+    assert "S falls at every step from N = 1 to N = 8 for the learned policy" in text
     assert "python -m evaluation.static --policy models/static_n1/policy.pt" in text
 
 
