@@ -200,7 +200,8 @@ def main(args: Args) -> Path:
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
     test_seed = map_seeds("test", 1)[0]
-    text = ["# swarm_patrol: quick reproduction\n"]
+    title = "quick train and evaluate" if args.train else "quick reproduction"
+    text = [f"# swarm_patrol: {title}\n"]
 
     if args.train:
         quick_eval = dict(eval_every=max(1_000, args.total_steps // 6), eval_maps=4, eval_starts=2)
