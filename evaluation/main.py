@@ -235,7 +235,10 @@ def main(args: Args) -> Path:
                     f"{test_seed}."]  # fmt: skip
     else:
         assert paths is not None
-        text += _static_section(out, paths["static"], args, f"Shipped policy `{paths['static']}`")
+        shown = paths["static"]
+        if shown.is_relative_to(ROOT):
+            shown = shown.relative_to(ROOT)
+        text += _static_section(out, paths["static"], args, f"Shipped policy `{shown}`")
         text += _dynamic_sections(out, paths, args)
         static_gif = _gif(paths["static"], out / "policy_static.gif", args.seed, test_seed)
         swarm_gif = _gif(
