@@ -32,6 +32,8 @@ COMMANDS = {
     "swarm_n4": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
     "--independent models/dynamic_n4_independent/policy.pt --maps 100 --n-drones 4 "
     "--compare zigzag greedy --workers 2 --out results/swarm_n4",
+    "gzip": "gzip -9 -kf results/static/runs.csv  # the per-run table, kept as runs.csv.gz",
+    "gif": "python -m evaluation.compare --results results --gif  # a four-drone patrol",
     "page": "python -m evaluation.compare --results results",
 }
 
@@ -42,6 +44,26 @@ class Args:
 
     results: Path = Path("results")
     """Folder holding the suites' output folders; README.md is written there."""
+    gif: bool = False
+    """Only record the GIF of the shared-weights policy's four drones patrolling the first
+    test map (150 steps) into swarm_n4/, and stop."""
+    models: Path = Path("models")
+    """Folder of the shipped policies (for --gif)."""
+
+
+def record_gif(results: Path, models: Path) -> Path:
+    """The four-drone patrol GIF of the shipped shared-weights policy."""
+    import swarm_patrol
+    from swarm_patrol.agents import load_policy
+    from swarm_patrol.render import record_episode
+    from swarm_patrol.seeds import map_seeds
+
+    policy = load_policy(models / "dynamic_n4_shared" / "policy.pt")
+    options = {k: v for k, v in policy.env_config.items() if k != "max_cycles"}
+    env = swarm_patrol.parallel_env(render_mode="rgb_array", **options, max_cycles=150)
+    out = results / "swarm_n4" / GIF_NAME
+    record_episode(env, policy, out, seed=0, options={"map_seed": map_seeds("test", 1)[0]}, fps=20)
+    return out
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -136,6 +158,7 @@ def _swarm(results: Path) -> list[str]:
         f"win: mean S {s[better]:.4f} against {s[other]:.4f} "
         f"({1 - s[better] / s[other]:.1%} lower).\n",
         f"[swarm_n4/report.md](swarm_n4/report.md) · `{COMMANDS['swarm_n4']}`\n",
+        f"![four drones, shared weights, first test map](swarm_n4/{GIF_NAME})\n",
     ]
     sizes = _rows(results / "swarm" / "summary.csv")
     ns = sorted({int(r["n_drones"]) for r in sizes})
@@ -156,17 +179,21 @@ def _swarm(results: Path) -> list[str]:
 
 
 PATROL_TITLE = "Patrolling, one drone (paper Fig. 7), resolution-aware update (default)"
+GIF_NAME = "patrol_4_drones_shared.gif"
 
 
 def main(args: Args) -> Path:
     results = args.results
+    if args.gif:
+        return record_gif(results, args.models)
     text = [
         "# Results: the shipped policies against the paper and the baselines\n",
         "Every figure is read from the suites' summary.csv files as measured, on held-out "
         "test maps (seeds 2,000,000 on) never used in training or tuning; policies act "
         "greedily on their own observations. The policies are in `models/` (each with its "
         "training command); the exact optimum and the greedy baseline read the whole map "
-        "and are references, not policies.\n",
+        "and are references, not policies. The static suite's per-run table is kept "
+        "gzipped (`static/runs.csv.gz`).\n",
         *_static(results),
         *_patrol(results, "patrol", PATROL_TITLE),
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
@@ -185,4 +212,4 @@ if __name__ == "__main__":
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
-    print(f"page written to {path}")
+    print(f"written: {path}")
