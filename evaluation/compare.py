@@ -103,7 +103,8 @@ def _static(results: Path) -> list[str]:
         "## Static maps, one drone (paper Table 1)\n",
         f"{policy['runs']} runs: 100 test maps x 50 random lattice starts, 200 actions each; "
         "a run's CTOR is the best along its trajectory. The paper's figures are on its own "
-        "maps and optimum (its K = 32 lattice with doubled steps, our K = 8).\n",
+        "maps, against its exact optimum on 8 values per parameter (its 32-value lattice "
+        "with the steps doubled twice), as our K = 8.\n",
         markdown_table(
             ["figure", "paper", "target", "policy", "greedy", "random", "target holds"], table
         ),
