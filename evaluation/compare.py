@@ -53,17 +53,13 @@ class Args:
 
 def record_gif(results: Path, models: Path) -> Path:
     """The four-drone patrol GIF of the shipped shared-weights policy."""
-    import swarm_patrol
-    from swarm_patrol.agents import load_policy
-    from swarm_patrol.render import record_episode
+    from swarm_patrol.render import record_policy_gif
     from swarm_patrol.seeds import map_seeds
 
-    policy = load_policy(models / "dynamic_n4_shared" / "policy.pt")
-    options = {k: v for k, v in policy.env_config.items() if k != "max_cycles"}
-    env = swarm_patrol.parallel_env(render_mode="rgb_array", **options, max_cycles=150)
-    out = results / "swarm_n4" / GIF_NAME
-    record_episode(env, policy, out, seed=0, options={"map_seed": map_seeds("test", 1)[0]}, fps=20)
-    return out
+    return record_policy_gif(
+        models / "dynamic_n4_shared" / "policy.pt", results / "swarm_n4" / GIF_NAME,
+        map_seed=map_seeds("test", 1)[0], max_cycles=150,
+    )  # fmt: skip
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

@@ -34,7 +34,6 @@ import tyro
 # Sleeping, not spinning, OpenMP workers (see training/train.py); before torch loads.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import swarm_patrol
 from swarm_patrol.experiments import (
     PatrolArgs,
     StaticArgs,
@@ -43,7 +42,7 @@ from swarm_patrol.experiments import (
     run_static,
     run_swarm,
 )
-from swarm_patrol.render import record_episode
+from swarm_patrol.render import record_policy_gif
 from swarm_patrol.reporting import markdown_table, prepare_out, write_text_atomic
 from swarm_patrol.seeds import map_seeds
 from swarm_patrol.training import TrainConfig, plot_learning_curve, train
@@ -180,16 +179,6 @@ def _dynamic_sections(out: Path, paths: dict[str, Path], args: Args) -> list[str
     ]
 
 
-def _gif(policy_path: Path, out: Path, seed: int, map_seed: int, **env: object) -> Path:
-    from swarm_patrol.agents import load_policy
-
-    policy = load_policy(policy_path)
-    options = {k: v for k, v in policy.env_config.items() if k != "max_cycles"} | env
-    frames = swarm_patrol.parallel_env(render_mode="rgb_array", **options)
-    record_episode(frames, policy, out, seed=seed, options={"map_seed": map_seed}, fps=20)
-    return out
-
-
 def main(args: Args) -> Path:
     if args.quick:
         changes = {"maps": 2, "runs": 5}
@@ -230,7 +219,9 @@ def main(args: Args) -> Path:
             markdown_table(["env steps", "validation CTOR / optimum K=8"], curve),
             "\nTraining run (config, metrics, TensorBoard, checkpoints): [train/](train/).\n",
         ]
-        static_gif = _gif(best, out / "policy_static.gif", args.seed, test_seed)
+        static_gif = record_policy_gif(
+            best, out / "policy_static.gif", seed=args.seed, map_seed=test_seed
+        )
         pictures = [f"- [{static_gif.name}]({static_gif.name}): the trained drone, test map "
                     f"{test_seed}."]  # fmt: skip
     else:
@@ -240,10 +231,12 @@ def main(args: Args) -> Path:
             shown = shown.relative_to(ROOT)
         text += _static_section(out, paths["static"], args, f"Shipped policy `{shown}`")
         text += _dynamic_sections(out, paths, args)
-        static_gif = _gif(paths["static"], out / "policy_static.gif", args.seed, test_seed)
-        swarm_gif = _gif(
-            paths["shared"], out / "swarm_shared_patrol.gif", args.seed, test_seed,
-            max_cycles=150 if args.quick else 400,
+        static_gif = record_policy_gif(
+            paths["static"], out / "policy_static.gif", seed=args.seed, map_seed=test_seed
+        )
+        swarm_gif = record_policy_gif(
+            paths["shared"], out / "swarm_shared_patrol.gif", seed=args.seed,
+            map_seed=test_seed, max_cycles=150 if args.quick else 400,
         )  # fmt: skip
         pictures = [
             f"- [{static_gif.name}]({static_gif.name}): the static policy, test map {test_seed}.",

@@ -161,3 +161,24 @@ def record_episode(
         frames.append(env.render())
         count += 1
     return write_gif(frames, path, fps=fps)
+
+
+def record_policy_gif(
+    checkpoint: str | os.PathLike[str],
+    path: str | os.PathLike[str],
+    *,
+    seed: int = 0,
+    map_seed: int | None = None,
+    fps: int = 20,
+    **env_options: Any,
+) -> Path:
+    """A GIF of a checkpoint policy (``load_policy``) flying in its own saved env config
+    (``env_options`` override fields, e.g. ``max_cycles``), on map ``map_seed``."""
+    import swarm_patrol
+    from swarm_patrol.agents import load_policy
+
+    policy = load_policy(checkpoint)
+    options = {k: v for k, v in policy.env_config.items() if k != "max_cycles"} | env_options
+    env = swarm_patrol.parallel_env(render_mode="rgb_array", **options)
+    reset = {"map_seed": map_seed} if map_seed is not None else None
+    return record_episode(env, policy, path, seed=seed, options=reset, fps=fps)
