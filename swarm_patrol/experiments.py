@@ -318,10 +318,6 @@ def run_episode(
     )
 
 
-#: Per-agent keys of ``SwarmPatrolEnv``'s infos that the batched runner hands to policies.
-_INFO_KEYS = ("state", "footprint", "footprint_area", "k", "observed_relevance", "ctor", "blocked")
-
-
 class _CopyView:
     """What a baseline reads from its environment, for copy ``e`` of a batch."""
 
@@ -342,8 +338,12 @@ class _CopyView:
 
 
 def _copy_infos(infos: Mapping[str, Any], e: int, agents: list[str]) -> dict[str, dict]:
+    """Copy ``e``'s per-agent infos, as ``SwarmPatrolEnv`` gives them, from batched ones."""
+    from swarm_patrol.vector import INFO_KEYS
+
     shared = {"coverage_score": float(infos["coverage_score"][e])}
-    return {a: {key: infos[key][e, i] for key in _INFO_KEYS} | shared for i, a in enumerate(agents)}
+    per_drone = [key for key in INFO_KEYS if key not in shared]
+    return {a: {key: infos[key][e, i] for key in per_drone} | shared for i, a in enumerate(agents)}
 
 
 def run_episodes(

@@ -333,6 +333,9 @@ class TrainConfig:
 
     def ddqn_config(self) -> DDQNConfig:
         """The learner's hyper-parameters."""
+        camera = EnvConfig(
+            observe_others=self.observe_others, observe_camera=self.observe_camera
+        ).camera_channel
         return DDQNConfig(
             network=self.network,
             gamma=self.gamma,
@@ -352,11 +355,7 @@ class TrainConfig:
             updates_per_epoch=self.updates_per_epoch,
             n_step=self.n_step,
             # The camera channels are constant planes: the replay keeps one value each.
-            replay_constant_channels=(
-                tuple(range(2 + int(self.observe_others), 5 + int(self.observe_others)))
-                if self.observe_camera
-                else ()
-            ),
+            replay_constant_channels=() if camera is None else (camera, camera + 1, camera + 2),
         )
 
     def make_env_config(self, map_shape: tuple[int, int] | None = None) -> EnvConfig:

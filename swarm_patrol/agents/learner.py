@@ -39,6 +39,11 @@ WEIGHTS = ("shared", "independent")
 STATE_VERSION = 1
 
 
+#: Keys of a policy-only learner state (``state_dict(resumable=False)``).
+POLICY_KEYS = ("version", "n_drones", "in_channels", "n_actions", "weights", "seed", "config",
+               "online", "counters")  # fmt: skip
+
+
 def _seed_int(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1, dtype=np.uint64)[0])
 
@@ -363,13 +368,14 @@ class MultiDroneDDQN:
             "epochs_seen": self._epochs_seen,
         }
         if not resumable:
-            return {
-                "version": STATE_VERSION,
-                **self.describe(),
-                "resumable": False,
-                "online": self.online.stacked_state(),
-                "counters": counters,
-            }
+            return self.policy_state(
+                {
+                    "version": STATE_VERSION,
+                    **self.describe(),
+                    "online": self.online.stacked_state(),
+                    "counters": counters,
+                }
+            )
         return {
             "version": STATE_VERSION,
             **self.describe(),
@@ -385,6 +391,12 @@ class MultiDroneDDQN:
             },
             "replays": [m.state_dict() for m in self.replays] if include_replay else None,
         }
+
+    @staticmethod
+    def policy_state(state: Mapping[str, Any]) -> dict[str, Any]:
+        """The policy-only part of a :meth:`state_dict` (``resumable=False``): what
+        :meth:`describe` records, the online weights and the counters."""
+        return {key: state[key] for key in POLICY_KEYS if key in state} | {"resumable": False}
 
     def load_state_dict(self, state: Mapping[str, Any], restore_torch_rng: bool = True) -> None:
         """Restore :meth:`state_dict` output into this learner.

@@ -184,11 +184,6 @@ def load_checkpoint(path: str | os.PathLike[str], device: torch.device | str = "
     return data
 
 
-#: Keys of a learner state that a policy-only checkpoint keeps (``resumable=False``).
-POLICY_KEYS = ("version", "n_drones", "in_channels", "n_actions", "weights", "seed", "config",
-               "online", "counters")  # fmt: skip
-
-
 def export_policy(
     source: str | os.PathLike[str],
     destination: str | os.PathLike[str],
@@ -206,13 +201,10 @@ def export_policy(
         CheckpointError: If ``source`` is not a readable checkpoint.
     """
     data = load_checkpoint(source)
-    learner = data["learner"]
-    kept = {key: learner[key] for key in POLICY_KEYS if key in learner}
-    kept["resumable"] = False
     payload = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
-        "learner": kept,
+        "learner": MultiDroneDDQN.policy_state(data["learner"]),
         "env_config": _json_compatible(data["env_config"], "env_config"),
         "extra": _json_compatible({**data["extra"], **(extra or {})}, "extra"),
     }
