@@ -67,6 +67,7 @@ from swarm_patrol.agents import (
 )
 from swarm_patrol.config import MODES, EnvConfig
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
+from swarm_patrol.teacher import TEACHERS, GreedyTeacher, OptimumTeacher
 from swarm_patrol.vector import BatchedSwarmPatrol
 
 #: ``total_steps`` of a new run when none is given.
@@ -213,6 +214,24 @@ class TrainConfig:
     """Steps n of the returns in the Double-DQN target (1: eq. 12 as written; n > 1 sums n
     discounted rewards and bootstraps with gamma^n; docs/agents.md)."""
 
+    # --- teacher (static mode; swarm_patrol.teacher) -----------------------------------
+    teacher: Literal["none", "optimum", "greedy"] = "none"
+    """Static mode: a teacher that reads the training map labels every stored transition
+    (DQfD large-margin loss, weight teacher_weight) and takes the behaviour action with
+    probability teacher_prob (roll-in). 'optimum' flies to the map's exact K =
+    teacher_lattice optimum and then climbs; 'greedy' is the one-step lookahead.
+    Training only: the policy is still the network alone (swarm_patrol.teacher)."""
+    teacher_weight: float = 0.0
+    """lambda of the teacher's margin loss added to the TD loss; 0: the teacher only leads
+    the behaviour (with the CPU network the margin loss held learning back: docs/training.md)."""
+    teacher_margin: float = 0.8
+    """Margin l(a_T, a) of the teacher loss, in Q units (reward scale x CTOR)."""
+    teacher_prob: float = 0.3
+    """Probability that a drone's behaviour action is the teacher's instead of the
+    epsilon-greedy one (with teacher='optimum'); 0: the teacher only labels."""
+    teacher_lattice: int = 8
+    """K of the exact optimum the teacher flies to (8: about 6 ms per map)."""
+
     # --- validation, checkpoints, logging ----------------------------------------------
     eval_every: int = 20_000
     """Validate after the round that crosses each multiple of this many environment steps
@@ -283,6 +302,21 @@ class TrainConfig:
         if self.eval_steps is not None:
             _positive_int("eval_steps", self.eval_steps)
         _positive_int("eval_burn_in", self.eval_burn_in, 0)
+        _choice("teacher", self.teacher, TEACHERS)
+        if self.teacher != "none" and self.mode != "static":
+            raise ValueError(
+                f"TrainConfig.teacher={self.teacher!r} needs mode='static' (a dynamic map "
+                "has no fixed map to label with)"
+            )
+        if not (
+            isinstance(self.teacher_prob, (int, float))
+            and not isinstance(self.teacher_prob, bool)
+            and 0.0 <= self.teacher_prob <= 1.0
+        ):
+            raise ValueError(
+                f"TrainConfig.teacher_prob must be a number in [0, 1], got {self.teacher_prob!r}"
+            )
+        _positive_int("teacher_lattice", self.teacher_lattice, 2)
         if self.mode == "dynamic" and self.eval_burn_in >= self.validation_steps:
             raise ValueError(
                 f"TrainConfig.eval_burn_in ({self.eval_burn_in}) must be < the validation "
@@ -354,6 +388,8 @@ class TrainConfig:
             actions_per_epoch=self.actions_per_epoch,
             updates_per_epoch=self.updates_per_epoch,
             n_step=self.n_step,
+            teacher_weight=self.teacher_weight if self.teacher != "none" else 0.0,
+            teacher_margin=self.teacher_margin,
             # The camera channels are constant planes: the replay keeps one value each.
             replay_constant_channels=() if camera is None else (camera, camera + 1, camera + 2),
         )
@@ -816,6 +852,18 @@ def _train(config: TrainConfig) -> Path:
     envs = BatchedSwarmPatrol(
         config.num_envs, relevance_map=fixed_map, config=env_config, threads=1
     )
+    teacher: OptimumTeacher | GreedyTeacher | None = None
+    teacher_rng = None
+    if config.teacher != "none":
+        teacher = (
+            OptimumTeacher(env_config, config.teacher_lattice)
+            if config.teacher == "optimum"
+            else GreedyTeacher(env_config)
+        )
+        # Its own generator, so that the default run's draws stay as they were.
+        teacher_rng = np.random.default_rng([config.seed, 0x7EAC])
+        if checkpoint is not None and "teacher_rng" in checkpoint["extra"]:
+            teacher_rng.bit_generator.state = checkpoint["extra"]["teacher_rng"]
     validator = Validator(config, env_config, fixed_map)
     if config.eval_greedy:
         validator.reference()
@@ -848,12 +896,15 @@ def _train(config: TrainConfig) -> Path:
             writer.add_scalar(f"val/{key}", value, 0)
 
     def checkpoint_extra() -> dict[str, Any]:
-        return {
+        extra = {
             "run": state.to_dict(),
             "run_rng": rng.bit_generator.state,
             "train_config": config.to_dict(),
             "run_name": run_dir.name,
         }
+        if teacher_rng is not None:
+            extra["teacher_rng"] = teacher_rng.bit_generator.state
+        return extra
 
     def save(name: str, include_replay: bool = False) -> None:
         with _learner_config(learner, ddqn):  # the file records the run's real config
@@ -939,6 +990,9 @@ def _train(config: TrainConfig) -> Path:
                 options["map_seed"] = seeds.training_map_seeds(rng, config.num_envs).tolist()
             reset_seeds = rng.integers(0, 2**31 - 1, size=config.num_envs).tolist()
             obs, infos = envs.reset(seed=reset_seeds, options=options)
+            if teacher is not None:
+                teacher.set_maps(envs.relevance_maps)
+                torch.set_num_threads(threads)  # numba's kernel reset libgomp's count
             ctor_best = infos["ctor"].copy()
             returns = np.zeros((config.num_envs, config.n_drones))
             coverage = np.zeros(config.num_envs)
@@ -947,6 +1001,11 @@ def _train(config: TrainConfig) -> Path:
             pending = False  # the updates due after the previous observe have not run
             for t in range(config.episode_length):
                 actions = learner.act(obs)
+                taught = None
+                if teacher is not None:
+                    taught = teacher.actions(infos["state"])
+                    follow = teacher_rng.random(taught.shape) < config.teacher_prob
+                    actions = np.where(follow, taught, actions)
                 if stepper is not None:
                     # The copies step in the other thread while this one runs the updates
                     # due after the previous step; numba's kernels and torch's ops release
@@ -970,7 +1029,7 @@ def _train(config: TrainConfig) -> Path:
                 # observation, not terminal (truncation), as the learner expects.
                 final_obs = infos["final_obs"] if last else next_obs
                 now = infos["final_info"] if last else infos
-                learner.observe(obs, actions, rewards, final_obs, terminations, truncations)
+                learner.observe(obs, actions, rewards, final_obs, terminations, truncations, taught)
                 returns += rewards
                 ctor_best = np.maximum(ctor_best, now["ctor"])
                 coverage += now["coverage_score"]

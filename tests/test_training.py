@@ -402,3 +402,40 @@ def test_camera_channels_and_n_step_returns_train_end_to_end(tmp_path: Path) -> 
     state = load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]
     assert state["counters"]["env_steps"] == 200
     assert state["replays"][0]["size"] == 2 * 4 * (25 - 2)
+
+
+def test_the_optimum_teacher_labels_transitions_leads_the_behaviour_and_resumes_exactly(
+    tmp_path: Path,
+) -> None:
+    options = {"teacher": "optimum", "teacher_prob": 0.5, "teacher_weight": 1.0}
+    options |= {"save_replay": True, "seed": 8}
+    whole = train(tiny(tmp_path, "whole", total_steps=200, **options))
+    part = train(tiny(tmp_path, "part", total_steps=100, **options))
+    train(TrainConfig(resume=part, total_steps=200, progress=False))
+    # The teacher's generator is saved with the run: the resumed run is the same run.
+    assert (part / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
+    saved = json.loads((whole / "config.json").read_text())
+    assert saved["ddqn"]["teacher_weight"] == 1.0 and saved["ddqn"]["teacher_margin"] == 0.8
+    arrays = load_checkpoint(whole / "checkpoints" / "latest.pt")["learner"]["replays"][0]
+    teacher = arrays["arrays"]["teacher"].numpy()
+    actions = arrays["arrays"]["actions"].numpy()
+    assert len(teacher) == 200 and teacher.min() >= 0  # every transition is labelled
+    # Half the actions are the teacher's by the coin, and some of the rest agree by chance.
+    assert 0.5 <= (teacher == actions).mean() <= 0.8
+    # Without the teacher the margin loss is off.
+    assert tiny(tmp_path, "plain").ddqn_config().teacher_weight == 0.0
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"teacher": "oracle"}, r"TrainConfig\.teacher must be one of"),
+        ({"teacher": "optimum", "mode": "dynamic"}, r"needs mode='static'"),
+        ({"teacher": "optimum", "teacher_prob": 1.5}, r"teacher_prob must be a number in \[0, 1\]"),
+        ({"teacher": "optimum", "teacher_margin": 0.0}, r"teacher_margin"),
+        ({"teacher_lattice": 1}, r"teacher_lattice"),
+    ],
+)
+def test_bad_teacher_options_are_refused(changes: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        TrainConfig(**changes)

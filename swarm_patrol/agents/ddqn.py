@@ -88,6 +88,11 @@ class DDQNConfig:
         actions_per_epoch: Environment steps per epoch (paper: 20), >= 1.
         updates_per_epoch: Gradient steps per network at the end of an epoch, >= 1.
         fused_adam: Use ``Adam(fused=True)`` where the device supports it.
+        teacher_weight: lambda of the large-margin teacher loss (DQfD, Hester et al.
+            2018) added to the TD loss, >= 0; 0 (the default, the paper) turns it off.
+            The loss is the mean over the mini-batch transitions that carry a teacher
+            action a_T of max_a [Q(s, a) + l(a_T, a)] - Q(s, a_T).
+        teacher_margin: l(a_T, a) for a != a_T (0 for a = a_T), > 0.
     """
 
     network: Literal["paper", "cpu"] = "paper"
@@ -110,6 +115,8 @@ class DDQNConfig:
     actions_per_epoch: int = 20
     updates_per_epoch: int = 1
     fused_adam: bool = True
+    teacher_weight: float = 0.0
+    teacher_margin: float = 0.8
 
     def __post_init__(self) -> None:
         _check_choice("network", self.network, sorted(NETWORKS))
@@ -147,6 +154,8 @@ class DDQNConfig:
         _check_int("learning_starts", self.learning_starts, 0)
         _check_int("actions_per_epoch", self.actions_per_epoch, 1)
         _check_int("updates_per_epoch", self.updates_per_epoch, 1)
+        _check_float("teacher_weight", self.teacher_weight, 0.0, math.inf)
+        _check_float("teacher_margin", self.teacher_margin, 0.0, math.inf, low_open=True)
         if not isinstance(self.fused_adam, bool):
             raise ValueError(f"DDQNConfig.fused_adam must be a bool, got {self.fused_adam!r}")
 
@@ -254,16 +263,34 @@ def make_adam(params: Iterable[nn.Parameter], lr: float, fused: bool = True) -> 
     return torch.optim.Adam(params, lr=lr)
 
 
+def margin_loss(q: torch.Tensor, teacher_actions: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD's large-margin loss: mean of max_a [Q(s, a) + l(a_T, a)] - Q(s, a_T).
+
+    Args:
+        q: ``(B, A)`` online Q-values of s.
+        teacher_actions: ``(B,)`` the teacher's actions, -1 where there is none (those
+            rows are left out of the mean; all -1 gives 0).
+        margin: l(a_T, a) for a != a_T.
+    """
+    given = teacher_actions >= 0
+    labels = teacher_actions.clamp(min=0)
+    penalties = torch.full_like(q, margin).scatter_(1, labels.unsqueeze(1), 0.0)
+    gap = (q + penalties).max(dim=1).values - q.gather(1, labels.unsqueeze(1)).squeeze(1)
+    return (gap * given).sum() / given.sum().clamp(min=1)
+
+
 def ddqn_loss(
     online: nn.Module, target: nn.Module, batch: ReplaySample, config: DDQNConfig
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """TD loss of one network on one mini-batch (eq. 9 with the target of eq. 12 or 11).
+    """TD loss of one network on one mini-batch (eq. 9 with the target of eq. 12 or 11),
+    plus ``teacher_weight`` x :func:`margin_loss` where the batch carries teacher actions.
 
     Returns:
         The scalar loss (differentiable in ``online``'s parameters) and the ``(B,)``
         Q(s, a) values it compared against the targets.
     """
-    q_taken = online(batch.obs).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
+    q_all = online(batch.obs)
+    q_taken = q_all.gather(1, batch.actions.unsqueeze(1)).squeeze(1)
     discount = config.gamma**config.n_step  # the transitions hold n-step returns
     with torch.no_grad():
         q_target_next = target(batch.next_obs)
@@ -273,7 +300,11 @@ def ddqn_loss(
             )
         else:
             y = max_target(q_target_next, batch.rewards, batch.dones, discount)
-    return td_loss(q_taken, y, config.loss, config.huber_delta), q_taken
+    loss = td_loss(q_taken, y, config.loss, config.huber_delta)
+    if config.teacher_weight > 0 and batch.teacher_actions is not None:
+        teacher = margin_loss(q_all, batch.teacher_actions, config.teacher_margin)
+        loss = loss + config.teacher_weight * teacher
+    return loss, q_taken
 
 
 def gradient_step(

@@ -211,6 +211,7 @@ class MultiDroneDDQN:
         next_obs: np.ndarray,
         dones: np.ndarray,
         truncations: np.ndarray | None = None,
+        teacher_actions: np.ndarray | None = None,
     ) -> None:
         """Store one joint step of every drone (and of every environment copy).
 
@@ -226,6 +227,9 @@ class MultiDroneDDQN:
         step): the window then empties, dropping the last n - 1 steps' transitions,
         which have no n steps left in their episode. Checkpoints taken between episodes
         lose nothing; the window is not saved.
+
+        ``teacher_actions`` (same shape as ``actions``, -1 for none) are a teacher's
+        actions in ``obs``, stored for the margin loss (``config.teacher_weight``).
         """
         tail = self._obs_tail()
         o = self._as_env_drone(obs, "obs", tail)
@@ -233,8 +237,24 @@ class MultiDroneDDQN:
         a = self._as_env_drone(actions, "actions", ())
         r = self._as_env_drone(rewards, "rewards", ())
         d = self._as_env_drone(dones, "dones", ())
+        if teacher_actions is None:
+            teach = np.full(a.shape, -1, dtype=np.int64)
+        else:
+            teach = self._as_env_drone(teacher_actions, "teacher_actions", ())
+            if (
+                not np.issubdtype(teach.dtype, np.integer)
+                or teach.min() < -1
+                or teach.max() >= self.n_actions
+            ):
+                raise ValueError(f"teacher_actions must be integers in [-1, {self.n_actions})")
         e = o.shape[0]
-        for name, arr in (("next_obs", o2), ("actions", a), ("rewards", r), ("dones", d)):
+        for name, arr in (
+            ("next_obs", o2),
+            ("actions", a),
+            ("rewards", r),
+            ("dones", d),
+            ("teacher_actions", teach),
+        ):
             if arr.shape[0] != e:
                 raise ValueError(f"{name} has {arr.shape[0]} environment copies, obs has {e}")
         if not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= self.n_actions:
@@ -251,23 +271,30 @@ class MultiDroneDDQN:
         self.env_steps += e
         n_step = self.config.n_step
         if n_step == 1:
-            self._store(o, a, r, o2, d)
+            self._store(o, a, r, o2, d, teach)
             return
-        self._window.append((o.copy(), a.copy(), r.copy(), d.copy()))  # callers reuse buffers
+        # callers reuse buffers: copy
+        self._window.append((o.copy(), a.copy(), r.copy(), d.copy(), teach.copy()))
         if len(self._window) == n_step:
-            first_obs, first_actions = self._window[0][0], self._window[0][1]
+            first_obs, first_actions, _, _, first_teach = self._window[0]
             returns = np.zeros(r.shape, dtype=np.float64)
             alive = np.ones(r.shape, dtype=bool)
-            for k, (_, _, rk, dk) in enumerate(self._window):
+            for k, (_, _, rk, dk, _) in enumerate(self._window):
                 returns += np.where(alive, self.config.gamma**k * rk, 0.0)
                 alive &= ~dk.astype(bool)
-            self._store(first_obs, first_actions, returns, o2, ~alive)
+            self._store(first_obs, first_actions, returns, o2, ~alive, first_teach)
             self._window.popleft()
         if ended:
             self._window.clear()
 
     def _store(
-        self, o: np.ndarray, a: np.ndarray, r: np.ndarray, o2: np.ndarray, d: np.ndarray
+        self,
+        o: np.ndarray,
+        a: np.ndarray,
+        r: np.ndarray,
+        o2: np.ndarray,
+        d: np.ndarray,
+        teach: np.ndarray,
     ) -> None:
         """Add ``(E, N, ...)`` transitions to the replay memories."""
         tail = self._obs_tail()
@@ -275,11 +302,16 @@ class MultiDroneDDQN:
         if self.weights == "shared":
             n = e * self.n_drones
             self.replays[0].add(
-                o.reshape(n, *tail), a.reshape(n), r.reshape(n), o2.reshape(n, *tail), d.reshape(n)
+                o.reshape(n, *tail),
+                a.reshape(n),
+                r.reshape(n),
+                o2.reshape(n, *tail),
+                d.reshape(n),
+                teach.reshape(n),
             )
         else:
             for g, memory in enumerate(self.replays):
-                memory.add(o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g])
+                memory.add(o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g], teach[:, g])
 
     def update(self) -> dict[str, float]:
         """One Double-DQN gradient step of every network, then the soft update (eq. 13).

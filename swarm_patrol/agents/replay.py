@@ -42,6 +42,8 @@ class ReplaySample(NamedTuple):
         rewards: float32 ``(B,)``.
         next_obs: float32 ``(B, C, H, W)``.
         dones: float32 ``(B,)``, 1.0 where s' is terminal (no bootstrap).
+        teacher_actions: int64 ``(B,)``, a teacher's action in s, -1 where none was
+            given (:mod:`swarm_patrol.teacher`); None for memories built by hand.
     """
 
     obs: torch.Tensor
@@ -49,6 +51,7 @@ class ReplaySample(NamedTuple):
     rewards: torch.Tensor
     next_obs: torch.Tensor
     dones: torch.Tensor
+    teacher_actions: torch.Tensor | None = None
 
 
 class ReplayMemory:
@@ -112,6 +115,7 @@ class ReplayMemory:
         self._actions = np.zeros(cap, dtype=np.int64)
         self._rewards = np.zeros(cap, dtype=np.float32)
         self._dones = np.zeros(cap, dtype=np.uint8)
+        self._teacher = np.full(cap, -1, dtype=np.int8)
         self._pos = 0
         self._size = 0
         self.rng = np.random.default_rng(seed)
@@ -135,6 +139,7 @@ class ReplayMemory:
             "actions": self._actions,
             "rewards": self._rewards,
             "dones": self._dones,
+            "teacher": self._teacher,
         }
 
     def _encode(self, obs: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -166,6 +171,7 @@ class ReplayMemory:
         rewards: np.ndarray,
         next_obs: np.ndarray,
         dones: np.ndarray,
+        teacher_actions: np.ndarray | None = None,
     ) -> None:
         """Store M transitions given as arrays with leading axis M.
 
@@ -177,6 +183,7 @@ class ReplayMemory:
                 real last observation, not the reset one).
             dones: ``(M,)`` true where s' is terminal. Pass terminations, not time-limit
                 truncations: a truncated episode still bootstraps from s'.
+            teacher_actions: ``(M,)`` a teacher's action in s, -1 for none; None: none.
         """
         obs = np.asarray(obs)
         next_obs = np.asarray(next_obs)
@@ -184,12 +191,14 @@ class ReplayMemory:
         rewards = np.asarray(rewards, dtype=np.float32)
         dones = np.asarray(dones)
         m = obs.shape[0] if obs.ndim == 4 else -1
+        teacher = np.full(max(m, 0), -1) if teacher_actions is None else np.asarray(teacher_actions)
         for arr_name, arr, shape in (
             ("obs", obs, (m, *self.obs_shape)),
             ("next_obs", next_obs, (m, *self.obs_shape)),
             ("actions", actions, (m,)),
             ("rewards", rewards, (m,)),
             ("dones", dones, (m,)),
+            ("teacher_actions", teacher, (m,)),
         ):
             if m < 0 or arr.shape != shape:
                 raise ValueError(
@@ -198,13 +207,19 @@ class ReplayMemory:
                 )
         if not np.issubdtype(actions.dtype, np.integer):
             raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
+        if teacher.size and (
+            not np.issubdtype(teacher.dtype, np.integer)
+            or teacher.min() < -1
+            or teacher.max() > 127
+        ):
+            raise ValueError("teacher_actions must be integers in [-1, 127] (-1: none)")
         if not np.isfinite(rewards).all():
             raise ValueError("rewards must be finite")
         if m == 0:
             return
         if m > self.capacity:  # only the newest `capacity` survive anyway
-            obs, next_obs, actions, rewards, dones = (
-                a[-self.capacity :] for a in (obs, next_obs, actions, rewards, dones)
+            obs, next_obs, actions, rewards, dones, teacher = (
+                a[-self.capacity :] for a in (obs, next_obs, actions, rewards, dones, teacher)
             )
             m = self.capacity
         obs_dense, obs_bits, obs_const = self._encode(obs, "obs")
@@ -219,6 +234,7 @@ class ReplayMemory:
         self._actions[idx] = actions
         self._rewards[idx] = rewards
         self._dones[idx] = dones.astype(bool)
+        self._teacher[idx] = teacher
         self._pos = int((self._pos + m) % self.capacity)
         self._size = min(self._size + m, self.capacity)
 
@@ -247,6 +263,7 @@ class ReplayMemory:
             rewards=torch.from_numpy(self._rewards[idx]).to(device),
             next_obs=torch.from_numpy(next_obs).to(device),
             dones=torch.from_numpy(self._dones[idx].astype(np.float32)).to(device),
+            teacher_actions=torch.from_numpy(self._teacher[idx].astype(np.int64)).to(device),
         )
 
     def sample(self, batch_size: int, device: torch.device | str = "cpu") -> ReplaySample:
@@ -295,8 +312,10 @@ class ReplayMemory:
             )
         n = int(state["size"])
         for k, a in self._arrays().items():
-            if k in state["arrays"]:  # memories saved before constant channels lack them
+            if k in state["arrays"]:  # older memories lack constant channels, teacher
                 a[:n] = state["arrays"][k].numpy()
+            elif k == "teacher":
+                a[:n] = -1
         self._size = n
         self._pos = int(state["pos"])
         self.rng.bit_generator.state = state["rng"]

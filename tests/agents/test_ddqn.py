@@ -17,6 +17,7 @@ from swarm_patrol.agents.ddqn import (
     epsilon_at,
     gradient_step,
     make_adam,
+    margin_loss,
     max_target,
     soft_update_,
     td_loss,
@@ -81,6 +82,41 @@ def test_ddqn_loss_uses_online_argmax_and_target_values() -> None:
     assert target.table.grad is None and online.table.grad is not None
 
 
+def test_margin_loss_by_hand() -> None:
+    q = torch.tensor([[1.0, 2.0, 0.0], [1.0, 2.0, 0.0], [5.0, 0.0, 0.0], [3.0, 3.0, 3.0]])
+    # Row 0, teacher 0: max(1 + 0, 2 + .8, 0 + .8) - 1 = 1.8. Row 1, teacher 1: max(1.8, 2,
+    # .8) - 2 = 0. Row 2 has no teacher action (-1): left out. Row 3, ties: 3.8 - 3 = 0.8.
+    teacher = torch.tensor([0, 1, -1, 2])
+    assert margin_loss(q, teacher, 0.8).item() == pytest.approx((1.8 + 0.0 + 0.8) / 3)
+    assert margin_loss(q, torch.full((4,), -1), 0.8).item() == 0.0
+    # Only the teacher's action lifts the gradient up; the margin-violating one goes down.
+    table = q.clone().requires_grad_(True)
+    margin_loss(table, teacher, 0.8).backward()
+    assert table.grad is not None
+    assert table.grad[0].tolist() == pytest.approx([-1 / 3, 1 / 3, 0.0])
+    assert table.grad[2].tolist() == [0.0, 0.0, 0.0]
+
+
+def test_ddqn_loss_adds_the_weighted_margin_loss_only_when_asked() -> None:
+    online = TableQ([[1.0, 2.0], [0.0, 4.0], [3.0, 1.0], [0.0, 2.0]])
+    target = TableQ([[0.0, 0.0], [0.0, 0.0], [10.0, 20.0], [30.0, 5.0]])
+    batch = ReplaySample(
+        obs=_states([0, 1]),
+        actions=torch.tensor([1, 0]),
+        rewards=torch.tensor([1.0, 2.0]),
+        next_obs=_states([2, 3]),
+        dones=torch.tensor([0.0, 1.0]),
+        teacher_actions=torch.tensor([0, -1]),
+    )
+    plain, _ = ddqn_loss(online, target, batch, DDQNConfig(gamma=0.5))
+    assert plain.item() == 10.0  # as above: the teacher column is ignored at weight 0
+    taught, _ = ddqn_loss(
+        online, target, batch, DDQNConfig(gamma=0.5, teacher_weight=2.0, teacher_margin=0.5)
+    )
+    # State 0, teacher action 0: max(1 + 0, 2 + 0.5) - 1 = 1.5; state 1 has none.
+    assert taught.item() == pytest.approx(10.0 + 2.0 * 1.5)
+
+
 def test_gradient_step_clips_and_reports() -> None:
     online = TableQ([[0.0, 0.0]])
     target = TableQ([[0.0, 0.0]])
@@ -139,6 +175,8 @@ def test_epsilon_schedule_values() -> None:
         ("replay_binary_channels", [1], r"DDQNConfig.replay_binary_channels"),
         ("replay_constant_channels", [2], r"DDQNConfig.replay_constant_channels"),
         ("n_step", 0, r"DDQNConfig.n_step must be an int >= 1, got 0"),
+        ("teacher_weight", -1.0, r"DDQNConfig.teacher_weight must be a number in \[0.0"),
+        ("teacher_margin", 0.0, r"DDQNConfig.teacher_margin must be a number in \(0.0"),
     ],
 )
 def test_config_validation_names_field_value_and_range(field: str, value, match: str) -> None:

@@ -349,6 +349,30 @@ def test_n_step_returns_by_hand() -> None:
                     truncations=np.array([[True], [False]]))  # fmt: skip
 
 
+def test_teacher_actions_reach_the_replay_with_their_own_step() -> None:
+    """Shared weights: rows in copy-major, drone-minor order; independent: per drone.
+    With n-step returns a transition keeps the teacher action of its first step."""
+    shared = MultiDroneDDQN(2, 2, _config(), seed=0)
+    obs = np.zeros((3, 2, 2, 64, 64), dtype=np.float32)
+    taught = np.array([[0, 1], [2, -1], [4, 5]])
+    shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
+                   teacher_actions=taught)  # fmt: skip
+    assert shared.replays[0].get(np.arange(6)).teacher_actions.tolist() == [0, 1, 2, -1, 4, 5]
+    independent = MultiDroneDDQN(2, 2, _config(), weights="independent", seed=0)
+    independent.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
+                        teacher_actions=taught)  # fmt: skip
+    assert independent.replays[1].get(np.arange(3)).teacher_actions.tolist() == [1, -1, 5]
+    windowed = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
+    for t in range(3):
+        windowed.observe(_scalar_obs(t / 10), np.array([[t]]), np.array([[1.0]]),
+                         _scalar_obs((t + 1) / 10), np.array([[0]]),
+                         teacher_actions=np.array([[10 - t]]))  # fmt: skip
+    assert windowed.replays[0].get(np.arange(2)).teacher_actions.tolist() == [10, 9]
+    with pytest.raises(ValueError, match="teacher_actions must be integers in"):
+        shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
+                       teacher_actions=np.full((3, 2), 12))  # fmt: skip
+
+
 def test_n_step_target_bootstraps_with_gamma_to_the_n() -> None:
     from swarm_patrol.agents.ddqn import ddqn_loss
     from swarm_patrol.agents.replay import ReplaySample

@@ -129,3 +129,27 @@ def test_constant_channels_store_one_exact_value_per_plane() -> None:
     assert torch.equal(clone.get(np.arange(6)).obs, batch.obs)
     with pytest.raises(ValueError, match="layout"):
         plain.load_state_dict(memory.state_dict())
+
+
+def test_teacher_actions_are_stored_default_to_none_and_survive_a_round_trip() -> None:
+    rng = np.random.default_rng(4)
+    memory = ReplayMemory(10, seed=0)
+    obs = _obs(3, rng)
+    memory.add(obs, np.array([1, 2, 3]), np.zeros(3), obs, np.zeros(3))
+    memory.add(obs[:2], np.array([4, 5]), np.zeros(2), obs[:2], np.zeros(2), np.array([7, -1]))
+    got = memory.get(np.arange(5))
+    assert got.teacher_actions is not None
+    assert got.teacher_actions.tolist() == [-1, -1, -1, 7, -1]
+    assert got.teacher_actions.dtype == torch.int64
+    state = memory.state_dict()
+    clone = ReplayMemory(10, seed=0)
+    clone.load_state_dict(state)
+    assert clone.get(np.arange(5)).teacher_actions.tolist() == [-1, -1, -1, 7, -1]
+    # A memory saved before the column existed loads with no teacher actions.
+    del state["arrays"]["teacher"]
+    old = ReplayMemory(10, seed=0)
+    old.load_state_dict(state)
+    assert old.get(np.arange(5)).teacher_actions.tolist() == [-1] * 5
+    for bad in (np.array([0, -2]), np.array([0.5, 1.0]), np.array([0, 1, 2])):
+        with pytest.raises(ValueError, match="teacher_actions"):
+            memory.add(obs[:2], np.array([0, 0]), np.zeros(2), obs[:2], np.zeros(2), bad)
