@@ -346,6 +346,18 @@ def _copy_infos(infos: Mapping[str, Any], e: int, agents: list[str]) -> dict[str
     return {a: {key: infos[key][e, i] for key in per_drone} | shared for i, a in enumerate(agents)}
 
 
+#: EnvConfig fields that shape the observation and nothing else.
+OBSERVATION_FIELDS = ("obs_size", "obs_pixel", "observe_others", "observe_camera")
+
+
+def observed_as(config: EnvConfig, policy_config: Mapping[str, Any] | None) -> EnvConfig:
+    """``config`` with the observation options of a policy's saved env config: the task
+    (map, camera, dynamics, scoring) stays ``config``'s, the view becomes the policy's."""
+    # A field missing from an older saved config had its default then.
+    saved = {k: getattr(EnvConfig(), k) for k in OBSERVATION_FIELDS} | dict(policy_config or {})
+    return config.replace(**{k: saved[k] for k in OBSERVATION_FIELDS})
+
+
 def run_episodes(
     config: EnvConfig,
     spec: str,
@@ -371,15 +383,19 @@ def run_episodes(
     e_count = len(relevance_maps)
     if not (len(starts) == len(seeds) == e_count) or e_count == 0:
         raise ValueError("run_episodes needs one start and one seed per map, and a map")
+    n = config.n_drones
+    shared = None if is_baseline(spec) else make_policy(spec, None, int(seeds[0]), n)
+    if isinstance(shared, Policy):
+        # A checkpoint policy sees what it was trained to see; the task is the suite's.
+        config = observed_as(config, shared.env_config)
     batch = BatchedSwarmPatrol(e_count, config=config, threads=1)
     obs, infos = batch.reset(
         seed=[int(s) for s in seeds],
         options={"relevance_map": list(relevance_maps), "states": list(starts)},
     )
     agents = list(batch.possible_agents)
-    n, steps = len(agents), config.episode_length
+    steps = config.episode_length
     views = [_CopyView(batch, e) for e in range(e_count)]
-    shared = None if is_baseline(spec) else make_policy(spec, views[0], int(seeds[0]), n)
     if isinstance(shared, Policy):
         policies: list[Any] = []
     else:

@@ -65,3 +65,35 @@ def test_bad_arguments_are_refused() -> None:
     relevance = random_relevance_map(config.map_shape, 0)
     with pytest.raises(ValueError, match="one start and one seed per map"):
         run_episodes(config, "greedy", [relevance], [], [0])
+
+
+def test_a_checkpoint_policy_sees_its_own_view_in_the_suites_task(tmp_path: Path) -> None:
+    """Two policies trained with different views (here the camera channels and a 2 m pixel)
+    are compared on one task: each runs with its own observation options."""
+    view = {"observe_camera": True, "obs_pixel": 2.0}
+    learner = MultiDroneDDQN(2, 5, DDQNConfig(), seed=12)
+    spec = str(
+        save_checkpoint(
+            tmp_path / "cam.pt", learner, env_config=EnvConfig(n_drones=2, **view).to_dict()
+        )
+    )
+    task = EnvConfig(mode="dynamic", n_drones=2, max_cycles=20, reward_scale=3.0)
+    maps = [random_relevance_map(task.map_shape, s) for s in (2_000_000, 2_000_001)]
+    starts = [start_states(0, s, 0, task) for s in (2_000_000, 2_000_001)]
+    got = run_episodes(task, spec, maps, starts, [0, 1])
+    # The reference: the same task in an env with the policy's view (reward scale kept).
+    env = SwarmPatrolEnv(config=task.replace(**view))
+    policy = make_policy(spec, env, 0, 2)
+    for e, episode in enumerate(got):
+        want = run_episode(env, policy, maps[e], starts[e], seed=e)
+        for field in FIELDS:
+            assert np.array_equal(getattr(episode, field), getattr(want, field)), field
+
+
+def test_an_older_checkpoint_without_the_view_fields_gets_the_default_view() -> None:
+    from swarm_patrol.experiments import observed_as
+
+    wide = EnvConfig(observe_camera=True, obs_pixel=2.0)
+    old = {k: v for k, v in EnvConfig().to_dict().items() if k not in ("observe_camera",)}
+    assert observed_as(wide, old) == EnvConfig()
+    assert observed_as(EnvConfig(), wide.to_dict()) == wide
