@@ -57,8 +57,11 @@ def test_double_target_differs_from_max_target_by_hand() -> None:
     assert double_dqn_target(q_online_next, q_target_next, rewards, done, 0.5).tolist() == [0.5, 1]
 
 
-def test_ddqn_loss_uses_online_argmax_and_target_values() -> None:
-    # States 0 and 1 are s; states 2 and 3 are s'.
+def _two_transitions(
+    teacher_actions: torch.Tensor | None = None,
+) -> tuple[TableQ, TableQ, ReplaySample]:
+    """Online and target tables and a batch of two transitions: states 0 and 1 are s,
+    states 2 and 3 are s'; the second s' is terminal."""
     online = TableQ([[1.0, 2.0], [0.0, 4.0], [3.0, 1.0], [0.0, 2.0]])
     target = TableQ([[0.0, 0.0], [0.0, 0.0], [10.0, 20.0], [30.0, 5.0]])
     batch = ReplaySample(
@@ -67,7 +70,13 @@ def test_ddqn_loss_uses_online_argmax_and_target_values() -> None:
         rewards=torch.tensor([1.0, 2.0]),
         next_obs=_states([2, 3]),
         dones=torch.tensor([0.0, 1.0]),
+        teacher_actions=teacher_actions,
     )
+    return online, target, batch
+
+
+def test_ddqn_loss_uses_online_argmax_and_target_values() -> None:
+    online, target, batch = _two_transitions()
     config = DDQNConfig(gamma=0.5)
     loss, q_taken = ddqn_loss(online, target, batch, config)
     # Q(s, a) = [2, 0]; argmax_online(s'_0) = 0, valued 10 by the target: y = 1 + 5 = 6;
@@ -98,16 +107,7 @@ def test_margin_loss_by_hand() -> None:
 
 
 def test_ddqn_loss_adds_the_weighted_margin_loss_only_when_asked() -> None:
-    online = TableQ([[1.0, 2.0], [0.0, 4.0], [3.0, 1.0], [0.0, 2.0]])
-    target = TableQ([[0.0, 0.0], [0.0, 0.0], [10.0, 20.0], [30.0, 5.0]])
-    batch = ReplaySample(
-        obs=_states([0, 1]),
-        actions=torch.tensor([1, 0]),
-        rewards=torch.tensor([1.0, 2.0]),
-        next_obs=_states([2, 3]),
-        dones=torch.tensor([0.0, 1.0]),
-        teacher_actions=torch.tensor([0, -1]),
-    )
+    online, target, batch = _two_transitions(teacher_actions=torch.tensor([0, -1]))
     plain, _ = ddqn_loss(online, target, batch, DDQNConfig(gamma=0.5))
     assert plain.item() == 10.0  # as above: the teacher column is ignored at weight 0
     taught, _ = ddqn_loss(
