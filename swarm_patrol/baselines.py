@@ -33,7 +33,14 @@ import numpy as np
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.camera import footprint, polygon_area
 from swarm_patrol.core.coverage import cell_centres, footprint_masks, penalty
-from swarm_patrol.core.kinematics import N_ACTIONS, Action, DroneStates, Lattice, propose
+from swarm_patrol.core.kinematics import (
+    N_ACTIONS,
+    Action,
+    DroneStates,
+    Lattice,
+    neighbours,
+    propose,
+)
 from swarm_patrol.optimal import polygon_sums
 
 BASELINES = ("zigzag", "greedy", "random")
@@ -106,11 +113,7 @@ class GreedyPolicy:
         """
         cfg: EnvConfig = self.env.config
         n = len(states.xy)
-        repeated = DroneStates(
-            np.repeat(states.xy, N_ACTIONS, 0), np.repeat(states.index, N_ACTIONS, 0)
-        )
-        actions = np.tile(np.arange(N_ACTIONS), n)
-        new, _ = propose(repeated, actions, self.env.lattice, cfg)
+        new, _ = neighbours(states, self.env.lattice, cfg)
         corners = footprint(new.as_array(self.env.lattice), cfg.sensor_width, cfg.sensor_height)
         k = penalty(polygon_area(corners), cfg.k_corners)
         rho = polygon_sums(corners, relevance, cfg.width, cfg.height)

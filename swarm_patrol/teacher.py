@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.core.kinematics import N_ACTIONS, DroneStates, Lattice, propose
+from swarm_patrol.core.kinematics import N_ACTIONS, DroneStates, Lattice, neighbours
 from swarm_patrol.optimal import ctor_of_states, exact_optimum
 
 TEACHERS = ("none", "optimum", "greedy")
@@ -45,17 +45,6 @@ def _check_static(config: EnvConfig, name: str) -> None:
         )
 
 
-def _lookahead(
-    states: DroneStates, lattice: Lattice, config: EnvConfig
-) -> tuple[DroneStates, np.ndarray]:
-    """Every drone's 12 next states (drone-major) and their blocked flags."""
-    n = len(states.xy)
-    candidates = DroneStates(
-        np.repeat(states.xy, N_ACTIONS, 0), np.repeat(states.index, N_ACTIONS, 0)
-    )
-    return propose(candidates, np.tile(np.arange(N_ACTIONS), n), lattice, config)
-
-
 def _climb(
     moved: DroneStates,
     rows: np.ndarray,
@@ -64,8 +53,9 @@ def _climb(
     lattice: Lattice,
     config: EnvConfig,
 ) -> np.ndarray:
-    """For drones ``rows``: the action whose next state (from :func:`_lookahead`'s
-    ``moved``) has the largest CTOR on its copy's map (ties to the lowest id)."""
+    """For drones ``rows``: the action whose next state (in ``moved``, from
+    :func:`~swarm_patrol.core.kinematics.neighbours`) has the largest CTOR on its copy's
+    map (ties to the lowest id)."""
     out = np.zeros(len(rows), dtype=np.int64)
     for j, i in enumerate(rows):
         block = slice(i * N_ACTIONS, (i + 1) * N_ACTIONS)
@@ -100,7 +90,7 @@ class GreedyTeacher:
     def actions(self, states: np.ndarray) -> np.ndarray:
         """Teacher actions ``(E, N)`` for float states ``(E, N, 6)`` on the set maps."""
         now, copy_of = _flatten_states(states, self._maps, self.lattice, self.config)
-        moved, _ = _lookahead(now, self.lattice, self.config)
+        moved, _ = neighbours(now, self.lattice, self.config)
         rows = np.arange(len(copy_of))
         out = _climb(moved, rows, self._maps, copy_of, self.lattice, self.config)
         return out.reshape(np.shape(states)[:2])
@@ -198,7 +188,7 @@ class OptimumTeacher:
         now, copy_of = _flatten_states(states, self._maps, self.lattice, self.config)
         goal_xy, goal_index = self._goal_xy[copy_of], self._goal_index[copy_of]
         here = self.distance(now, goal_xy, goal_index)
-        moved, _ = _lookahead(now, self.lattice, self.config)
+        moved, _ = neighbours(now, self.lattice, self.config)
         after = self.distance(
             moved, np.repeat(goal_xy, N_ACTIONS, 0), np.repeat(goal_index, N_ACTIONS, 0)
         ).reshape(len(copy_of), N_ACTIONS)

@@ -203,6 +203,18 @@ def propose(
     return new, blocked
 
 
+def neighbours(
+    states: DroneStates, lattice: Lattice, config: EnvConfig
+) -> tuple[DroneStates, np.ndarray]:
+    """Every drone's 12 next states, one per action (drone-major: row ``12 i + a``), and
+    their blocked flags, each drone alone (:func:`propose`)."""
+    n = len(states.xy)
+    candidates = DroneStates(
+        np.repeat(states.xy, N_ACTIONS, 0), np.repeat(states.index, N_ACTIONS, 0)
+    )
+    return propose(candidates, np.tile(np.arange(N_ACTIONS), n), lattice, config)
+
+
 def positions(states: DroneStates, lattice: Lattice) -> np.ndarray:
     """``(N, 3)`` positions (x, y, z)."""
     return np.column_stack([states.xy, lattice.z[states.index[:, 0]]])
