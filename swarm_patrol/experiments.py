@@ -856,8 +856,10 @@ def run_patrol(args: PatrolArgs) -> Path:
         raise ValueError(f"--burn-in ({args.burn_in}) must be < --steps ({args.steps})")
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
+    # One drone (Fig. 7), whatever swarm size a checkpoint policy was trained with; N
+    # drones are the swarm suite's.
     cfg = base_config(args).replace(
-        mode="dynamic", max_cycles=args.steps, temporal_update=args.temporal_update
+        mode="dynamic", n_drones=1, max_cycles=args.steps, temporal_update=args.temporal_update
     )
     seeds = map_seeds(args.split, args.maps)
     tasks = _dynamic_tasks(seeds, args.seed, cfg, policies, args.runs)

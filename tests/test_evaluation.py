@@ -43,6 +43,31 @@ def test_patrol_quick_with_workers(tmp_path: Path) -> None:
     assert all(0 < float(r["mean_S"]) <= 1 for r in rows)
 
 
+def test_patrol_flies_one_drone_with_a_policy_trained_for_four(tmp_path: Path) -> None:
+    """Fig. 7 is one drone: a shared-weights policy saved with n_drones = 4 (its own env
+    config) is flown alone, as in a direct one-drone run on the same map and start."""
+    import numpy as np
+
+    from swarm_patrol.agents import DDQNConfig, MultiDroneDDQN, save_checkpoint
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.core.maps import random_relevance_map
+    from swarm_patrol.experiments import run_episodes, start_states
+
+    learner = MultiDroneDDQN(4, 2, DDQNConfig(), seed=5)
+    saved = EnvConfig(n_drones=4, mode="dynamic").to_dict()
+    spec = str(save_checkpoint(tmp_path / "n4.pt", learner, env_config=saved))
+    out = tmp_path / "patrol"
+    argv = ["--quick", "--maps", "1", "--policy", spec, "--compare", "--out", str(out)]
+    assert patrol.main(argv) == 0
+    (row,) = csv.DictReader((out / "episodes.csv").open())
+    alone = EnvConfig(mode="dynamic", n_drones=1, max_cycles=150)
+    seed = int(row["map_seed"])
+    relevance = random_relevance_map(alone.map_shape, seed)
+    (episode,) = run_episodes(alone, spec, [relevance], [start_states(0, seed, 0, alone)], [0])
+    assert episode.states.shape[1] == 1
+    assert float(row["mean_S"]) == pytest.approx(float(np.mean(episode.score[31:])), abs=1e-9)
+
+
 def test_swarm_quick(tmp_path: Path) -> None:
     out = tmp_path / "swarm"
     assert swarm.main(["--quick", "--out", str(out), "--temporal-update", "paper"]) == 0
