@@ -162,6 +162,13 @@ class TrainConfig:
     every option except total_steps, time_limit, device, threads, progress and
     deterministic."""
 
+    init_from: Path | None = None
+    """A checkpoint (a policy.pt, or a run's best.pt or latest.pt) whose online weights start
+    every network, online and target, instead of a fresh initialisation: one shared network
+    starts each drone's network of an independent-weights run. Same network type and
+    observation channels; replay, optimiser, exploration and counters start afresh (set
+    --eps-start for a warm start). Its own training time is not this run's."""
+
     # --- environment -------------------------------------------------------------------
     num_envs: int = 16
     """Environment copies stepped together (one batched act per step for all)."""
@@ -434,7 +441,7 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"TrainConfig has no fields {unknown}")
         kwargs = dict(data)
-        for key in ("map_file", "out", "resume", "env_config"):
+        for key in ("map_file", "out", "resume", "env_config", "init_from"):
             if kwargs.get(key) is not None:
                 kwargs[key] = Path(kwargs[key])
         return cls(**kwargs)
@@ -845,6 +852,14 @@ def _train(config: TrainConfig) -> Path:
                 f"{str(checkpoint_path)!r} does not fit the run in {str(run_dir)!r}: {err}"
             ) from err
         state.resumes += 1
+    elif config.init_from is not None:
+        source = load_checkpoint(config.init_from)
+        try:
+            learner.init_weights(source["learner"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as err:
+            raise CheckpointError(
+                f"--init-from {str(config.init_from)!r} cannot start this run: {err}"
+            ) from err
     start_steps = learner.env_steps
     refill = len(learner.replays[0]) == 0 and start_steps > 0
     gate = dataclasses.replace(ddqn, learning_starts=start_steps + ddqn.learning_starts)

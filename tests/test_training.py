@@ -439,3 +439,39 @@ def test_the_optimum_teacher_labels_transitions_leads_the_behaviour_and_resumes_
 def test_bad_teacher_options_are_refused(changes: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         TrainConfig(**changes)
+
+
+def test_init_from_starts_every_independent_network_from_a_shared_policy(
+    small_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    source = small_run / "checkpoints" / "best.pt"
+    want = load_checkpoint(source)["learner"]["online"]
+    # No gradient step within the run (learning_starts beyond it): the weights it ends
+    # with are the source's, copied into both drones' networks, online and target.
+    config = tiny(
+        tmp_path,
+        "warm",
+        n_drones=2,
+        weights="independent",
+        mode="dynamic",
+        total_steps=100,
+        eval_steps=30,
+        eval_burn_in=10,
+        learning_starts=10_000,
+        init_from=source,
+    )
+    learner = load_checkpoint(train(config) / "checkpoints" / "latest.pt")["learner"]
+    for key, value in want.items():
+        for part in ("online", "target"):
+            assert all(torch.equal(learner[part][key][g], value[0]) for g in range(2)), key
+    # A fresh start differs, so the equality above is the warm start's doing.
+    cold = train(dataclasses.replace(config, run_name="cold", init_from=None))
+    cold_online = load_checkpoint(cold / "checkpoints" / "latest.pt")["learner"]["online"]
+    assert not all(torch.equal(cold_online[k][0], v[0]) for k, v in want.items())
+    # Weights for another observation (5 channels with the camera) are refused by name,
+    # before the run folder is made.
+    argv = ["--init-from", str(source), "--observe-camera", "--out", str(tmp_path)]
+    assert main([*argv, "--run-name", "bad", *TINY_ARGS]) == 2
+    err = capsys.readouterr().err
+    assert "--init-from" in err and "best.pt" in err and "in_channels" in err
+    assert not (tmp_path / "bad").exists()

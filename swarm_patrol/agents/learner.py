@@ -475,6 +475,45 @@ class MultiDroneDDQN:
         if restore_torch_rng:
             torch.set_rng_state(state["rng"]["torch"])
 
+    @torch.no_grad()
+    def init_weights(self, state: Mapping[str, Any]) -> None:
+        """Start from another learner's online weights (a warm start; nothing else is
+        taken: replay, optimisers, counters and generators stay this learner's).
+
+        Both the online and the target networks get the weights. A state with one network
+        (shared weights) starts every network of this learner; otherwise the network
+        counts must match (network g from network g).
+
+        Args:
+            state: A :meth:`state_dict` (policy-only ones too).
+
+        Raises:
+            ValueError: If the network type, observation channels or action count differ,
+                or the network counts cannot be matched.
+        """
+        mine = (self.in_channels, self.n_actions, self.config.network)
+        theirs = (
+            int(state["in_channels"]),
+            int(state["n_actions"]),
+            str(state["config"]["network"]),
+        )
+        if mine != theirs:
+            raise ValueError(
+                "weights are for (in_channels, n_actions, network) = "
+                f"{theirs}, this learner is {mine}"
+            )
+        source = state["online"]
+        count = int(next(iter(source.values())).shape[0])
+        if count not in (1, self.n_networks):
+            raise ValueError(
+                f"weights hold {count} networks; this learner has {self.n_networks} "
+                "(a warm start takes one network for all, or one per network)"
+            )
+        if count != self.n_networks:
+            source = {k: v.expand(self.n_networks, *v.shape[1:]) for k, v in source.items()}
+        self.online.load_stacked_state(source)
+        self.target.copy_from(self.online)
+
     @classmethod
     def from_state_dict(
         cls, state: Mapping[str, Any], device: torch.device | str = "cpu"

@@ -390,3 +390,38 @@ def test_n_step_target_bootstraps_with_gamma_to_the_n() -> None:
     for n in (1, 3):
         loss, _ = ddqn_loss(Constant(0.0), Constant(4.0), batch, _config(gamma=0.5, n_step=n))
         assert loss.item() == pytest.approx((1.0 + 0.5**n * 4.0) ** 2)  # MSE against y
+
+
+def test_a_warm_start_copies_one_shared_network_into_every_independent_one() -> None:
+    source = MultiDroneDDQN(1, 2, _config(), weights="shared", seed=4)
+    learner = MultiDroneDDQN(3, 2, _config(), weights="independent", seed=9)
+    obs = _random_obs(np.random.default_rng(5), 3)
+    want = source.q_values(obs[:, None])[:, 0]  # each drone's view through the one network
+    assert not np.allclose(learner.q_values(obs), want)
+    env_steps, replay_rng = learner.env_steps, learner.replays[1].rng.bit_generator.state
+    learner.init_weights(source.state_dict(resumable=False))
+    # Equal up to float rounding (vmapped stack vs one network); the weights are exact.
+    np.testing.assert_allclose(learner.q_values(obs), want, rtol=1e-5, atol=1e-6)
+    for k, v in learner.online.stacked.items():
+        assert torch.equal(learner.target.stacked[k], v)
+        assert all(torch.equal(v[g], source.online.stacked[k][0]) for g in range(3))
+    # Nothing but the weights is taken.
+    assert learner.env_steps == env_steps
+    assert learner.replays[1].rng.bit_generator.state == replay_rng
+    # The copies are separate parameters: an update of one leaves the others alone.
+    _fill(learner, 20, seed=6, reward_sign=np.array([1.0, -1.0, 1.0]))
+    learner.update()
+    assert not all(torch.equal(v[0], v[1]) for v in learner.online.stacked.values())
+
+
+def test_a_warm_start_refuses_weights_that_do_not_fit() -> None:
+    learner = MultiDroneDDQN(2, 2, _config(), weights="independent", seed=0)
+    three = MultiDroneDDQN(3, 2, _config(), weights="independent", seed=0).state_dict()
+    with pytest.raises(ValueError, match="hold 3 networks; this learner has 2"):
+        learner.init_weights(three)
+    camera = MultiDroneDDQN(1, 5, _config(), seed=0).state_dict()
+    with pytest.raises(ValueError, match=r"\(in_channels, n_actions, network\) = \(5, 12, 'cpu'\)"):
+        learner.init_weights(camera)
+    paper = MultiDroneDDQN(1, 2, _config(network="paper"), seed=0).state_dict(resumable=False)
+    with pytest.raises(ValueError, match="'paper'"):
+        learner.init_weights(paper)
