@@ -15,7 +15,9 @@ from swarm_patrol.experiments import run_episodes, start_states
 from swarm_patrol.seeds import map_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Setting -> (drones, mode, weights) of each shipped policy.
+#: Setting -> (drones it flies, mode, weights) of each shipped policy. A shared-weights
+#: network serves any number of drones: dynamic_n1 is the four-drone run's network, the
+#: best one-drone policy on validation (models/README.md).
 SHIPPED = {
     "static_n1": (1, "static", "shared"),
     "dynamic_n1": (1, "dynamic", "shared"),
@@ -33,9 +35,11 @@ def test_shipped_policy_loads_and_acts(name: str) -> None:
     assert path.stat().st_size <= MAX_BYTES
     policy = load_policy(path, device="cpu")
     n, mode, weights = SHIPPED[name]
-    assert (policy.n_drones, policy.weights) == (n, weights)
+    assert policy.weights == weights
     config = EnvConfig.from_dict(policy.env_config)
-    assert (config.n_drones, config.mode) == (n, mode)
+    assert config.mode == mode and config.n_drones == policy.n_drones
+    if weights == "independent":
+        assert policy.n_drones == n
     assert policy.in_channels == config.n_channels
     # The records travel with it, and the README gives the command that trained it.
     recorded = json.loads((folder / "config.json").read_text())
@@ -46,7 +50,7 @@ def test_shipped_policy_loads_and_acts(name: str) -> None:
         and command in (folder / "README.md").read_text()
     )
     # A few greedy steps on a test map: valid actions, the drones move.
-    config = config.replace(max_cycles=20)
+    config = config.replace(n_drones=n, max_cycles=20)
     seed = map_seeds("test", 1)[0]
     relevance = random_relevance_map(config.map_shape, seed)
     starts = [start_states(0, seed, run, config) for run in range(2)]
