@@ -247,6 +247,10 @@ class TrainConfig:
     """Validation maps: the first M seeds of swarm_patrol.seeds.VALIDATION."""
     eval_starts: int = 4
     """Greedy runs per validation map, from fixed lattice starts."""
+    eval_drones: int | None = None
+    """Drones flown in each validation run; None: n_drones. Another count needs shared
+    weights (the one network acts for each drone), e.g. 1 to select a four-drone
+    network for one drone's patrol."""
     eval_steps: int | None = None
     """Steps per validation run; None: 200 (static) or 1000 (dynamic), the protocol's."""
     eval_burn_in: int = 100
@@ -308,6 +312,14 @@ class TrainConfig:
             )
         if self.eval_steps is not None:
             _positive_int("eval_steps", self.eval_steps)
+        if self.eval_drones is not None:
+            _positive_int("eval_drones", self.eval_drones)
+            if self.eval_drones != self.n_drones and self.weights != "shared":
+                raise ValueError(
+                    f"TrainConfig.eval_drones={self.eval_drones} differs from n_drones="
+                    f"{self.n_drones}: only shared weights can fly another number of drones "
+                    "(independent weights have one network per drone)"
+                )
         _positive_int("eval_burn_in", self.eval_burn_in, 0)
         _choice("teacher", self.teacher, TEACHERS)
         if self.teacher != "none" and self.mode != "static":
@@ -364,6 +376,11 @@ class TrainConfig:
     def round_steps(self) -> int:
         """Environment steps per round: every copy runs one whole episode."""
         return self.num_envs * self.episode_length
+
+    @property
+    def validation_drones(self) -> int:
+        """Drones flown in each validation run (eval_drones, else n_drones)."""
+        return self.n_drones if self.eval_drones is None else self.eval_drones
 
     @property
     def validation_steps(self) -> int:
@@ -550,7 +567,9 @@ class Validator:
         self.mode = config.mode
         self.steps = config.validation_steps
         self.burn_in = config.eval_burn_in
-        self.env_config = env_config.replace(max_cycles=self.steps)
+        self.env_config = env_config.replace(
+            max_cycles=self.steps, n_drones=config.validation_drones
+        )
         self.map_seeds = validation_map_seeds(config.eval_maps)
         self.fixed_map = fixed_map
         shape = self.env_config.map_shape
@@ -598,6 +617,7 @@ class Validator:
             "fixed_map": self.fixed_map is not None,
             "start_seed": 0,
             "starts_per_map": len(self.runs) // len(self.maps),
+            "drones": self.env_config.n_drones,
             "steps": self.steps,
             "burn_in": self.burn_in if self.mode == "dynamic" else None,
             "optimum_k": OPTIMUM_K if self.mode == "static" else None,
@@ -1277,6 +1297,8 @@ def export_run(
     minutes = (speed[-1]["elapsed_s"] or 0.0) / 60.0 if speed else float("nan")
     best = state.best_score if config.mode == "static" else -state.best_score
     reached = int(metrics[-1]["env_steps"] or 0)
+    drones = config.validation_drones
+    flown = "" if drones == config.n_drones else f", {drones} drone(s) flown"
     lines = [
         f"# {out.name}\n",
         f"Double DQN, {config.n_drones} drone(s), {config.mode} maps, {config.weights} weights, "
@@ -1296,7 +1318,8 @@ def export_run(
         f"environment steps, {int(metrics[-1]['updates'] or 0):,} updates, {minutes:.1f} "
         "minutes of training (validation included)",
         f"- `policy.pt`: `{checkpoint}` at step {state.best_step:,}, validation {what} "
-        f"{best:.4f} ({config.eval_maps} validation maps x {config.eval_starts} starts); "
+        f"{best:.4f} ({config.eval_maps} validation maps x {config.eval_starts} starts"
+        f"{flown}); "
         f"{policy.stat().st_size / 1e6:.1f} MB, `swarm_patrol.agents.load_policy` on CPU",
         f"- validation curve: `{key}` in metrics.csv, plotted in learning_curve.png",
         "",

@@ -22,10 +22,12 @@ import torch
 
 from swarm_patrol import seeds
 from swarm_patrol.agents import CheckpointError, load_checkpoint, load_policy
+from swarm_patrol.agents.learner import MultiDroneDDQN
 from swarm_patrol.env import parallel_env
 from swarm_patrol.training import (
     METRIC_FIELDS,
     TrainConfig,
+    Validator,
     train,
     validation_map_seeds,
 )
@@ -475,3 +477,42 @@ def test_init_from_starts_every_independent_network_from_a_shared_policy(
     err = capsys.readouterr().err
     assert "--init-from" in err and "best.pt" in err and "in_channels" in err
     assert not (tmp_path / "bad").exists()
+
+
+def test_validation_can_fly_another_number_of_drones_with_shared_weights(
+    tmp_path: Path,
+) -> None:
+    # A 4-drone shared network validated on one drone scores what a one-drone learner with
+    # the same weights scores on the one-drone validation runs.
+    config = tiny(
+        tmp_path,
+        "four",
+        n_drones=4,
+        mode="dynamic",
+        total_steps=100,
+        eval_steps=30,
+        eval_burn_in=10,
+        eval_drones=1,
+    )
+    run = train(config)
+    assert json.loads((run / "validation.json").read_text())["drones"] == 1
+    last = float(rows(run / "metrics.csv")[-1]["val_coverage"])
+    one = dataclasses.replace(config, n_drones=1, eval_drones=None)
+    env_config = one.make_env_config()
+    learner = MultiDroneDDQN(1, env_config.n_channels, one.ddqn_config(), seed=0)
+    learner.init_weights(load_checkpoint(run / "checkpoints" / "latest.pt")["learner"])
+    validator = Validator(one, env_config, None)
+    try:
+        assert validator(learner)["val_coverage"] == pytest.approx(last, rel=1e-6)
+    finally:
+        validator.close()
+    # Flown with all four drones, the same network scores otherwise (fewer cells unseen).
+    four = Validator(dataclasses.replace(config, eval_drones=None), config.make_env_config(), None)
+    try:
+        assert four(learner)["val_coverage"] < last - 1e-3
+    finally:
+        four.close()
+    with pytest.raises(ValueError, match="eval_drones=1 differs"):
+        TrainConfig(n_drones=2, weights="independent", eval_drones=1)
+    with pytest.raises(ValueError, match="eval_drones"):
+        TrainConfig(eval_drones=0)

@@ -157,17 +157,26 @@ class MultiDroneDDQN:
     def _obs_tail(self) -> tuple[int, int, int]:
         return (self.in_channels, OBS_SIZE, OBS_SIZE)
 
+    def _obs_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Observations to act on as (E, N, C, S, S); any N with shared weights."""
+        tail = self._obs_tail()
+        arr = np.asarray(obs)
+        if self.weights == "shared" and arr.ndim in (4, 5) and arr.shape[-3:] == tail:
+            return arr if arr.ndim == 5 else arr[None]
+        return self._as_env_drone(arr, "obs", tail)
+
     @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Online Q-values of every drone in one batched forward pass.
 
         Args:
-            obs: ``(N, C, 64, 64)`` or ``(E, N, C, 64, 64)`` observations.
+            obs: ``(N, C, 64, 64)`` or ``(E, N, C, 64, 64)`` observations; with shared
+                weights N may be any number of drones (the one network acts for each).
 
         Returns:
             float32 array of the same leading shape plus ``(n_actions,)``.
         """
-        x_np = self._as_env_drone(obs, "obs", self._obs_tail())
+        x_np = self._obs_batch(obs)
         e, n = x_np.shape[:2]
         x = torch.as_tensor(x_np, dtype=torch.float32, device=self.device)
         if self.weights == "shared":
@@ -196,7 +205,7 @@ class MultiDroneDDQN:
         explore = self.rng.random(lead) < eps
         random_actions = self.rng.integers(0, self.n_actions, size=lead)
         if eps >= 1.0:
-            self._as_env_drone(obs, "obs", self._obs_tail())  # validate only
+            self._obs_batch(obs)  # validate only
             return random_actions.astype(np.int64)
         greedy = self.q_values(obs).argmax(axis=-1)
         return np.where(explore, random_actions, greedy).astype(np.int64)

@@ -103,6 +103,26 @@ def test_act_with_environment_copies_and_epsilon() -> None:
         learner.act(_random_obs(rng, 3), 0.0)
 
 
+def test_a_shared_network_acts_for_any_number_of_drones() -> None:
+    # One network acts per drone, so a 4-drone learner can fly 1 or 6 drones (validation
+    # of a swarm-trained network on one drone); independent weights cannot.
+    learner = MultiDroneDDQN(4, 2, _config(), weights="shared", seed=8)
+    obs = _random_obs(np.random.default_rng(9), 3, 6)  # (E=3, N=6)
+    with torch.no_grad():
+        want = learner.network(0)(torch.as_tensor(obs.reshape(18, 2, 64, 64))).numpy()
+    np.testing.assert_allclose(learner.q_values(obs), want.reshape(3, 6, 12), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        learner.q_values(obs[:, :1]), want.reshape(3, 6, 12)[:, :1], rtol=1e-5, atol=1e-6
+    )
+    assert learner.q_values(obs[0, :1]).shape == (1, 12)
+    assert learner.act(obs[:, :1], 1.0).shape == (3, 1)
+    with pytest.raises(ValueError, match="shape"):
+        learner.q_values(obs[..., :32])  # not a 64 x 64 observation
+    independent = MultiDroneDDQN(4, 2, _config(), weights="independent", seed=8)
+    with pytest.raises(ValueError, match="N=4"):
+        independent.q_values(obs[:, :1])
+
+
 def test_act_is_one_forward_call_for_all_drones(monkeypatch: pytest.MonkeyPatch) -> None:
     learner = MultiDroneDDQN(4, 2, _config(), weights="independent", seed=0)
     calls = []
