@@ -1,6 +1,8 @@
 """Throughput of the Double-DQN update (eq. 12-13) and of batched action selection.
 
-``python -m swarm_patrol.agents.bench`` prints both for the paper and CPU networks.
+``python -m swarm_patrol.agents.bench`` prints both for the paper and CPU networks, and
+the gain of folding the constant camera channels into the first convolution's bias
+(:func:`~swarm_patrol.agents.networks.q_forward`) against convolving them.
 Set the thread count first (``torch.set_num_threads``) to match the machine you
 compare against; the CLI uses 2.
 """
@@ -8,12 +10,13 @@ compare against; the CLI uses 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
 import torch
 
-from swarm_patrol.agents.ddqn import DDQNConfig
+from swarm_patrol.agents.ddqn import DDQNConfig, gradient_step
 from swarm_patrol.agents.learner import MultiDroneDDQN
 from swarm_patrol.agents.networks import OBS_SIZE
 
@@ -77,6 +80,53 @@ def benchmark_updates(
     return _rate(learner.update, seconds, warmup)
 
 
+def benchmark_constant_fold(
+    network: str,
+    batch_size: int = 128,
+    seconds: float = 5.0,
+    map_channels: int = 2,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Gradient steps per second on observations with three constant camera channels.
+
+    One mini-batch of ``map_channels`` + 3 channels (the last three constant planes, as
+    ``observe_camera`` makes them) is drawn once; the same network then takes gradient
+    steps on it, first convolving every channel, then with the camera channels folded
+    into the first convolution's bias (what training does). Sampling is left out so the
+    ratio is the network's alone.
+
+    Returns:
+        ``(steps/s convolving the planes, steps/s folded)``.
+    """
+    n_channels = map_channels + 3
+    constant = tuple(range(map_channels, n_channels))
+    config = DDQNConfig(
+        network=network,
+        batch_size=batch_size,
+        replay_capacity=max(1024, 2 * batch_size),
+        learning_starts=0,
+        replay_constant_channels=constant,
+    )
+    learner = MultiDroneDDQN(1, n_channels, config, seed=seed)
+    rng = np.random.default_rng(seed)
+    shape = (1, n_channels, OBS_SIZE, OBS_SIZE)
+    for _ in range(2 * batch_size):
+        obs, next_obs = (rng.random(shape, dtype=np.float32) for _ in range(2))
+        for o in (obs, next_obs):
+            o[:, 1:map_channels] = o[:, 1:map_channels] > 0.5
+            o[:, map_channels:] = rng.random((1, 3, 1, 1), dtype=np.float32)
+        learner.observe(obs, rng.integers(0, learner.n_actions, 1), rng.random(1), next_obs, [0])
+    batch = learner.replays[0].sample(batch_size)
+    online, target = learner.online.networks[0], learner.target.networks[0]
+    optimizer = learner.optimizers[0]
+    rates = []
+    for cfg in (dataclasses.replace(config, replay_constant_channels=()), config):
+        rates.append(
+            _rate(lambda c=cfg: gradient_step(online, target, optimizer, batch, c), seconds, 3)
+        )
+    return rates[0], rates[1]
+
+
 def benchmark_act(
     network: str,
     n_drones: int,
@@ -119,6 +169,12 @@ def main() -> None:
     for network in ("paper", "cpu"):
         rate = benchmark_updates(network, args.batch_size, args.seconds)
         print(f"{network:5s} updates/s at batch {args.batch_size}: {rate:8.1f}")
+    for map_channels in (2, 3):
+        planes, folded = benchmark_constant_fold("cpu", 128, args.seconds, map_channels)
+        print(
+            f"cpu   gradient steps/s at batch 128, {map_channels} map + 3 camera channels: "
+            f"convolved {planes:6.1f}, folded {folded:6.1f} ({folded / planes:.2f}x)"
+        )
     for network in ("paper", "cpu"):
         for n in (1, 4, 8):
             shared = benchmark_act(network, n, "shared", args.seconds / 2)

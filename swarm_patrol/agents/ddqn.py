@@ -15,6 +15,8 @@
 The paper gives no values for gamma, the learning rate, tau, the batch or memory size
 or the epsilon schedule; the defaults of :class:`DDQNConfig` are ours (see
 ``docs/agents.md``). Gradient-norm clipping is also ours; ``grad_clip=None`` turns it off.
+The loss folds ``replay_constant_channels`` into the first convolution's bias
+(:func:`~swarm_patrol.agents.networks.q_forward`): the same function, computed faster.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from swarm_patrol.agents.networks import NETWORKS
+from swarm_patrol.agents.networks import NETWORKS, q_forward
 from swarm_patrol.agents.replay import ReplaySample
 
 LOSSES = ("mse", "huber")
@@ -289,14 +291,16 @@ def ddqn_loss(
         The scalar loss (differentiable in ``online``'s parameters) and the ``(B,)``
         Q(s, a) values it compared against the targets.
     """
-    q_all = online(batch.obs)
+    constant = config.replay_constant_channels
+    q_all = q_forward(online, batch.obs, constant)
     q_taken = q_all.gather(1, batch.actions.unsqueeze(1)).squeeze(1)
     discount = config.gamma**config.n_step  # the transitions hold n-step returns
     with torch.no_grad():
-        q_target_next = target(batch.next_obs)
+        q_target_next = q_forward(target, batch.next_obs, constant)
         if config.target == "double":
+            q_online_next = q_forward(online, batch.next_obs, constant)
             y = double_dqn_target(
-                online(batch.next_obs), q_target_next, batch.rewards, batch.dones, discount
+                q_online_next, q_target_next, batch.rewards, batch.dones, discount
             )
         else:
             y = max_target(q_target_next, batch.rewards, batch.dones, discount)

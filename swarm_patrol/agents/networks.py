@@ -13,6 +13,10 @@ Every network maps a float32 observation batch ``(B, C, 64, 64)`` with values in
 - :class:`QNetworkStack` holds G independent copies of one architecture with their
   parameters stacked along a leading axis, so that all drones' networks (independent
   weights) run as a single ``torch.func.vmap`` call; with G = 1 it is a plain network.
+- :func:`q_forward` is the forward pass used by training updates: observation channels
+  known to be constant planes (the camera channels of ``observe_camera``) are folded
+  into the first convolution's bias instead of being convolved. Same function, same
+  parameters and gradients (up to float rounding), fewer operations.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import copy
 from collections.abc import Callable
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch.func import functional_call, vmap
 
@@ -127,6 +132,60 @@ def make_q_network(name: str, in_channels: int, n_actions: int = N_ACTIONS) -> n
     if name not in NETWORKS:
         raise ValueError(f"network must be one of {sorted(NETWORKS)}, got {name!r}")
     return NETWORKS[name](in_channels, n_actions)
+
+
+def q_forward(
+    net: nn.Module, obs: torch.Tensor, constant_channels: tuple[int, ...] = ()
+) -> torch.Tensor:
+    """``net(obs)``, computed with the ``constant_channels`` of ``obs`` folded into a bias.
+
+    A channel that holds one value v over the whole plane contributes, at every output
+    position of an unpadded convolution, v times the sum of that channel's kernel: a
+    per-filter shift, the same everywhere. So the first convolution runs on the other
+    channels only and adds ``v @ W_c.sum((2, 3)).T``; gradients reach the same
+    parameters with the same values (the kernel of a constant channel gets the same
+    gradient at every tap in both forms). The value is read at pixel (0, 0): the caller
+    guarantees the planes are constant (the replay memory stores them as one value and
+    rejects any other, :class:`~swarm_patrol.agents.replay.ReplayMemory`).
+
+    With no constant channels, or a module that is not a registry network (its first
+    layer an unpadded ``nn.Conv2d`` in ``net.layers``), this is exactly ``net(obs)``.
+
+    Args:
+        net: A network of :data:`NETWORKS` (or any module, called as is).
+        obs: ``(B, C, 64, 64)`` observations.
+        constant_channels: Channels of ``obs`` that are constant planes.
+
+    Returns:
+        Q-values ``(B, n_actions)``.
+    """
+    layers = getattr(net, "layers", None)
+    first = layers[0] if isinstance(layers, nn.Sequential) and len(layers) > 1 else None
+    if (
+        not constant_channels
+        or not isinstance(first, nn.Conv2d)
+        or tuple(first.padding) != (0, 0)
+        or first.groups != 1
+    ):
+        return net(obs)
+    n_channels = obs.shape[1]
+    constant = sorted(set(constant_channels))
+    if any(not 0 <= c < n_channels for c in constant):
+        raise ValueError(
+            f"constant_channels {list(constant_channels)} out of range [0, {n_channels})"
+        )
+    spatial = [c for c in range(n_channels) if c not in constant]
+    weight = first.weight
+    if spatial == list(range(len(spatial))):  # the usual layout: constant channels last
+        k = len(spatial)
+        x, w_spatial = obs[:, :k], weight[:, :k].contiguous()
+        values, w_constant = obs[:, k:, 0, 0], weight[:, k:]
+    else:
+        x, w_spatial = obs[:, spatial], weight[:, spatial]
+        values, w_constant = obs[:, constant, 0, 0], weight[:, constant]
+    out = F.conv2d(x, w_spatial, first.bias, stride=first.stride, dilation=first.dilation)
+    shift = values @ w_constant.sum(dim=(2, 3)).T
+    return layers[1:](out + shift[:, :, None, None])
 
 
 def count_parameters(module: nn.Module) -> int:

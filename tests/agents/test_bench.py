@@ -9,3 +9,10 @@ from swarm_patrol.agents.bench import benchmark_act, benchmark_updates
 def test_benchmark_updates_returns_a_rate() -> None:
     assert benchmark_updates("cpu", batch_size=8, seconds=0.2, warmup=1) > 0
     assert benchmark_act("cpu", 2, "independent", seconds=0.1) > 0
+
+
+def test_benchmark_constant_fold_returns_both_rates() -> None:
+    from swarm_patrol.agents.bench import benchmark_constant_fold
+
+    planes, folded = benchmark_constant_fold("cpu", batch_size=8, seconds=0.1)
+    assert planes > 0 and folded > 0

@@ -201,3 +201,40 @@ def test_make_adam_fused_or_fallback() -> None:
     opt = make_adam([p], 1e-3, fused=True)
     assert opt.defaults["lr"] == 1e-3
     assert make_adam([p], 1e-3, fused=False).defaults["fused"] in (None, False)
+
+
+def test_ddqn_loss_folds_the_configs_constant_channels() -> None:
+    # Camera channels are constant planes; the loss folds them into conv1's bias. The
+    # folded loss matches the convolved one, and (the proof that the fold is what runs)
+    # ignores a plane's other pixels, which the convolution would see.
+    from swarm_patrol.agents.networks import make_q_network
+
+    torch.manual_seed(1)
+    online, target = make_q_network("cpu", 5), make_q_network("cpu", 5)
+    g = torch.Generator().manual_seed(2)
+
+    def observations() -> torch.Tensor:
+        obs = torch.rand(6, 5, 64, 64, generator=g)
+        obs[:, 2:] = torch.rand(6, 3, 1, 1, generator=g)
+        return obs
+
+    batch = ReplaySample(
+        obs=observations(),
+        actions=torch.arange(6) % 12,
+        rewards=torch.rand(6, generator=g),
+        next_obs=observations(),
+        dones=torch.tensor([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]),
+    )
+    folded_cfg = DDQNConfig(network="cpu", replay_constant_channels=(2, 3, 4))
+    folded, q_folded = ddqn_loss(online, target, batch, folded_cfg)
+    convolved, q_convolved = ddqn_loss(online, target, batch, DDQNConfig(network="cpu"))
+    torch.testing.assert_close(folded, convolved, rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(q_folded, q_convolved, rtol=1e-4, atol=1e-6)
+
+    varied = batch._replace(obs=batch.obs.clone(), next_obs=batch.next_obs.clone())
+    varied.obs[:, 2, 8:, 8:] += 1.0
+    varied.next_obs[:, 3, :, 8:] += 1.0
+    assert torch.equal(ddqn_loss(online, target, varied, folded_cfg)[0], folded)
+    assert not torch.equal(
+        ddqn_loss(online, target, varied, DDQNConfig(network="cpu"))[0], convolved
+    )

@@ -11,6 +11,7 @@ from swarm_patrol.agents.networks import (
     QNetworkStack,
     count_parameters,
     make_q_network,
+    q_forward,
 )
 
 
@@ -82,3 +83,64 @@ def test_stack_copy_network_and_refuses_moves() -> None:
         stack.to("cpu")
     with pytest.raises(ValueError, match="shape"):
         stack.forward_all(torch.rand(3, 1, 2, 64, 64))
+
+
+def _with_constant_planes(batch: int, channels: int, constant: tuple[int, ...]) -> torch.Tensor:
+    g = torch.Generator().manual_seed(7)
+    obs = torch.rand(batch, channels, 64, 64, generator=g)
+    for c in constant:
+        obs[:, c] = torch.rand(batch, 1, 1, generator=g)
+    return obs
+
+
+@pytest.mark.parametrize("name", ["paper", "cpu"])
+@pytest.mark.parametrize(
+    ("channels", "constant"), [(5, (2, 3, 4)), (6, (3, 4, 5)), (5, (1, 3)), (3, (0,))]
+)
+def test_folding_constant_channels_gives_the_convolutions_values_and_gradients(
+    name: str, channels: int, constant: tuple[int, ...]
+) -> None:
+    torch.manual_seed(3)
+    net = make_q_network(name, channels)
+    obs = _with_constant_planes(4, channels, constant)
+    weights = torch.randn(4, net.layers[-1].out_features)
+
+    full = net(obs)
+    (full * weights).sum().backward()
+    grads_full = [p.grad.clone() for p in net.parameters()]
+    net.zero_grad()
+    folded = q_forward(net, obs, constant)
+    (folded * weights).sum().backward()
+    grads_folded = [p.grad.clone() for p in net.parameters()]
+
+    torch.testing.assert_close(folded, full, rtol=1e-5, atol=1e-5)
+    for g_full, g_folded in zip(grads_full, grads_folded, strict=True):
+        torch.testing.assert_close(g_folded, g_full, rtol=1e-4, atol=1e-5)
+
+
+def test_folding_reads_the_constant_value_not_the_rest_of_the_plane() -> None:
+    # The fold is only valid for constant planes: a plane that varies changes net(obs)
+    # but not the folded value, which reads pixel (0, 0) (the replay guarantees planes
+    # are constant, so this documents the contract rather than a use).
+    torch.manual_seed(0)
+    net = make_q_network("cpu", 3)
+    obs = _with_constant_planes(2, 3, (2,))
+    varied = obs.clone()
+    varied[:, 2, 10:, 10:] += 0.5
+    torch.testing.assert_close(q_forward(net, varied, (2,)), q_forward(net, obs, (2,)))
+    assert not torch.allclose(net(varied), net(obs))
+
+
+def test_fold_is_plain_forward_without_constant_channels_or_for_other_modules() -> None:
+    torch.manual_seed(0)
+    net = make_q_network("cpu", 2)
+    obs = torch.rand(3, 2, 64, 64)
+    assert torch.equal(q_forward(net, obs), net(obs))
+    other = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(2 * 64 * 64, 12))
+    assert torch.equal(q_forward(other, obs, (1,)), other(obs))
+
+
+def test_fold_rejects_channels_out_of_range() -> None:
+    net = make_q_network("cpu", 3)
+    with pytest.raises(ValueError, match="constant_channels"):
+        q_forward(net, torch.rand(1, 3, 64, 64), (3,))
