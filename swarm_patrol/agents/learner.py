@@ -177,13 +177,8 @@ class MultiDroneDDQN:
             float32 array of the same leading shape plus ``(n_actions,)``.
         """
         x_np = self._obs_batch(obs)
-        e, n = x_np.shape[:2]
         x = torch.as_tensor(x_np, dtype=torch.float32, device=self.device)
-        if self.weights == "shared":
-            q = self.online.forward_all(x.reshape(1, e * n, *x.shape[2:])).reshape(e, n, -1)
-        else:
-            q = self.online.forward_all(x.transpose(0, 1)).transpose(0, 1)
-        out = q.cpu().numpy()
+        out = self.online.forward_drones(x).cpu().numpy()
         return out[0] if np.asarray(obs).ndim == 4 else out
 
     def act(self, obs: np.ndarray, epsilon: float | None = None) -> np.ndarray:

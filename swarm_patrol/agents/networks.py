@@ -275,6 +275,27 @@ class QNetworkStack(nn.Module):
         skeleton = self._skeleton[0]
         return vmap(lambda p, x: functional_call(skeleton, p, (x,)))(self.stacked, obs)
 
+    def forward_drones(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q-values ``(E, N, n_actions)`` of ``(E, N, C, 64, 64)`` observations of drones.
+
+        With one network (shared weights) it acts for every drone of every copy, in one
+        batch of E x N, whatever N is; with G networks (independent weights) N must be
+        G and network g sees drone g of every copy. Meant for inference, like
+        :meth:`forward_all`.
+        """
+        if obs.dim() != 5:
+            raise ValueError(
+                f"expected observations of shape (E, N, C, H, W), got {tuple(obs.shape)}"
+            )
+        e, n = obs.shape[:2]
+        if self.n_copies == 1:
+            return self.forward_all(obs.reshape(1, e * n, *obs.shape[2:])).reshape(e, n, -1)
+        if n != self.n_copies:
+            raise ValueError(
+                f"{self.n_copies} networks (independent weights) cannot act for {n} drones"
+            )
+        return self.forward_all(obs.transpose(0, 1)).transpose(0, 1)
+
     @torch.no_grad()
     def copy_from(self, other: QNetworkStack) -> None:
         """Set every parameter to ``other``'s (same architecture and G)."""

@@ -327,12 +327,11 @@ class Policy:
             device=self.network.device,
         )
         if self.weights == "shared":
-            q = self.network.forward_all(x[None])[0]
+            q = self.network.forward_drones(x[None])[0]
         else:
-            order = np.argsort(indices)  # network g must see drone g's observation
-            q_sorted = self.network.forward_all(x[torch.as_tensor(order)][:, None])[:, 0]
-            q = torch.empty_like(q_sorted)
-            q[torch.as_tensor(order)] = q_sorted
+            order = torch.as_tensor(np.argsort(indices))  # network g sees drone g
+            q = torch.empty(len(names), self.network.n_actions, device=x.device)
+            q[order] = self.network.forward_drones(x[order][None])[0]
         q_np = q.cpu().numpy()
         return {name: q_np[i] for i, name in enumerate(names)}
 
@@ -345,16 +344,13 @@ class Policy:
         shape = (self.in_channels, OBS_SIZE, OBS_SIZE)
         if x_np.ndim != 5 or x_np.shape[2:] != shape:
             raise ValueError(f"observations must have shape (E, N, *{shape}), got {x_np.shape}")
-        e, n = x_np.shape[:2]
+        n = x_np.shape[1]
         if self.weights == "independent" and n != self.n_drones:
             raise ValueError(
                 f"this checkpoint has independent weights for {self.n_drones} drones, got {n}"
             )
         x = torch.as_tensor(x_np, device=self.network.device)
-        if self.weights == "shared":
-            q = self.network.forward_all(x.reshape(1, e * n, *shape)).reshape(e, n, -1)
-        else:
-            q = self.network.forward_all(x.transpose(0, 1)).transpose(0, 1)
+        q = self.network.forward_drones(x)
         return q.argmax(dim=-1).cpu().numpy().astype(np.int64)
 
     def __call__(

@@ -144,3 +144,21 @@ def test_fold_rejects_channels_out_of_range() -> None:
     net = make_q_network("cpu", 3)
     with pytest.raises(ValueError, match="constant_channels"):
         q_forward(net, torch.rand(1, 3, 64, 64), (3,))
+
+
+def test_forward_drones_gives_each_drone_its_networks_q_values() -> None:
+    torch.manual_seed(0)
+    obs = torch.rand(2, 3, 2, 64, 64)  # E = 2 copies of N = 3 drones
+    with torch.no_grad():
+        shared = QNetworkStack("cpu", 2, 12, 1)
+        q = shared.forward_drones(obs)
+        assert q.shape == (2, 3, 12)
+        torch.testing.assert_close(q.reshape(6, 12), shared.networks[0](obs.reshape(6, 2, 64, 64)))
+        independent = QNetworkStack("cpu", 2, 12, 3)
+        q = independent.forward_drones(obs)
+        for g in range(3):
+            torch.testing.assert_close(q[:, g], independent.networks[g](obs[:, g]))
+    with pytest.raises(ValueError, match="3 networks"):
+        independent.forward_drones(obs[:, :2])
+    with pytest.raises(ValueError, match=r"\(E, N, C, H, W\)"):
+        shared.forward_drones(obs[0])
