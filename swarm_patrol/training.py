@@ -220,6 +220,11 @@ class TrainConfig:
     n_step: int = 1
     """Steps n of the returns in the Double-DQN target (1: eq. 12 as written; n > 1 sums n
     discounted rewards and bootstraps with gamma^n; docs/agents.md)."""
+    fold_camera: bool = True
+    """Gradient steps fold the constant camera channels (observe_camera) into the first
+    convolution's bias instead of convolving them: the same function, 1.2-1.5x faster
+    steps, other float rounding. Runs saved before this option existed read it as False;
+    --no-fold-camera replays them byte for byte."""
 
     # --- teacher (static mode; swarm_patrol.teacher) -----------------------------------
     teacher: Literal["none", "optimum", "greedy"] = "none"
@@ -352,6 +357,7 @@ class TrainConfig:
         for name in (
             "observe_others",
             "observe_camera",
+            "fold_camera",
             "eval_greedy",
             "save_replay",
             "deterministic",
@@ -416,6 +422,7 @@ class TrainConfig:
             teacher_margin=self.teacher_margin,
             # The camera channels are constant planes: the replay keeps one value each.
             replay_constant_channels=() if camera is None else (camera, camera + 1, camera + 2),
+            fold_constant_channels=self.fold_camera,
         )
 
     def make_env_config(self, map_shape: tuple[int, int] | None = None) -> EnvConfig:
@@ -458,6 +465,7 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"TrainConfig has no fields {unknown}")
         kwargs = dict(data)
+        kwargs.setdefault("fold_camera", False)  # saved before the option: no fold
         for key in ("map_file", "out", "resume", "env_config", "init_from"):
             if kwargs.get(key) is not None:
                 kwargs[key] = Path(kwargs[key])

@@ -516,3 +516,19 @@ def test_validation_can_fly_another_number_of_drones_with_shared_weights(
         TrainConfig(n_drones=2, weights="independent", eval_drones=1)
     with pytest.raises(ValueError, match="eval_drones"):
         TrainConfig(eval_drones=0)
+
+
+def test_runs_saved_before_the_camera_fold_read_as_not_folding() -> None:
+    from swarm_patrol.training import train_command
+
+    config = TrainConfig(observe_camera=True)
+    assert config.fold_camera and config.ddqn_config().fold_constant_channels
+    assert config.ddqn_config().replay_constant_channels == (2, 3, 4)
+    legacy = config.to_dict()
+    del legacy["fold_camera"]
+    old = TrainConfig.from_dict(legacy)
+    assert not old.fold_camera and not old.ddqn_config().fold_constant_channels
+    assert "--no-fold-camera" in train_command(old).split()
+    assert "fold-camera" not in train_command(config)
+    with pytest.raises(ValueError, match="fold_camera"):
+        TrainConfig(fold_camera=1)  # type: ignore[arg-type]

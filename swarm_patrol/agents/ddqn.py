@@ -83,6 +83,11 @@ class DDQNConfig:
             constant ones.
         replay_constant_channels: Observation channels that are one value over the
             plane (``observe_camera``), stored in the replay as that value.
+        fold_constant_channels: The loss folds the constant channels into the first
+            convolution's bias (:func:`~swarm_patrol.agents.networks.q_forward`)
+            instead of convolving their planes: the same function, faster, different
+            float rounding. ``from_dict`` reads a dict without this key (configs saved
+            before it existed) as False, so older runs resume with their arithmetic.
         n_step: Steps n of the return in the target, >= 1: a transition stores
             r_t + gamma r_{t+1} + ... + gamma^(n-1) r_{t+n-1} and s_{t+n}, and the target
             bootstraps with gamma^n (1 is eq. 12 as written).
@@ -112,6 +117,7 @@ class DDQNConfig:
     replay_capacity: int = 100_000
     replay_binary_channels: tuple[int, ...] | None = None
     replay_constant_channels: tuple[int, ...] = ()
+    fold_constant_channels: bool = True
     n_step: int = 1
     learning_starts: int = 1_000
     actions_per_epoch: int = 20
@@ -160,6 +166,11 @@ class DDQNConfig:
         _check_float("teacher_margin", self.teacher_margin, 0.0, math.inf, low_open=True)
         if not isinstance(self.fused_adam, bool):
             raise ValueError(f"DDQNConfig.fused_adam must be a bool, got {self.fused_adam!r}")
+        if not isinstance(self.fold_constant_channels, bool):
+            raise ValueError(
+                "DDQNConfig.fold_constant_channels must be a bool, got "
+                f"{self.fold_constant_channels!r}"
+            )
 
     def epsilon(self, step: int) -> float:
         """Exploration rate after ``step`` environment steps (see :func:`epsilon_at`)."""
@@ -175,7 +186,8 @@ class DDQNConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> DDQNConfig:
-        """Inverse of :meth:`to_dict`; missing fields take their defaults.
+        """Inverse of :meth:`to_dict`; missing fields take their defaults, except
+        ``fold_constant_channels``, False when missing (saved before it existed).
 
         Raises:
             ValueError: On unknown fields or invalid values.
@@ -185,6 +197,7 @@ class DDQNConfig:
         if unknown:
             raise ValueError(f"DDQNConfig has no fields {unknown}; known: {sorted(known)}")
         kwargs = dict(data)
+        kwargs.setdefault("fold_constant_channels", False)
         if kwargs.get("replay_binary_channels") is not None:
             kwargs["replay_binary_channels"] = tuple(kwargs["replay_binary_channels"])
         if "replay_constant_channels" in kwargs:
@@ -291,7 +304,7 @@ def ddqn_loss(
         The scalar loss (differentiable in ``online``'s parameters) and the ``(B,)``
         Q(s, a) values it compared against the targets.
     """
-    constant = config.replay_constant_channels
+    constant = config.replay_constant_channels if config.fold_constant_channels else ()
     q_all = q_forward(online, batch.obs, constant)
     q_taken = q_all.gather(1, batch.actions.unsqueeze(1)).squeeze(1)
     discount = config.gamma**config.n_step  # the transitions hold n-step returns

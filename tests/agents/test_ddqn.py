@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from dataclasses import replace as dataclasses_replace
 
 import pytest
 import torch
@@ -237,4 +238,31 @@ def test_ddqn_loss_folds_the_configs_constant_channels() -> None:
     assert torch.equal(ddqn_loss(online, target, varied, folded_cfg)[0], folded)
     assert not torch.equal(
         ddqn_loss(online, target, varied, DDQNConfig(network="cpu"))[0], convolved
+    )
+
+
+def test_fold_can_be_turned_off_and_old_configs_read_as_off() -> None:
+    legacy = DDQNConfig().to_dict()
+    del legacy["fold_constant_channels"]
+    assert DDQNConfig.from_dict(legacy).fold_constant_channels is False
+    assert DDQNConfig().fold_constant_channels is True
+    with pytest.raises(ValueError, match="fold_constant_channels"):
+        DDQNConfig(fold_constant_channels="yes")  # type: ignore[arg-type]
+    # Off, the loss convolves the planes: a plane's other pixels change it.
+    from swarm_patrol.agents.networks import make_q_network
+
+    torch.manual_seed(0)
+    online, target = make_q_network("cpu", 3), make_q_network("cpu", 3)
+    obs = torch.rand(4, 3, 64, 64)
+    obs[:, 2] = 0.5
+    batch = ReplaySample(obs, torch.zeros(4, dtype=torch.long), torch.ones(4), obs, torch.zeros(4))
+    varied = batch._replace(obs=obs.clone())
+    varied.obs[:, 2, 20:, 20:] = 0.9
+    off = DDQNConfig(network="cpu", replay_constant_channels=(2,), fold_constant_channels=False)
+    on = dataclasses_replace(off, fold_constant_channels=True)
+    assert not torch.equal(
+        ddqn_loss(online, target, varied, off)[0], ddqn_loss(online, target, batch, off)[0]
+    )
+    assert torch.equal(
+        ddqn_loss(online, target, varied, on)[0], ddqn_loss(online, target, batch, on)[0]
     )
