@@ -120,7 +120,7 @@ def benchmark_constant_fold(
     online, target = learner.online.networks[0], learner.target.networks[0]
     optimizer = learner.optimizers[0]
     rates = []
-    for cfg in (dataclasses.replace(config, replay_constant_channels=()), config):
+    for cfg in (dataclasses.replace(config, fold_constant_channels=False), config):
         rates.append(
             _rate(lambda c=cfg: gradient_step(online, target, optimizer, batch, c), seconds, 3)
         )

@@ -15,8 +15,9 @@
 The paper gives no values for gamma, the learning rate, tau, the batch or memory size
 or the epsilon schedule; the defaults of :class:`DDQNConfig` are ours (see
 ``docs/agents.md``). Gradient-norm clipping is also ours; ``grad_clip=None`` turns it off.
-The loss folds ``replay_constant_channels`` into the first convolution's bias
-(:func:`~swarm_patrol.agents.networks.q_forward`): the same function, computed faster.
+With ``fold_constant_channels`` (the default) the loss folds ``replay_constant_channels``
+into the first convolution's bias (:func:`~swarm_patrol.agents.networks.q_forward`): the
+same function, computed faster.
 """
 
 from __future__ import annotations

@@ -175,6 +175,8 @@ def q_forward(
             f"constant_channels {list(constant_channels)} out of range [0, {n_channels})"
         )
     spatial = [c for c in range(n_channels) if c not in constant]
+    if not spatial:  # nothing left to convolve: no saving to make
+        return net(obs)
     weight = first.weight
     if spatial == list(range(len(spatial))):  # the usual layout: constant channels last
         k = len(spatial)

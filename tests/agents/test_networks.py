@@ -138,6 +138,7 @@ def test_fold_is_plain_forward_without_constant_channels_or_for_other_modules() 
     assert torch.equal(q_forward(net, obs), net(obs))
     other = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(2 * 64 * 64, 12))
     assert torch.equal(q_forward(other, obs, (1,)), other(obs))
+    assert torch.equal(q_forward(net, obs, (0, 1)), net(obs))  # every channel constant
 
 
 def test_fold_rejects_channels_out_of_range() -> None:
