@@ -120,6 +120,12 @@ def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
         raise ValueError(f"TrainConfig.{name} must be one of {allowed}, got {value!r}")
 
 
+SAVED_BEFORE: dict[str, Any] = {"overlap": False, "fold_camera": False}
+"""How runs recorded before an option existed ran: the value ``TrainConfig.from_dict``
+gives that option when a saved config lacks it (not the option's default, which new
+runs get)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Train Double DQN drones on swarm_patrol (paper sec. 3.4; DESIGN section 8).
@@ -455,7 +461,9 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
-        """Inverse of :meth:`to_dict`.
+        """Inverse of :meth:`to_dict`. A field missing from ``data`` takes its default,
+        except those of :data:`SAVED_BEFORE`: a run recorded before such an option
+        existed ran the old way, so it resumes and exports as it ran.
 
         Raises:
             ValueError: On unknown fields or invalid values.
@@ -464,8 +472,7 @@ class TrainConfig:
         unknown = sorted(set(data) - set(fields))
         if unknown:
             raise ValueError(f"TrainConfig has no fields {unknown}")
-        kwargs = dict(data)
-        kwargs.setdefault("fold_camera", False)  # saved before the option: no fold
+        kwargs = {**SAVED_BEFORE, **data}
         for key in ("map_file", "out", "resume", "env_config", "init_from"):
             if kwargs.get(key) is not None:
                 kwargs[key] = Path(kwargs[key])
@@ -1286,8 +1293,7 @@ def export_run(
         raise ValueError(f"--out {str(out)!r} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     recorded = json.loads((run / "config.json").read_text())
-    # Runs recorded before the overlap option existed stepped the env in turn.
-    config = TrainConfig.from_dict({"overlap": False, **recorded["train"]})
+    config = TrainConfig.from_dict(recorded["train"])
     command = command or train_command(config)
     data = load_checkpoint(source)
     state = RunState.from_dict(data["extra"]["run"])

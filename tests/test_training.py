@@ -525,9 +525,10 @@ def test_runs_saved_before_the_camera_fold_read_as_not_folding() -> None:
     assert config.fold_camera and config.ddqn_config().fold_constant_channels
     assert config.ddqn_config().replay_constant_channels == (2, 3, 4)
     legacy = config.to_dict()
-    del legacy["fold_camera"]
+    del legacy["fold_camera"], legacy["overlap"]
     old = TrainConfig.from_dict(legacy)
     assert not old.fold_camera and not old.ddqn_config().fold_constant_channels
+    assert not old.overlap  # also saved before it existed: the env stepped in turn
     assert "--no-fold-camera" in train_command(old).split()
     assert "fold-camera" not in train_command(config)
     with pytest.raises(ValueError, match="fold_camera"):
