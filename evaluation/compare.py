@@ -179,6 +179,30 @@ PATROL_TITLE = "Patrolling, one drone (paper Fig. 7), resolution-aware update (d
 GIF_NAME = "patrol_4_drones_shared.gif"
 
 
+#: What was tried for each target the shipped policies miss, and what comes next; the
+#: runs and their figures are in docs/training.md (one section per round).
+MISSED = """## Where a target is missed: what was tried, what next
+
+- **Static, CTOR >= 0.95 of the K = 8 optimum.** Tried: the CPU network at the default
+  replay ratio; n-step returns and the camera channels (second round); a teacher that
+  flies to the training map's exact optimum, as roll-in and as a large-margin loss ("A
+  teacher for the static task"); one update per 32 steps ("Replay ratio, and one
+  drone's patrol (round four)"), which gave the shipped 0.867. Next: a roll-in
+  probability that decays over the run, a lower learning rate late in the run, more
+  validation starts to select on, and the paper's larger network where a GPU is lent.
+- **One drone's patrol, 25% below zig-zag and 10% below greedy.** Tried: one-drone runs
+  with the whole-map view and camera channels; four-drone shared networks flown alone
+  and selected on one-drone validation, at two learning rates (rounds four and five);
+  eight drones, half the updates per step and 1.33x the updates in the same time (round
+  six, "Faster gradient steps, and one drone again"). Every run's checkpoints sit in the
+  same band (best 0.70-0.71 on validation). Next: a learning rate that decays over the
+  run, the cells' age since last seen (the temporal mask) as an input channel, and a
+  longer horizon than gamma = 0.9.
+
+The sections named are in [docs/training.md](../docs/training.md).
+"""
+
+
 def main(args: Args) -> Path:
     results = args.results
     if args.gif:
@@ -195,6 +219,7 @@ def main(args: Args) -> Path:
         *_patrol(results, "patrol", PATROL_TITLE),
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
         *_swarm(results),
+        MISSED,
         "## Regenerate\n",
         "```bash\n" + "\n".join(COMMANDS.values()) + "\n```\n",
     ]
