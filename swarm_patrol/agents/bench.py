@@ -22,19 +22,33 @@ from swarm_patrol.agents.networks import OBS_SIZE
 
 
 def _random_learner(
-    network: str, n_drones: int, weights: str, batch_size: int, in_channels: int, seed: int
+    network: str,
+    n_drones: int,
+    weights: str,
+    batch_size: int,
+    in_channels: int,
+    seed: int,
+    constant_channels: int = 0,
 ) -> MultiDroneDDQN:
+    """A learner whose replay holds random transitions: channel 0 dense, the last
+    ``constant_channels`` constant planes (as ``observe_camera`` makes them), the others
+    binary."""
+    binary_end = in_channels - constant_channels
     config = DDQNConfig(
-        network=network, batch_size=batch_size, replay_capacity=1024, learning_starts=0
+        network=network,
+        batch_size=batch_size,
+        replay_capacity=max(1024, 2 * batch_size),
+        learning_starts=0,
+        replay_constant_channels=tuple(range(binary_end, in_channels)),
     )
     learner = MultiDroneDDQN(n_drones, in_channels, config, weights=weights, seed=seed)
     rng = np.random.default_rng(seed)
     shape = (n_drones, in_channels, OBS_SIZE, OBS_SIZE)
     for _ in range(max(1, 2 * batch_size // n_drones)):
-        obs = rng.random(shape, dtype=np.float32)
-        obs[:, 1:] = obs[:, 1:] > 0.5
-        next_obs = rng.random(shape, dtype=np.float32)
-        next_obs[:, 1:] = next_obs[:, 1:] > 0.5
+        obs, next_obs = (rng.random(shape, dtype=np.float32) for _ in range(2))
+        for o in (obs, next_obs):
+            o[:, 1:binary_end] = o[:, 1:binary_end] > 0.5
+            o[:, binary_end:] = rng.random((n_drones, constant_channels, 1, 1), dtype=np.float32)
         learner.observe(
             obs,
             rng.integers(0, learner.n_actions, n_drones),
@@ -98,24 +112,8 @@ def benchmark_constant_fold(
     Returns:
         ``(steps/s convolving the planes, steps/s folded)``.
     """
-    n_channels = map_channels + 3
-    constant = tuple(range(map_channels, n_channels))
-    config = DDQNConfig(
-        network=network,
-        batch_size=batch_size,
-        replay_capacity=max(1024, 2 * batch_size),
-        learning_starts=0,
-        replay_constant_channels=constant,
-    )
-    learner = MultiDroneDDQN(1, n_channels, config, seed=seed)
-    rng = np.random.default_rng(seed)
-    shape = (1, n_channels, OBS_SIZE, OBS_SIZE)
-    for _ in range(2 * batch_size):
-        obs, next_obs = (rng.random(shape, dtype=np.float32) for _ in range(2))
-        for o in (obs, next_obs):
-            o[:, 1:map_channels] = o[:, 1:map_channels] > 0.5
-            o[:, map_channels:] = rng.random((1, 3, 1, 1), dtype=np.float32)
-        learner.observe(obs, rng.integers(0, learner.n_actions, 1), rng.random(1), next_obs, [0])
+    learner = _random_learner(network, 1, "shared", batch_size, map_channels + 3, seed, 3)
+    config = learner.config
     batch = learner.replays[0].sample(batch_size)
     online, target = learner.online.networks[0], learner.target.networks[0]
     optimizer = learner.optimizers[0]
