@@ -129,6 +129,11 @@ class EnvConfig:
     """Metres per observation pixel; None means one map cell (the smaller cell side)."""
     observe_others: bool = False
     """Add a third observation channel with the other drones' footprints."""
+    observe_base: bool = False
+    """Add an observation channel after the others' footprints with the base map
+    R / max(R): the relevance each cell recovers to (a documented deviation from the paper,
+    whose network sees only M_t; in dynamic mode it shows how much relevance a depleted cell
+    will regain, so that the deficit R - M_t is linear in the input)."""
     observe_camera: bool = False
     """Add three constant observation channels after the others: the drone's altitude,
     tilt and focal length as lattice fractions index / (K - 1) in [0, 1] (a documented
@@ -216,6 +221,8 @@ class EnvConfig:
             raise TypeError(f"observe_others must be a bool, got {self.observe_others!r}")
         if not isinstance(self.observe_camera, bool):
             raise TypeError(f"observe_camera must be a bool, got {self.observe_camera!r}")
+        if not isinstance(self.observe_base, bool):
+            raise TypeError(f"observe_base must be a bool, got {self.observe_base!r}")
         _finite("min_separation", self.min_separation)
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
@@ -242,14 +249,26 @@ class EnvConfig:
 
     @property
     def n_channels(self) -> int:
-        """Observation channels: map, own footprint, optionally the others' footprints and
-        the camera's altitude, tilt and focal length."""
-        return 2 + int(self.observe_others) + 3 * int(self.observe_camera)
+        """Observation channels: map, own footprint, optionally the others' footprints, the
+        base map and the camera's altitude, tilt and focal length."""
+        return 2 + int(self.observe_others) + int(self.observe_base) + 3 * int(self.observe_camera)
+
+    @property
+    def base_channel(self) -> int | None:
+        """Index of the base-map channel (``observe_base``), else None."""
+        return 2 + int(self.observe_others) if self.observe_base else None
 
     @property
     def camera_channel(self) -> int | None:
         """Index of the first camera channel (``observe_camera``), else None."""
-        return 2 + int(self.observe_others) if self.observe_camera else None
+        if not self.observe_camera:
+            return None
+        return 2 + int(self.observe_others) + int(self.observe_base)
+
+    @property
+    def binary_channels(self) -> tuple[int, ...]:
+        """The footprint channels (own, others'): every value 0 or 1."""
+        return (1, 2) if self.observe_others else (1,)
 
     @property
     def pixel_size(self) -> float:

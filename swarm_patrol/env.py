@@ -125,8 +125,10 @@ class SwarmPatrolEnv(ParallelEnv):
     Per drone, ``Box(0, 1, (C, 64, 64), float32)``, a crop centred on the drone and rotated
     so that its heading points to row 0: channel 0 the current map ``M_t / max(R)``,
     channel 1 the drone's footprint mask, channel 2 (``observe_others=True``) the union of
-    the other drones' footprints; with ``observe_camera=True`` three more channels, each
-    constant, hold the altitude, tilt and focal length as lattice fractions in [0, 1].
+    the other drones' footprints; ``observe_base=True`` adds the base map ``R / max(R)``
+    (what each cell recovers to) after them; with ``observe_camera=True`` three more
+    channels, each constant, hold the altitude, tilt and focal length as lattice fractions
+    in [0, 1].
     Outside the map is 0. The raw state and the scores are in ``infos``.
 
     ## Action Space
@@ -484,6 +486,8 @@ class SwarmPatrolEnv(ParallelEnv):
         if cfg.observe_others:
             others = (self._masks.sum(axis=0)[None] - self._masks) > 0
             obs[:, 2] = gather(others, index, inside)
+        if cfg.base_channel is not None:
+            obs[:, cfg.base_channel] = gather(self._relevance / self._max_relevance, index, inside)
         if cfg.camera_channel is not None:
             c = cfg.camera_channel
             obs[:, c : c + 3] = camera_values(self._states.index, self.lattice.size)[..., None]

@@ -184,6 +184,9 @@ class TrainConfig:
     """Reward = scale x (CTOR(s') - CTOR(s)) (eq. 20 with a scale; the paper uses 1)."""
     observe_others: bool = False
     """Add the other drones' footprints as a third observation channel."""
+    observe_base: bool = False
+    """Add the base map R / max(R), what each cell recovers to, as an observation channel
+    (EnvConfig.observe_base; a deviation from the paper's observation)."""
     observe_camera: bool = False
     """Add the drone's altitude, tilt and focal length as three constant observation
     channels (EnvConfig.observe_camera; a deviation from the paper's observation)."""
@@ -195,7 +198,11 @@ class TrainConfig:
     gamma: float = 0.9
     """Discount factor (0.98 inflated the Q-values in the probe)."""
     lr: float = 3e-4
-    """Adam learning rate."""
+    """Adam learning rate (at step 0 with --lr-end)."""
+    lr_end: float | None = None
+    """None: a constant rate. Else the rate falls linearly with the environment steps from
+    lr to lr_end at total_steps (the planned steps; a --resume with another total_steps
+    re-plans the rest of the decay)."""
     batch_size: int = 128
     """Mini-batch per network and gradient step."""
     tau: float = 0.005
@@ -362,6 +369,7 @@ class TrainConfig:
             )
         for name in (
             "observe_others",
+            "observe_base",
             "observe_camera",
             "fold_camera",
             "eval_greedy",
@@ -403,13 +411,18 @@ class TrainConfig:
 
     def ddqn_config(self) -> DDQNConfig:
         """The learner's hyper-parameters."""
-        camera = EnvConfig(
-            observe_others=self.observe_others, observe_camera=self.observe_camera
-        ).camera_channel
+        channels = EnvConfig(
+            observe_others=self.observe_others,
+            observe_base=self.observe_base,
+            observe_camera=self.observe_camera,
+        )
+        camera = channels.camera_channel
         return DDQNConfig(
             network=self.network,
             gamma=self.gamma,
             lr=self.lr,
+            lr_end=self.lr_end,
+            lr_decay_steps=self.planned_steps,
             batch_size=self.batch_size,
             tau=self.tau,
             loss=self.loss,
@@ -428,6 +441,8 @@ class TrainConfig:
             teacher_margin=self.teacher_margin,
             # The camera channels are constant planes: the replay keeps one value each.
             replay_constant_channels=() if camera is None else (camera, camera + 1, camera + 2),
+            # The footprints are bit-packed; the base map, like channel 0, is dense.
+            replay_binary_channels=channels.binary_channels if self.observe_base else None,
             fold_constant_channels=self.fold_camera,
         )
 
@@ -443,6 +458,7 @@ class TrainConfig:
             "max_cycles": self.episode_length,
             "reward_scale": self.reward_scale,
             "observe_others": self.observe_others,
+            "observe_base": self.observe_base,
             "observe_camera": self.observe_camera,
         }
         if map_shape is not None:
@@ -774,6 +790,9 @@ def _check_recorded(
 ) -> None:
     """Refuse a checkpoint whose recorded environment or network differs from the run's."""
     recorded_env = checkpoint.get("env_config") or {}
+    if recorded_env:
+        # Fields the record predates (observe_base) had their defaults then.
+        recorded_env = EnvConfig().to_dict() | dict(recorded_env)
     mine = env_config.to_dict()
     differ = sorted(k for k in set(mine) | set(recorded_env) if recorded_env.get(k) != mine.get(k))
     if differ:

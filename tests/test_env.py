@@ -246,6 +246,43 @@ def test_camera_channels_show_altitude_tilt_and_focal_length() -> None:
     assert env.observation_space("drone_0").shape == (6, 64, 64)
 
 
+def test_base_channel_is_the_map_a_depleted_cell_recovers_to() -> None:
+    """observe_base: the crop of R / max(R) after the others' footprints. At reset (S = 1)
+    it equals channel 0; after the drones deplete cells it is still the crop of R (read
+    here as channel 0 of a static env on the same map and states), channel 0 lies below
+    it and falls short by more than 0.02 on depleted pixels."""
+    env = swarm_patrol.parallel_env(
+        n_drones=2,
+        mode="dynamic",
+        observe_others=True,
+        observe_base=True,
+        observe_camera=True,
+        obs_pixel=2.0,  # a crop of 128 m: every drone sees the whole 100 m map
+    )
+    assert env.config.base_channel == 3 and env.config.camera_channel == 4
+    obs, _ = env.reset(seed=5)
+    for agent in env.agents:
+        np.testing.assert_array_equal(obs[agent][3], obs[agent][0])
+        assert obs[agent][3].max() > 0.0
+    for _ in range(6):
+        obs, _, _, _, _ = env.step({a: int(Action.MOVE_FORWARD) for a in env.agents})
+    assert env.temporal_mask.min() < 0.6  # the drones have depleted cells
+    static = swarm_patrol.parallel_env(
+        n_drones=2, observe_others=True, observe_camera=True, obs_pixel=2.0
+    )
+    still, _ = static.reset(
+        seed=5, options={"relevance_map": env.relevance_map, "states": env.drone_states}
+    )
+    depleted = 0
+    for agent in env.agents:
+        o = obs[agent]
+        np.testing.assert_array_equal(o[3], still[agent][0])
+        assert np.all(o[0] <= o[3] + 1e-6)
+        depleted += int((o[3] - o[0] > 0.02).sum())
+        np.testing.assert_array_equal(np.delete(o, 3, axis=0)[3:], still[agent][3:])
+    assert depleted > 20
+
+
 def test_difference_reward() -> None:
     """Two drones on the same state: neither gets credit for cells both see."""
     x = np.linspace(0, 100, K)

@@ -44,6 +44,7 @@ CONFIGS = {
         height=70.0,
         map_shape=(35, 50),
         observe_others=True,
+        observe_base=True,
         observe_camera=True,
     ),
     "n8-static-square-difference": dict(

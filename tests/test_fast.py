@@ -169,8 +169,9 @@ def test_masks_where_the_tie_rule_decides(monkeypatch) -> None:
 
 @GEOMETRY
 @pytest.mark.parametrize("others", [False, True])
-def test_observations_equal_the_reference(geometry: dict, others: bool) -> None:
-    config = EnvConfig(**geometry, observe_others=others)
+@pytest.mark.parametrize("base", [False, True])
+def test_observations_equal_the_reference(geometry: dict, others: bool, base: bool) -> None:
+    config = EnvConfig(**geometry, observe_others=others, observe_base=base)
     rng = np.random.default_rng(1)
     states = np.concatenate([random_states(config, rng, 40), lattice_tie_states(config, rng, 24)])
     relevance = random_relevance_map(config.map_shape, 2)
@@ -193,6 +194,11 @@ def test_observations_equal_the_reference(geometry: dict, others: bool) -> None:
         union = (masks.sum(axis=0)[None] - masks) > 0
         np.testing.assert_array_equal(
             obs[:, 2].reshape(len(states), -1), gather(union, index, inside).astype(np.float32)
+        )
+    if base:
+        np.testing.assert_array_equal(
+            obs[:, config.base_channel].reshape(len(states), -1),
+            gather(relevance / relevance.max(), index, inside).astype(np.float32),
         )
     assert obs.shape == (len(states), config.n_channels, size, size)
 
@@ -246,6 +252,11 @@ EPISODES = {
         n_drones=5, mode="dynamic", reward="difference", min_separation=12.0, lattice_size=16
     ),
     "n4-fine-pixels": dict(n_drones=4, mode="dynamic", obs_pixel=0.5, obs_size=48),
+    "n3-dynamic-base-others-camera": dict(
+        n_drones=3, mode="dynamic", width=90.0, height=60.0, map_shape=(30, 45),
+        observe_others=True, observe_base=True, observe_camera=True,
+    ),
+    "n1-dynamic-base": dict(n_drones=1, mode="dynamic", observe_base=True),
 }  # fmt: skip
 
 

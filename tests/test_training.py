@@ -406,6 +406,56 @@ def test_camera_channels_and_n_step_returns_train_end_to_end(tmp_path: Path) -> 
     assert state["replays"][0]["size"] == 2 * 4 * (25 - 2)
 
 
+def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None:
+    """observe_base: the channel goes into the env, the saved config and the replay as a
+    dense (float16) plane, not bits; a loaded policy acts on the 6-channel observation."""
+    config = tiny(
+        tmp_path, "base", total_steps=200, mode="dynamic", eval_burn_in=10,
+        observe_base=True, observe_camera=True,
+    )  # fmt: skip
+    ddqn = config.ddqn_config()
+    assert ddqn.replay_binary_channels == (1,) and ddqn.replay_constant_channels == (3, 4, 5)
+    run = train(config)
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["env"]["observe_base"] is True and saved["train"]["observe_base"] is True
+    policy = load_policy(run / "checkpoints" / "latest.pt")
+    assert policy.in_channels == 6
+    env = parallel_env(**{k: v for k, v in policy.env_config.items() if k != "max_cycles"})
+    obs, infos = env.reset(seed=0)
+    assert obs["drone_0"].shape == (6, 64, 64)
+    np.testing.assert_array_equal(obs["drone_0"][2], obs["drone_0"][0])  # S = 1 at reset
+    assert 0.0 < obs["drone_0"][2].max() <= 1.0
+    assert policy(obs, infos)["drone_0"] in range(12)
+    # Without the option the footprints stay the default bits and the channel is absent.
+    assert TrainConfig(observe_camera=True).ddqn_config().replay_binary_channels is None
+
+
+def test_lr_end_decays_over_the_planned_steps() -> None:
+    config = TrainConfig(lr=3e-4, lr_end=3e-5, total_steps=600_000)
+    ddqn = config.ddqn_config()
+    assert (ddqn.lr, ddqn.lr_end, ddqn.lr_decay_steps) == (3e-4, 3e-5, 600_000)
+    assert ddqn.learning_rate(300_000) == pytest.approx(1.65e-4)
+    assert TrainConfig().ddqn_config().lr_end is None
+    with pytest.raises(ValueError, match="lr_end"):
+        TrainConfig(lr_end=-1.0)
+
+
+def test_a_checkpoint_recorded_before_observe_base_still_resumes() -> None:
+    """The env record of an older checkpoint lacks observe_base: it had the default."""
+    from swarm_patrol.agents import CheckpointError
+    from swarm_patrol.training import _check_recorded
+
+    config = TrainConfig(mode="dynamic")
+    env = config.make_env_config()
+    old = {k: v for k, v in env.to_dict().items() if k != "observe_base"}
+    checkpoint = {"env_config": old, "learner": {"config": config.ddqn_config().to_dict()}}
+    _check_recorded(checkpoint, Path("x.pt"), env, config.ddqn_config())
+    with pytest.raises(CheckpointError, match="observe_base"):
+        _check_recorded(
+            checkpoint, Path("x.pt"), env.replace(observe_base=True), config.ddqn_config()
+        )
+
+
 def test_the_optimum_teacher_labels_transitions_leads_the_behaviour_and_resumes_exactly(
     tmp_path: Path,
 ) -> None:

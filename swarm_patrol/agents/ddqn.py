@@ -68,7 +68,11 @@ class DDQNConfig:
     Attributes:
         network: Q-network architecture, ``"paper"`` or ``"cpu"`` (see networks.py).
         gamma: Discount factor in [0, 1].
-        lr: Adam learning rate, > 0.
+        lr: Adam learning rate, > 0 (the rate at step 0 when ``lr_end`` is set).
+        lr_end: None (the default, the paper): the rate stays ``lr``. Else the rate
+            falls linearly with the environment steps from ``lr`` to ``lr_end`` (> 0) over
+            ``lr_decay_steps`` and stays there (:meth:`learning_rate`).
+        lr_decay_steps: Environment steps of that decay, >= 1 (unused without lr_end).
         batch_size: Mini-batch size per network and gradient step, >= 1.
         tau: Soft-update factor alpha of eq. 13, in (0, 1] (1 = hard copy).
         loss: ``"mse"`` (eq. 9, the paper) or ``"huber"``.
@@ -106,6 +110,8 @@ class DDQNConfig:
     network: Literal["paper", "cpu"] = "paper"
     gamma: float = 0.9
     lr: float = 3e-4
+    lr_end: float | None = None
+    lr_decay_steps: int = 1
     batch_size: int = 32
     tau: float = 0.005
     loss: Literal["mse", "huber"] = "mse"
@@ -131,6 +137,9 @@ class DDQNConfig:
         _check_choice("network", self.network, sorted(NETWORKS))
         _check_float("gamma", self.gamma, 0.0, 1.0)
         _check_float("lr", self.lr, 0.0, 1.0, low_open=True)
+        if self.lr_end is not None:
+            _check_float("lr_end", self.lr_end, 0.0, 1.0, low_open=True)
+        _check_int("lr_decay_steps", self.lr_decay_steps, 1)
         _check_int("batch_size", self.batch_size, 1)
         _check_float("tau", self.tau, 0.0, 1.0, low_open=True)
         _check_choice("loss", self.loss, LOSSES)
@@ -172,6 +181,13 @@ class DDQNConfig:
                 "DDQNConfig.fold_constant_channels must be a bool, got "
                 f"{self.fold_constant_channels!r}"
             )
+
+    def learning_rate(self, step: int) -> float:
+        """Adam's rate after ``step`` environment steps: ``lr``, or with ``lr_end`` the
+        linear decay lr + (lr_end - lr) min(1, step / lr_decay_steps)."""
+        if self.lr_end is None:
+            return self.lr
+        return self.lr + (self.lr_end - self.lr) * min(1.0, step / self.lr_decay_steps)
 
     def epsilon(self, step: int) -> float:
         """Exploration rate after ``step`` environment steps (see :func:`epsilon_at`)."""

@@ -332,6 +332,11 @@ class MultiDroneDDQN:
         for g, memory in enumerate(self.replays):
             if len(memory) == 0:
                 raise RuntimeError(f"replay memory of network {g} is empty; observe() first")
+        if cfg.lr_end is not None:
+            lr = cfg.learning_rate(self.env_steps)
+            for optimizer in self.optimizers:
+                for group in optimizer.param_groups:
+                    group["lr"] = lr
         infos = [
             gradient_step(
                 self.online.networks[g],

@@ -42,8 +42,8 @@ WIDTH, HEIGHT, CELL_W, CELL_H, TOL, DELTA, EDGE_X, EDGE_Y = range(8)
 A0, A1, A2, A3, FLOOR, RECOVERY, SEPARATION, SCALE_C, SCALE_R, NUDGE, REWARD_SCALE = range(8, 19)
 N_PAR = 19
 # Layout of the integer flag vector ``flags``.
-DYNAMIC, PAPER_RULE, DIFFERENCE, OTHERS = range(4)
-N_FLAGS = 4
+DYNAMIC, PAPER_RULE, DIFFERENCE, OTHERS, BASE = range(5)
+N_FLAGS = 5
 # Columns of the per-drone results ``values (E, N, 5)``.
 AREA, K_PEN, RHO, CTOR, REWARD = range(5)
 N_VALUES = 5
@@ -336,8 +336,9 @@ def _sample_row(ax, ay, right_sin, right_cos, scale_c, scale_r, nudge, rows, col
 
 
 @_jit
-def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, obs):
-    """observation.crop_indices and gather: drone ``i``'s channels into ``obs[e, i]``."""
+def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, obs):
+    """observation.crop_indices and gather: drone ``i``'s channels into ``obs[e, i]``;
+    ``base``: the base map's channel (grids plane 2), -1 for none."""
     rows = lo.shape[2]
     cols = (grids.shape[2] - 1) // rows
     size = fwd.shape[0]
@@ -366,6 +367,10 @@ def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, obs
             for b in range(size):
                 j = cell[b]
                 out2[b] = 1.0 if count[j] > own[j] else 0.0
+        if base >= 0:
+            out_base, base_map = obs[e, i, base, a], grids[e, 2]
+            for b in range(size):
+                out_base[b] = base_map[cell[b]]
     for r in range(rows):
         own[r * cols + lo_i[r] : r * cols + hi_i[r]] = 0.0
 
@@ -374,6 +379,7 @@ def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, obs
 def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs):
     """Every drone's observation of copy ``e``."""
     others = flags[OTHERS] != 0
+    base = 2 + int(others) if flags[BASE] != 0 else -1
     rows = lo.shape[2]
     if others:
         count = np.zeros(grids.shape[2], np.float32)  # drones per cell, flat, zero cell last
@@ -381,7 +387,7 @@ def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs):
     else:
         count = np.empty(1, np.float32)
     for i in range(xy.shape[1]):
-        _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, obs)
+        _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, obs)
 
 
 @_jit
@@ -395,6 +401,8 @@ def _load_copy(
         for c in range(cols):
             mask[e, r, c] = 1.0
             grids[e, 0, r * cols + c] = relevance[e, r, c] * 1.0 / max_rel[e]
+            if flags[BASE] != 0:
+                grids[e, 2, r * cols + c] = relevance[e, r, c] / max_rel[e]
     edge = np.empty((3, 4))
     for i in range(xy.shape[1]):
         _views(e, i, par, lat, corner, xs, ys, xy, idx, edge, corners, values, states, lo, hi)

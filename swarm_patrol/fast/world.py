@@ -46,6 +46,7 @@ def _parameters(config: EnvConfig, lattice: Lattice) -> tuple[np.ndarray, np.nda
     flags[kn.PAPER_RULE] = config.temporal_update == "paper"
     flags[kn.DIFFERENCE] = config.reward == "difference"
     flags[kn.OTHERS] = config.observe_others
+    flags[kn.BASE] = config.observe_base
     return par, flags
 
 
@@ -110,9 +111,11 @@ class FastWorld:
         self.relevance = np.zeros((e, rows, cols))
         self.mask = np.ones((e, rows, cols))
         self._spare_mask = np.ones((e, rows, cols))  # the temporal update writes here, then swaps
-        # Per copy: the flat map M / max(R) of channel 0 and a footprint scratch grid, each
-        # with one more cell, always 0, that samples outside the map read.
-        self.grids = np.zeros((e, 2, rows * cols + 1), dtype=np.float32)
+        # Per copy: the flat map M / max(R) of channel 0, a footprint scratch grid and (with
+        # observe_base) the flat R / max(R), each with one more cell, always 0, that samples
+        # outside the map read.
+        planes = 3 if config.observe_base else 2
+        self.grids = np.zeros((e, planes, rows * cols + 1), dtype=np.float32)
         self.max_rel = np.ones(e)
         self.sum_rel = np.ones(e)
         self.xy = np.zeros((e, n, 2))

@@ -158,6 +158,23 @@ def test_epsilon_schedule_values() -> None:
     assert config.epsilon(10) == pytest.approx(0.5 / math.e)
 
 
+def test_learning_rate_decays_linearly_then_stays() -> None:
+    constant = DDQNConfig(lr=3e-4)
+    assert constant.learning_rate(0) == constant.learning_rate(10**9) == 3e-4
+    config = DDQNConfig(lr=4e-4, lr_end=1e-4, lr_decay_steps=1_000)
+    assert config.learning_rate(0) == 4e-4
+    assert config.learning_rate(250) == pytest.approx(3.25e-4)
+    assert config.learning_rate(500) == pytest.approx(2.5e-4)
+    assert config.learning_rate(1_000) == pytest.approx(1e-4)
+    assert config.learning_rate(5_000) == pytest.approx(1e-4)
+    rising = DDQNConfig(lr=1e-4, lr_end=3e-4, lr_decay_steps=10)
+    assert rising.learning_rate(5) == pytest.approx(2e-4)
+    # Saved before the option existed: a constant rate.
+    old = {k: v for k, v in config.to_dict().items() if k not in ("lr_end", "lr_decay_steps")}
+    assert DDQNConfig.from_dict(old).lr_end is None
+    assert DDQNConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+
+
 @pytest.mark.parametrize(
     ("field", "value", "match"),
     [
@@ -176,6 +193,8 @@ def test_epsilon_schedule_values() -> None:
         ("replay_binary_channels", [1], r"DDQNConfig.replay_binary_channels"),
         ("replay_constant_channels", [2], r"DDQNConfig.replay_constant_channels"),
         ("n_step", 0, r"DDQNConfig.n_step must be an int >= 1, got 0"),
+        ("lr_end", 0.0, r"DDQNConfig.lr_end must be a number in \(0.0"),
+        ("lr_decay_steps", 0, r"DDQNConfig.lr_decay_steps must be an int >= 1, got 0"),
         ("teacher_weight", -1.0, r"DDQNConfig.teacher_weight must be a number in \[0.0"),
         ("teacher_margin", 0.0, r"DDQNConfig.teacher_margin must be a number in \(0.0"),
     ],

@@ -187,6 +187,28 @@ def test_update_schedule_every_actions_per_epoch() -> None:
     assert learner.n_updates == 4
 
 
+def test_each_update_runs_at_the_scheduled_learning_rate() -> None:
+    """With lr_end, every optimiser's rate is config.learning_rate(env_steps) when the
+    step runs, here checked against Adam's own first step: |delta w| = lr per weight."""
+    config = _config(lr=4e-4, lr_end=1e-4, lr_decay_steps=100, actions_per_epoch=25)
+    learner = MultiDroneDDQN(2, 2, config, weights="independent", seed=0)
+    seen = []
+    for step in range(1, 101):
+        _fill(learner, 1, seed=step)
+        if learner.maybe_update() is not None:
+            seen.append([g["lr"] for o in learner.optimizers for g in o.param_groups])
+    assert len(seen) == 4
+    for (a, b), step in zip(seen, [25, 50, 75, 100], strict=True):
+        assert a == b == pytest.approx(4e-4 - 3e-4 * step / 100)
+    # Adam's first step moves a weight with a non-zero gradient by lr (bias-corrected).
+    fresh = MultiDroneDDQN(1, 2, _config(lr=4e-4, lr_end=1e-4, lr_decay_steps=40), seed=1)
+    _fill(fresh, 20, seed=3)
+    before = fresh.online.networks[0].layers[-1].bias.detach().clone()
+    fresh.update()
+    moved = (fresh.online.networks[0].layers[-1].bias.detach() - before).abs()
+    assert moved.max().item() == pytest.approx(4e-4 - 3e-4 * 20 / 40, rel=1e-3)
+
+
 def test_soft_update_after_each_update() -> None:
     learner = MultiDroneDDQN(2, 2, _config(tau=0.25), weights="independent", seed=0)
     _fill(learner, 20, seed=0)

@@ -46,6 +46,11 @@ def test_pixel_size_is_the_smaller_cell_side() -> None:
     assert EnvConfig(observe_others=True).n_channels == 3
     assert EnvConfig(observe_camera=True).n_channels == 5
     assert EnvConfig(observe_others=True, observe_camera=True).camera_channel == 3
+    both = EnvConfig(observe_others=True, observe_base=True, observe_camera=True)
+    assert (both.n_channels, both.base_channel, both.camera_channel) == (7, 3, 4)
+    assert both.binary_channels == (1, 2)
+    assert EnvConfig(observe_base=True).base_channel == 2
+    assert EnvConfig().base_channel is None and EnvConfig().binary_channels == (1,)
 
 
 BAD_VALUES: list[tuple[dict[str, Any], type[Exception], list[str]]] = [
@@ -119,6 +124,7 @@ BAD_VALUES: list[tuple[dict[str, Any], type[Exception], list[str]]] = [
     ({"observe_others": "yes"}, TypeError, ["observe_others"]),
     ({"observe_others": 1}, TypeError, ["observe_others"]),
     ({"observe_camera": "no"}, TypeError, ["observe_camera"]),
+    ({"observe_base": 1}, TypeError, ["observe_base"]),
     ({"min_separation": -1.0}, ValueError, ["min_separation"]),
     ({"min_separation": math.inf}, ValueError, ["min_separation"]),
     ({"width": "100"}, TypeError, ["width"]),
@@ -208,7 +214,8 @@ def test_from_dict_validates() -> None:
             f_max=15.0, sensor_width=7.0, sensor_height=5.0, lattice_size=16,
             k_corners=(10.0, 20.0, 300.0, 900.0), reward_scale=2.5, reward="difference",
             temporal_update="paper", mask_floor=0.2, mask_recovery=0.05, obs_size=32,
-            obs_pixel=1.5, observe_others=True, observe_camera=True, min_separation=3.0,
+            obs_pixel=1.5, observe_others=True, observe_base=True, observe_camera=True,
+            min_separation=3.0,
         ),
     ],
     ids=["defaults", "every-field-changed"],
@@ -238,7 +245,8 @@ def test_every_field_changed_case_covers_every_field() -> None:
                 "sensor_height": 5.0, "lattice_size": 16, "k_corners": [10, 20, 300, 900],
                 "reward_scale": 2.5, "reward": "difference", "temporal_update": "paper",
                 "mask_floor": 0.2, "mask_recovery": 0.05, "obs_size": 32, "obs_pixel": 1.5,
-                "observe_others": True, "observe_camera": True, "min_separation": 3.0,
+                "observe_others": True, "observe_base": True, "observe_camera": True,
+                "min_separation": 3.0,
                 "backend": "numpy",
             }
         )
