@@ -1,8 +1,9 @@
 """Throughput of the Double-DQN update (eq. 12-13) and of batched action selection.
 
-``python -m swarm_patrol.agents.bench`` prints both for the paper and CPU networks, and
-the gain of folding the constant camera channels into the first convolution's bias
-(:func:`~swarm_patrol.agents.networks.q_forward`) against convolving them.
+``python -m swarm_patrol.agents.bench`` prints both for the paper and CPU networks, the
+gain of folding the constant camera channels into the first convolution's bias
+(:func:`~swarm_patrol.agents.networks.q_forward`) against convolving them, and the
+replay's mini-batch decode against the same decode in numpy.
 Set the thread count first (``torch.set_num_threads``) to match the machine you
 compare against; the CLI uses 2.
 """
@@ -19,6 +20,7 @@ import torch
 from swarm_patrol.agents.ddqn import DDQNConfig, gradient_step
 from swarm_patrol.agents.learner import MultiDroneDDQN
 from swarm_patrol.agents.networks import OBS_SIZE
+from swarm_patrol.agents.replay import ReplayMemory
 
 
 def _random_learner(
@@ -125,6 +127,61 @@ def benchmark_constant_fold(
     return rates[0], rates[1]
 
 
+def _numpy_decode(memory: ReplayMemory, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The replay's observations at ``indices`` decoded with numpy casts alone: the
+    reference :func:`benchmark_replay_sample` compares ``ReplayMemory.get`` against."""
+    arrays = memory._arrays()
+    out = []
+    for prefix in ("obs", "next"):
+        dense = arrays[f"{prefix}_dense"][indices]
+        bits = arrays[f"{prefix}_bits"][indices]
+        constant = arrays[f"{prefix}_const"][indices]
+        obs = np.empty((len(indices), *memory.obs_shape), dtype=np.float32)
+        obs[:, memory.dense_channels] = dense
+        obs[:, memory.constant_channels] = constant[:, :, None, None]
+        unpacked = np.unpackbits(bits, axis=-1, count=obs[0, 0].size)
+        obs[:, memory.binary_channels] = unpacked.reshape(*bits.shape[:2], *obs.shape[2:])
+        out.append(obs)
+    return out[0], out[1]
+
+
+def benchmark_replay_sample(
+    batch_size: int = 128, seconds: float = 2.0, base_map: bool = False, seed: int = 0
+) -> tuple[float, float]:
+    """Mini-batches per second drawn from a replay of the training layout (map, own
+    footprint, with ``base_map`` the base map, three camera channels): decoded with numpy
+    casts (the reference) and by ``ReplayMemory.get`` (torch's vectorised casts), on the
+    same indices. Both give the same arrays (checked here).
+
+    Returns:
+        ``(numpy batches/s, ReplayMemory.get batches/s)``.
+    """
+    dense = (0, 2) if base_map else (0,)
+    n_channels = len(dense) + 4
+    constant = tuple(range(n_channels - 3, n_channels))
+    memory = ReplayMemory(
+        4096, (n_channels, OBS_SIZE, OBS_SIZE), binary_channels=(1,), constant_channels=constant
+    )
+    rng = np.random.default_rng(seed)
+    shape = (256, n_channels, OBS_SIZE, OBS_SIZE)
+    for _ in range(memory.capacity // shape[0]):
+        obs = rng.random(shape, dtype=np.float32)
+        obs[:, 1] = obs[:, 1] > 0.8
+        obs[:, constant] = rng.random((shape[0], 3, 1, 1), dtype=np.float32)
+        zeros = np.zeros(shape[0])
+        memory.add(obs, zeros.astype(np.int64), zeros, obs, zeros)
+    indices = rng.integers(0, len(memory), batch_size)
+    reference = _numpy_decode(memory, indices)
+    sample = memory.get(indices)
+    for mine, theirs in zip((sample.obs, sample.next_obs), reference, strict=True):
+        if not np.array_equal(mine.numpy(), theirs):
+            raise AssertionError("ReplayMemory.get differs from the numpy decode")
+    return (
+        _rate(lambda: _numpy_decode(memory, indices), seconds, 3),
+        _rate(lambda: memory.get(indices), seconds, 3),
+    )
+
+
 def benchmark_act(
     network: str,
     n_drones: int,
@@ -172,6 +229,13 @@ def main() -> None:
         print(
             f"cpu   gradient steps/s at batch 128, {map_channels} map + 3 camera channels: "
             f"convolved {planes:6.1f}, folded {folded:6.1f} ({folded / planes:.2f}x)"
+        )
+    for base_map in (False, True):
+        reference, rate = benchmark_replay_sample(128, args.seconds / 2, base_map)
+        layout = "map, own, base map, 3 camera" if base_map else "map, own, 3 camera"
+        print(
+            f"replay batches/s at batch 128 ({layout}): numpy casts {reference:6.1f}, "
+            f"ReplayMemory.get {rate:6.1f} ({rate / reference:.2f}x)"
         )
     for network in ("paper", "cpu"):
         for n in (1, 4, 8):

@@ -238,16 +238,23 @@ class ReplayMemory:
         self._pos = int((self._pos + m) % self.capacity)
         self._size = min(self._size + m, self.capacity)
 
-    def _decode(self, dense: np.ndarray, bits: np.ndarray, constant: np.ndarray) -> np.ndarray:
-        out = np.empty((dense.shape[0], *self.obs_shape), dtype=np.float32)
-        out[:, self.dense_channels] = dense
+    def _decode(self, dense: np.ndarray, bits: np.ndarray, constant: np.ndarray) -> torch.Tensor:
+        # torch's half-to-float and uint8-to-float copies are vectorised (F16C, AVX2);
+        # numpy's float16 casts are about 3x slower here. Both are exact.
+        n = dense.shape[0]
+        out = torch.empty((n, *self.obs_shape), dtype=torch.float32)
+        dense_t = torch.from_numpy(dense)
+        for j, c in enumerate(self.dense_channels):
+            out[:, c].copy_(dense_t[:, j])
         if self.constant_channels:
-            out[:, self.constant_channels] = constant[:, :, None, None]
+            constant_t = torch.from_numpy(constant)
+            for j, c in enumerate(self.constant_channels):
+                out[:, c].copy_(constant_t[:, j, None, None].expand(n, *self.obs_shape[1:]))
         if self.binary_channels:
             unpacked = np.unpackbits(bits, axis=-1, count=self._n_pixels)
-            out[:, self.binary_channels] = unpacked.reshape(
-                bits.shape[0], bits.shape[1], *self.obs_shape[1:]
-            )
+            planes = torch.from_numpy(unpacked).view(n, len(self.binary_channels), -1)
+            for j, c in enumerate(self.binary_channels):
+                out[:, c].view(n, -1).copy_(planes[:, j])
         return out
 
     def get(self, indices: np.ndarray, device: torch.device | str = "cpu") -> ReplaySample:
@@ -258,10 +265,10 @@ class ReplayMemory:
         obs = self._decode(self._obs_dense[idx], self._obs_bits[idx], self._obs_const[idx])
         next_obs = self._decode(self._next_dense[idx], self._next_bits[idx], self._next_const[idx])
         return ReplaySample(
-            obs=torch.from_numpy(obs).to(device),
+            obs=obs.to(device),
             actions=torch.from_numpy(self._actions[idx]).to(device),
             rewards=torch.from_numpy(self._rewards[idx]).to(device),
-            next_obs=torch.from_numpy(next_obs).to(device),
+            next_obs=next_obs.to(device),
             dones=torch.from_numpy(self._dones[idx].astype(np.float32)).to(device),
             teacher_actions=torch.from_numpy(self._teacher[idx].astype(np.int64)).to(device),
         )

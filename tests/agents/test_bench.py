@@ -16,3 +16,11 @@ def test_benchmark_constant_fold_returns_both_rates() -> None:
 
     planes, folded = benchmark_constant_fold("cpu", batch_size=8, seconds=0.1)
     assert planes > 0 and folded > 0
+
+
+def test_benchmark_replay_sample_checks_both_decodes_agree() -> None:
+    from swarm_patrol.agents.bench import benchmark_replay_sample
+
+    for base_map in (False, True):
+        reference, rate = benchmark_replay_sample(8, seconds=0.05, base_map=base_map)
+        assert reference > 0 and rate > 0

@@ -131,6 +131,28 @@ def test_constant_channels_store_one_exact_value_per_plane() -> None:
         plain.load_state_dict(memory.state_dict())
 
 
+def test_interleaved_layout_decodes_every_channel_in_place() -> None:
+    """observe_base's layout: dense channels 0 and 2 around a binary 1, constants 3-5.
+    Each plane comes back where it went in: dense ones as their float16 rounding, the
+    others bit for bit."""
+    rng = np.random.default_rng(8)
+    obs = rng.random((7, 6, 64, 64), dtype=np.float32)
+    obs[:, 1] = obs[:, 1] > 0.6
+    obs[:, 3:] = rng.random((7, 3, 1, 1), dtype=np.float32)
+    memory = ReplayMemory(16, (6, 64, 64), binary_channels=(1,), constant_channels=(3, 4, 5))
+    assert memory.dense_channels == (0, 2)
+    nxt = obs[::-1].copy()
+    memory.add(obs, np.arange(7), np.zeros(7), nxt, np.zeros(7))
+    order = np.array([6, 0, 3, 3])
+    batch = memory.get(order)
+    for got, want in ((batch.obs, obs[order]), (batch.next_obs, nxt[order])):
+        assert got.dtype == torch.float32 and got.shape == (4, 6, 64, 64)
+        rounded = want.copy()
+        rounded[:, (0, 2)] = want[:, (0, 2)].astype(np.float16).astype(np.float32)
+        np.testing.assert_array_equal(got.numpy(), rounded)
+        assert not np.array_equal(rounded[:, 0], rounded[:, 2])  # the planes differ
+
+
 def test_teacher_actions_are_stored_default_to_none_and_survive_a_round_trip() -> None:
     rng = np.random.default_rng(4)
     memory = ReplayMemory(10, seed=0)
