@@ -279,6 +279,10 @@ class TrainConfig:
     checkpoint_every: int = 20_000
     """Write checkpoints/latest.pt after the round that crosses each multiple of this many
     environment steps (and at the end)."""
+    keep_top: int = 0
+    """Also keep the K best validated networks as checkpoints/top/step_{env_steps}.pt
+    (policy-only, 2.4 MB each for the CPU network), for a second selection on more
+    validation maps (python -m training.select); 0: best.pt alone."""
     save_replay: bool = False
     """Store the replay contents in latest.pt too, for a bit-exact resume (large files)."""
     time_limit: float | None = None
@@ -323,6 +327,7 @@ class TrainConfig:
         _positive_int("episode_length", self.episode_length)
         for name in ("eval_every", "eval_maps", "eval_starts", "checkpoint_every"):
             _positive_int(name, getattr(self, name))
+        _positive_int("keep_top", self.keep_top, 0)
         if self.eval_maps > len(seeds.VALIDATION):
             raise ValueError(
                 f"TrainConfig.eval_maps must be <= {len(seeds.VALIDATION)} (the validation "
@@ -706,6 +711,8 @@ class RunState:
     last_eval_step: int = -1
     elapsed_s: float = 0.0
     resumes: int = 0
+    top: list[list[float]] = dataclasses.field(default_factory=list)
+    """[score, env_steps] of the networks kept in checkpoints/top (keep_top), best first."""
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -975,7 +982,7 @@ def _train(config: TrainConfig) -> Path:
             extra["teacher_rng"] = teacher_rng.bit_generator.state
         return extra
 
-    def save(name: str, include_replay: bool = False) -> None:
+    def save(name: str, include_replay: bool = False, resumable: bool = True) -> None:
         with _learner_config(learner, ddqn):  # the file records the run's real config
             save_checkpoint(
                 run_dir / "checkpoints" / name,
@@ -983,7 +990,30 @@ def _train(config: TrainConfig) -> Path:
                 env_config=env_config.to_dict(),
                 extra=checkpoint_extra(),
                 include_replay=include_replay,
+                resumable=resumable,
             )
+
+    top_dir = run_dir / "checkpoints" / "top"
+
+    def top_file(step: float) -> Path:
+        return top_dir / f"step_{int(step):09d}.pt"
+
+    def keep_if_top(score: float) -> None:
+        """Keep this network among the keep_top best (ties: the earlier one stays)."""
+        entry = [score, learner.env_steps]
+        ranked = sorted([*state.top, entry], key=lambda e: (-e[0], e[1]))
+        kept, dropped = ranked[: config.keep_top], ranked[config.keep_top :]
+        if entry in kept:
+            save(str(top_file(entry[1]).relative_to(run_dir / "checkpoints")), resumable=False)
+        for _, step in dropped:
+            top_file(step).unlink(missing_ok=True)
+        state.top = kept
+
+    if config.keep_top and top_dir.is_dir():
+        # Files written after the checkpoint this run resumes from: their steps run again.
+        for path in top_dir.glob("step_*.pt"):
+            if path not in {top_file(step) for _, step in state.top}:
+                path.unlink()
 
     def validate(row: dict[str, Any]) -> dict[str, Any]:
         started = time.perf_counter()
@@ -1000,6 +1030,8 @@ def _train(config: TrainConfig) -> Path:
         writer.add_scalar("val/best", best_value, learner.env_steps)
         if is_best:
             save("best.pt")
+        if config.keep_top:
+            keep_if_top(score)
         return {"val_s": time.perf_counter() - started}
 
     total = config.planned_steps
@@ -1315,7 +1347,6 @@ def export_run(
     config = TrainConfig.from_dict(recorded["train"])
     command = command or train_command(config)
     data = load_checkpoint(source)
-    state = RunState.from_dict(data["extra"]["run"])
     policy = export_policy(
         source, out / "policy.pt", {"train_command": command, "checkpoint": checkpoint}
     )
@@ -1328,7 +1359,11 @@ def export_run(
     what = "best CTOR / K=8 optimum" if config.mode == "static" else "mean coverage score S"
     speed = read_metrics(run / "speed.csv") if (run / "speed.csv").is_file() else []
     minutes = (speed[-1]["elapsed_s"] or 0.0) / 60.0 if speed else float("nan")
-    best = state.best_score if config.mode == "static" else -state.best_score
+    # The exported network's own step and validation (best.pt: the run's best; a top/ or
+    # latest.pt file: whatever its step scored).
+    step = int(data["learner"]["counters"]["env_steps"])
+    scored = [r[key] for r in metrics if r["env_steps"] == step and r[key] is not None]
+    score = f"{scored[-1]:.4f}" if scored else "(not validated at that step)"
     reached = int(metrics[-1]["env_steps"] or 0)
     drones = config.validation_drones
     flown = "" if drones == config.n_drones else f", {drones} drone(s) flown"
@@ -1350,8 +1385,8 @@ def export_run(
         f"- run: `{recorded.get('run_name', run.name)}`, {reached:,} "
         f"environment steps, {int(metrics[-1]['updates'] or 0):,} updates, {minutes:.1f} "
         "minutes of training (validation included)",
-        f"- `policy.pt`: `{checkpoint}` at step {state.best_step:,}, validation {what} "
-        f"{best:.4f} ({config.eval_maps} validation maps x {config.eval_starts} starts"
+        f"- `policy.pt`: `{checkpoint}` at step {step:,}, validation {what} "
+        f"{score} ({config.eval_maps} validation maps x {config.eval_starts} starts"
         f"{flown}); "
         f"{policy.stat().st_size / 1e6:.1f} MB, `swarm_patrol.agents.load_policy` on CPU",
         f"- validation curve: `{key}` in metrics.csv, plotted in learning_curve.png",

@@ -428,6 +428,62 @@ def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None
     assert policy(obs, infos)["drone_0"] in range(12)
     # Without the option the footprints stay the default bits and the channel is absent.
     assert TrainConfig(observe_camera=True).ddqn_config().replay_binary_channels is None
+    # training.select scores a dynamic run with the patrol suite (mean S, one drone).
+    from training.select import main as select_main
+
+    assert select_main([str(run), "--maps", "1"]) == 0
+    (row,) = rows(run / "selection.csv")
+    assert row["checkpoint"] == "best.pt" and 0.0 < float(row["score"]) <= 1.0
+
+
+def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
+    tmp_path: Path,
+) -> None:
+    """keep_top=2 over five validations: checkpoints/top holds the two best scores'
+    networks (policy-only, loadable), the run state lists them, a resume that redoes
+    later validations drops files written after its checkpoint, and training.select
+    scores best.pt and both on validation maps and writes selection.csv."""
+    from swarm_patrol.training import export_run
+    from training.select import main as select_main
+
+    config = tiny(tmp_path, "top", total_steps=400, keep_top=2)
+    run = train(config)
+    validated = [r for r in rows(run / "metrics.csv") if r["val_ctor_frac"]]
+    assert len(validated) == 5  # steps 0, 100, 200, 300, 400
+    scores = sorted(
+        ((float(r["val_ctor_frac"]), int(r["env_steps"])) for r in validated),
+        key=lambda e: (-e[0], e[1]),
+    )
+    expected = [f"step_{step:09d}.pt" for _, step in scores[:2]]
+    assert sorted(p.name for p in (run / "checkpoints" / "top").iterdir()) == sorted(expected)
+    state = load_checkpoint(run / "checkpoints" / "latest.pt")["extra"]["run"]
+    assert [int(s) for _, s in state["top"]] == [step for _, step in scores[:2]]
+    policy = load_policy(run / "checkpoints" / "top" / expected[0])
+    assert policy.in_channels == 2
+    # Exported, a kept network reports its own step and score, not the run's best.
+    second_score, second_step = scores[1]
+    readme = (
+        export_run(run, tmp_path / "second", f"top/{expected[1]}") / "README.md"
+    ).read_text()
+    assert f"`top/{expected[1]}` at step {second_step:,}, validation best CTOR" in readme
+    assert f"{second_score:.4f} (1 validation maps" in readme
+    # An orphan (a file from after the resumed checkpoint) is removed on resume.
+    orphan = run / "checkpoints" / "top" / "step_000000999.pt"
+    orphan.write_bytes(b"")
+    train(dataclasses.replace(config, resume=run, total_steps=500, run_name=None))
+    assert not orphan.exists()
+    assert len(list((run / "checkpoints" / "top").iterdir())) == 2
+    assert select_main([str(run), "--maps", "1", "--runs", "2"]) == 0
+    ranked = rows(run / "selection.csv")
+    assert {r["checkpoint"] for r in ranked} == {
+        "best.pt",
+        *(f"top/{p.name}" for p in (run / "checkpoints" / "top").iterdir()),
+    }
+    values = [float(r["score"]) for r in ranked]
+    assert values == sorted(values, reverse=True) and all(0 < v <= 1.01 for v in values)
+    assert select_main([str(tmp_path / "nothing")]) == 2
+    with pytest.raises(ValueError, match="keep_top"):
+        TrainConfig(keep_top=-1)
 
 
 def test_lr_end_decays_over_the_planned_steps() -> None:

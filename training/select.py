@@ -1,0 +1,107 @@
+"""Choose a run's network on more validation maps: ``python -m training.select RUN``.
+
+Training picks ``best.pt`` on its own few validation runs (``--eval-maps``, 16 by
+default), and the best of some forty checkpoints scored on 16 maps is partly luck. With
+``--keep-top K`` the run also kept its K best networks (``checkpoints/top/``); this
+command flies each of them and ``best.pt`` on the first ``--maps`` maps of the
+validation split (never the test split) with the evaluation suite the run's task
+belongs to (``patrol``: one drone on a dynamic map; ``static``: best CTOR against the
+exact K = 8 optimum), writes ``RUN/selection.csv`` (atomically) and prints the ranking
+and the command that exports the winner.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import tyro
+
+from swarm_patrol.experiments import PatrolArgs, StaticArgs, run_patrol, run_static
+from swarm_patrol.reporting import write_csv_atomic
+from swarm_patrol.training import TrainConfig
+
+
+@dataclasses.dataclass
+class Args:
+    """Options of the selection."""
+
+    run: tyro.conf.Positional[Path]
+    """The training run folder (holds config.json and checkpoints/)."""
+    maps: int = 100
+    """Validation maps: the first M seeds of swarm_patrol.seeds.VALIDATION."""
+    runs: int | None = None
+    """Runs per map: None = 1 (dynamic) or 10 (static)."""
+    workers: int = 1
+    """Processes for the evaluation suite."""
+
+
+def candidates(run: Path) -> list[str]:
+    """``best.pt`` and every kept ``top/step_*.pt`` of ``run``, as names in checkpoints/."""
+    folder = run / "checkpoints"
+    names = ["best.pt"] if (folder / "best.pt").is_file() else []
+    names += sorted(str(p.relative_to(folder)) for p in (folder / "top").glob("step_*.pt"))
+    return names
+
+
+def score(run: Path, name: str, config: TrainConfig, args: Args, scratch: Path) -> float:
+    """The suite's figure for one checkpoint: mean S (dynamic) or mean fraction of the
+    K = 8 optimum (static)."""
+    common = dict(
+        policy=str(run / "checkpoints" / name),
+        split="validation",
+        maps=args.maps,
+        workers=args.workers,
+        out=scratch,
+        overwrite=True,
+        compare=(),
+    )
+    if config.mode == "dynamic":
+        out = run_patrol(PatrolArgs(**common, runs=args.runs or 1))
+        column = "mean_S"
+    else:
+        out = run_static(StaticArgs(**common, runs=args.runs or 10, optimum_k=(8,)))
+        column = "ratio_k8"
+    with open(out / "summary.csv", newline="") as f:
+        return float(next(csv.DictReader(f))[column])
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = tyro.cli(Args, args=argv, description=__doc__)
+    config_file = args.run / "config.json"
+    if not config_file.is_file():
+        print(f"error: {str(args.run)!r} is not a training run: no config.json", file=sys.stderr)
+        return 2
+    config = TrainConfig.from_dict(json.loads(config_file.read_text())["train"])
+    if config.mode == "dynamic" and config.validation_drones != 1:
+        print(
+            f"error: the run validates {config.validation_drones} drones; this command "
+            "selects for one drone's patrol (--eval-drones 1) or the static task",
+            file=sys.stderr,
+        )
+        return 2
+    names = candidates(args.run)
+    if not names:
+        print(f"error: {str(args.run)!r} holds no best.pt and no top/ checkpoints", file=sys.stderr)
+        return 2
+    rows = []
+    with tempfile.TemporaryDirectory() as scratch:
+        for name in names:
+            value = score(args.run, name, config, args, Path(scratch) / "eval")
+            rows.append({"checkpoint": name, "maps": args.maps, "score": value})
+            print(f"{name}: {value:.4f}", flush=True)
+    higher = config.mode == "static"
+    rows.sort(key=lambda r: -r["score"] if higher else r["score"])
+    write_csv_atomic(args.run / "selection.csv", rows)
+    what = "fraction of the K = 8 optimum" if higher else "mean coverage score S"
+    print(f"best on {args.maps} validation maps ({what}): {rows[0]['checkpoint']}")
+    print(f"export: python -m training.export {args.run} --checkpoint {rows[0]['checkpoint']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
