@@ -473,9 +473,9 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     assert len(list((run / "checkpoints" / "top").iterdir())) == 2
     assert select_main([str(run), "--maps", "1", "--runs", "2"]) == 0
     ranked = rows(run / "selection.csv")
+    # best.pt is the best of the kept ones here, so it is not flown twice.
     assert {r["checkpoint"] for r in ranked} == {
-        "best.pt",
-        *(f"top/{p.name}" for p in (run / "checkpoints" / "top").iterdir()),
+        f"top/{p.name}" for p in (run / "checkpoints" / "top").iterdir()
     }
     values = [float(r["score"]) for r in ranked]
     assert values == sorted(values, reverse=True) and all(0 < v <= 1.01 for v in values)

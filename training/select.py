@@ -3,11 +3,11 @@
 Training picks ``best.pt`` on its own few validation runs (``--eval-maps``, 16 by
 default), and the best of some forty checkpoints scored on 16 maps is partly luck. With
 ``--keep-top K`` the run also kept its K best networks (``checkpoints/top/``); this
-command flies each of them and ``best.pt`` on the first ``--maps`` maps of the
-validation split (never the test split) with the evaluation suite the run's task
-belongs to (``patrol``: one drone on a dynamic map; ``static``: best CTOR against the
-exact K = 8 optimum), writes ``RUN/selection.csv`` (atomically) and prints the ranking
-and the command that exports the winner.
+command flies each of them (and ``best.pt``, if not among them) on the first ``--maps``
+maps of the validation split (never the test split) with the evaluation suite the run's
+task belongs to (``patrol``: one drone on a dynamic map; ``static``: best CTOR against
+the exact K = 8 optimum), writes ``RUN/selection.csv`` (atomically) and prints the
+ranking and the command that exports the winner.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from pathlib import Path
 
 import tyro
 
+from swarm_patrol.agents import load_checkpoint
 from swarm_patrol.experiments import PatrolArgs, StaticArgs, run_patrol, run_static
 from swarm_patrol.reporting import write_csv_atomic
 from swarm_patrol.training import TrainConfig
@@ -41,10 +42,14 @@ class Args:
 
 
 def candidates(run: Path) -> list[str]:
-    """``best.pt`` and every kept ``top/step_*.pt`` of ``run``, as names in checkpoints/."""
+    """Every kept ``top/step_*.pt`` of ``run`` and ``best.pt`` unless one of them is the
+    same network (the same step), as names in checkpoints/."""
     folder = run / "checkpoints"
-    names = ["best.pt"] if (folder / "best.pt").is_file() else []
-    names += sorted(str(p.relative_to(folder)) for p in (folder / "top").glob("step_*.pt"))
+    names = sorted(str(p.relative_to(folder)) for p in (folder / "top").glob("step_*.pt"))
+    if (folder / "best.pt").is_file():
+        step = int(load_checkpoint(folder / "best.pt")["learner"]["counters"]["env_steps"])
+        if f"top/step_{step:09d}.pt" not in names:
+            names.insert(0, "best.pt")
     return names
 
 
