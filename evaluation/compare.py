@@ -190,14 +190,17 @@ MISSED = """## Where a target is missed: what was tried, what next
   drone's patrol (round four)"), which gave the shipped 0.867. Next: a roll-in
   probability that decays over the run, a lower learning rate late in the run, more
   validation starts to select on, and the paper's larger network where a GPU is lent.
-- **One drone's patrol, 25% below zig-zag and 10% below greedy.** Tried: one-drone runs
-  with the whole-map view and camera channels; four-drone shared networks flown alone
-  and selected on one-drone validation, at two learning rates (rounds four and five);
-  eight drones, half the updates per step and 1.33x the updates in the same time (round
-  six, "Faster gradient steps, and one drone again"). Every run's checkpoints sit in the
-  same band (best 0.70-0.71 on validation). Next: a learning rate that decays over the
-  run, the cells' age since last seen (the temporal mask) as an input channel, and a
-  longer horizon than gamma = 0.9.
+- **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
+  eight). Tried: one-drone runs with the whole-map view and camera channels; four-drone
+  shared networks flown alone and selected on one-drone validation, at two learning
+  rates (rounds four and five); eight drones, half the updates per step and 1.33x the
+  updates in the same time (round six); the base map as an input channel, a learning
+  rate decaying to 1e-5, and gamma = 0.95 or 0.98 with the base map, each network chosen
+  among a run's six best on 100 validation maps (rounds seven and eight, "A base-map
+  channel and a longer horizon"). On 100 validation maps every run's best networks score
+  0.695-0.71. Next: a horizon longer still with n-step returns, the temporal mask
+  itself as an input, and longer or repeated runs of the gamma = 0.95 recipe to tell its
+  gain (0.6955 against 0.6998 on validation) from noise.
 
 The sections named are in [docs/training.md](../docs/training.md).
 """
