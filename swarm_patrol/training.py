@@ -447,7 +447,7 @@ class TrainConfig:
             # The camera channels are constant planes: the replay keeps one value each.
             replay_constant_channels=() if camera is None else (camera, camera + 1, camera + 2),
             # The footprints are bit-packed; the base map, like channel 0, is dense.
-            replay_binary_channels=channels.binary_channels if self.observe_base else None,
+            replay_binary_channels=channels.binary_channels,
             fold_constant_channels=self.fold_camera,
         )
 

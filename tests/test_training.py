@@ -426,8 +426,10 @@ def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None
     np.testing.assert_array_equal(obs["drone_0"][2], obs["drone_0"][0])  # S = 1 at reset
     assert 0.0 < obs["drone_0"][2].max() <= 1.0
     assert policy(obs, infos)["drone_0"] in range(12)
-    # Without the option the footprints stay the default bits and the channel is absent.
-    assert TrainConfig(observe_camera=True).ddqn_config().replay_binary_channels is None
+    # Without the option the footprints are still the bits, channels 1 (and 2).
+    others = TrainConfig(observe_camera=True, observe_others=True).ddqn_config()
+    assert others.replay_binary_channels == (1, 2)
+    assert others.replay_constant_channels == (3, 4, 5)
     # training.select scores a dynamic run with the patrol suite (mean S, one drone).
     from training.select import main as select_main
 
