@@ -23,6 +23,18 @@ from swarm_patrol.agents.networks import OBS_SIZE
 from swarm_patrol.agents.replay import ReplayMemory
 
 
+def _random_obs(
+    rng: np.random.Generator, shape: tuple[int, ...], binary: range, constant: range
+) -> np.ndarray:
+    """Random ``shape = (M, C, H, W)`` observations: the ``binary`` channels 0 or 1, the
+    ``constant`` ones one value per plane (as ``observe_camera`` makes them), the rest
+    dense in [0, 1)."""
+    obs = rng.random(shape, dtype=np.float32)
+    obs[:, binary] = obs[:, binary] > 0.5
+    obs[:, constant] = rng.random((shape[0], len(constant), 1, 1), dtype=np.float32)
+    return obs
+
+
 def _random_learner(
     network: str,
     n_drones: int,
@@ -47,10 +59,8 @@ def _random_learner(
     rng = np.random.default_rng(seed)
     shape = (n_drones, in_channels, OBS_SIZE, OBS_SIZE)
     for _ in range(max(1, 2 * batch_size // n_drones)):
-        obs, next_obs = (rng.random(shape, dtype=np.float32) for _ in range(2))
-        for o in (obs, next_obs):
-            o[:, 1:binary_end] = o[:, 1:binary_end] > 0.5
-            o[:, binary_end:] = rng.random((n_drones, constant_channels, 1, 1), dtype=np.float32)
+        binary, constant = range(1, binary_end), range(binary_end, in_channels)
+        obs, next_obs = (_random_obs(rng, shape, binary, constant) for _ in range(2))
         learner.observe(
             obs,
             rng.integers(0, learner.n_actions, n_drones),
@@ -158,16 +168,17 @@ def benchmark_replay_sample(
     """
     dense = (0, 2) if base_map else (0,)
     n_channels = len(dense) + 4
-    constant = tuple(range(n_channels - 3, n_channels))
+    constant = range(n_channels - 3, n_channels)
     memory = ReplayMemory(
-        4096, (n_channels, OBS_SIZE, OBS_SIZE), binary_channels=(1,), constant_channels=constant
+        4096,
+        (n_channels, OBS_SIZE, OBS_SIZE),
+        binary_channels=(1,),
+        constant_channels=tuple(constant),
     )
     rng = np.random.default_rng(seed)
     shape = (256, n_channels, OBS_SIZE, OBS_SIZE)
     for _ in range(memory.capacity // shape[0]):
-        obs = rng.random(shape, dtype=np.float32)
-        obs[:, 1] = obs[:, 1] > 0.8
-        obs[:, constant] = rng.random((shape[0], 3, 1, 1), dtype=np.float32)
+        obs = _random_obs(rng, shape, range(1, 2), constant)
         zeros = np.zeros(shape[0])
         memory.add(obs, zeros.astype(np.int64), zeros, obs, zeros)
     indices = rng.integers(0, len(memory), batch_size)
