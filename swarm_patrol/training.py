@@ -1011,8 +1011,9 @@ def _train(config: TrainConfig) -> Path:
 
     if config.keep_top and top_dir.is_dir():
         # Files written after the checkpoint this run resumes from: their steps run again.
+        kept = {top_file(step) for _, step in state.top}
         for path in top_dir.glob("step_*.pt"):
-            if path not in {top_file(step) for _, step in state.top}:
+            if path not in kept:
                 path.unlink()
 
     def validate(row: dict[str, Any]) -> dict[str, Any]:
