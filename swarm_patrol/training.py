@@ -1368,6 +1368,15 @@ def export_run(
     reached = int(metrics[-1]["env_steps"] or 0)
     drones = config.validation_drones
     flown = "" if drones == config.n_drones else f", {drones} drone(s) flown"
+    validated = f"{config.eval_maps} validation maps x {config.eval_starts} starts{flown}"
+    which = f"`{checkpoint}` at step {step:,}, validation {what} {score} ({validated})"
+    averaged = data["extra"].get("averaged_from")
+    if averaged:  # average_policies: one network, the mean of several networks' weights
+        steps = ", ".join(f"{int(r['env_steps']):,}" for r in averaged)
+        which = (
+            f"`{checkpoint}`, the mean of the weights of the networks of steps {steps} "
+            f"(validated on {validated})"
+        )
     lines = [
         f"# {out.name}\n",
         f"Double DQN, {config.n_drones} drone(s), {config.mode} maps, {config.weights} weights, "
@@ -1386,9 +1395,7 @@ def export_run(
         f"- run: `{recorded.get('run_name', run.name)}`, {reached:,} "
         f"environment steps, {int(metrics[-1]['updates'] or 0):,} updates, {minutes:.1f} "
         "minutes of training (validation included)",
-        f"- `policy.pt`: `{checkpoint}` at step {step:,}, validation {what} "
-        f"{score} ({config.eval_maps} validation maps x {config.eval_starts} starts"
-        f"{flown}); "
+        f"- `policy.pt`: {which}; "
         f"{policy.stat().st_size / 1e6:.1f} MB, `swarm_patrol.agents.load_policy` on CPU",
         f"- validation curve: `{key}` in metrics.csv, plotted in learning_curve.png",
         "",

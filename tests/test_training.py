@@ -481,6 +481,18 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     }
     values = [float(r["score"]) for r in ranked]
     assert values == sorted(values, reverse=True) and all(0 < v <= 1.01 for v in values)
+    # --average 2: one more candidate, the mean of the weights of the two best.
+    assert select_main([str(run), "--maps", "1", "--runs", "2", "--average", "2"]) == 0
+    again = rows(run / "selection.csv")
+    assert {r["checkpoint"] for r in again} == {r["checkpoint"] for r in ranked} | {"avg_best2.pt"}
+    averaged = load_checkpoint(run / "checkpoints" / "avg_best2.pt")["extra"]["averaged_from"]
+    best_two = [r["checkpoint"] for r in ranked[:2]]
+    assert [Path(r["file"]).relative_to(run / "checkpoints").as_posix() for r in averaged] == (
+        best_two
+    )
+    readme = (export_run(run, tmp_path / "avg", "avg_best2.pt") / "README.md").read_text()
+    assert "`avg_best2.pt`, the mean of the weights of the networks of steps" in readme
+    assert select_main([str(run), "--maps", "1", "--average", "3"]) == 2  # only 2 to average
     assert select_main([str(tmp_path / "nothing")]) == 2
     with pytest.raises(ValueError, match="keep_top"):
         TrainConfig(keep_top=-1)

@@ -8,6 +8,10 @@ maps of the validation split (never the test split) with the evaluation suite th
 task belongs to (``patrol``: one drone on a dynamic map; ``static``: best CTOR against
 the exact K = 8 optimum), writes ``RUN/selection.csv`` (atomically) and prints the
 ranking and the command that exports the winner.
+
+``--average K`` also flies, for each K given, one network whose weights are the mean of
+the K best networks of that ranking (``checkpoints/avg_best{K}.pt``, written by
+``swarm_patrol.agents.average_policies``), ranked with the rest.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from pathlib import Path
 
 import tyro
 
-from swarm_patrol.agents import load_checkpoint
+from swarm_patrol.agents import average_policies, load_checkpoint
 from swarm_patrol.experiments import PatrolArgs, StaticArgs, run_patrol, run_static
 from swarm_patrol.reporting import write_csv_atomic
 from swarm_patrol.training import TrainConfig
@@ -39,6 +43,9 @@ class Args:
     """Runs per map: None = 1 (dynamic) or 10 (static)."""
     workers: int = 1
     """Processes for the evaluation suite."""
+    average: tuple[int, ...] = ()
+    """For each K given (2 or more): also fly the mean of the weights of the K best
+    networks of the ranking, written as checkpoints/avg_best{K}.pt."""
 
 
 def candidates(run: Path) -> list[str]:
@@ -93,14 +100,34 @@ def main(argv: list[str] | None = None) -> int:
     if not names:
         print(f"error: {str(args.run)!r} holds no best.pt and no top/ checkpoints", file=sys.stderr)
         return 2
+    wrong = [k for k in args.average if not 2 <= k <= len(names)]
+    if wrong:
+        print(
+            f"error: --average {wrong[0]}: the run has {len(names)} networks to choose "
+            "from; K must be at least 2 and at most that",
+            file=sys.stderr,
+        )
+        return 2
+    higher = config.mode == "static"
+
+    def ranked(rows: list[dict]) -> list[dict]:
+        return sorted(rows, key=lambda r: -r["score"] if higher else r["score"])
+
     rows = []
+    folder = args.run / "checkpoints"
     with tempfile.TemporaryDirectory() as scratch:
         for name in names:
             value = score(args.run, name, config, args, Path(scratch) / "eval")
             rows.append({"checkpoint": name, "maps": args.maps, "score": value})
             print(f"{name}: {value:.4f}", flush=True)
-    higher = config.mode == "static"
-    rows.sort(key=lambda r: -r["score"] if higher else r["score"])
+        singles = [r["checkpoint"] for r in ranked(rows)]
+        for k in args.average:
+            name = f"avg_best{k}.pt"
+            average_policies([folder / n for n in singles[:k]], folder / name)
+            value = score(args.run, name, config, args, Path(scratch) / "eval")
+            rows.append({"checkpoint": name, "maps": args.maps, "score": value})
+            print(f"{name} (mean of {', '.join(singles[:k])}): {value:.4f}", flush=True)
+    rows = ranked(rows)
     write_csv_atomic(args.run / "selection.csv", rows)
     what = "fraction of the K = 8 optimum" if higher else "mean coverage score S"
     print(f"best on {args.maps} validation maps ({what}): {rows[0]['checkpoint']}")

@@ -26,6 +26,7 @@ from swarm_patrol.agents.networks import (
 from swarm_patrol.agents.policy import (
     CheckpointError,
     Policy,
+    average_policies,
     export_policy,
     load_checkpoint,
     load_policy,
@@ -45,6 +46,7 @@ __all__ = [
     "QNetworkStack",
     "ReplayMemory",
     "ReplaySample",
+    "average_policies",
     "count_parameters",
     "double_dqn_target",
     "epsilon_at",

@@ -215,6 +215,93 @@ def export_policy(
     return destination
 
 
+_STRUCTURE = ("n_drones", "in_channels", "n_actions", "weights")
+
+
+def average_policies(
+    sources: list[str | os.PathLike[str]],
+    destination: str | os.PathLike[str],
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write the policy-only checkpoint whose online weights are the mean of ``sources``'.
+
+    Averaging the weights of networks from one run (stochastic weight averaging,
+    Izmailov et al. 2018) gives one network, not an ensemble: :func:`load_policy` reads
+    it like any other. Every source must come from the same structure (drones,
+    channels, actions, weights mode, network) and the same environment config. The
+    result keeps the newest source's counters and metadata and records the sources
+    (name and environment steps) in ``extra["averaged_from"]``; ``extra`` is merged in
+    last. Tensors are summed in float64 and cast back to their own dtype.
+
+    Raises:
+        ValueError: If ``sources`` is empty or the sources differ in structure,
+            parameter names or shapes, or environment config.
+        FileNotFoundError, CheckpointError: If a source is missing or unreadable.
+    """
+    if not sources:
+        raise ValueError("average_policies needs at least one source checkpoint")
+    loaded = [(Path(s), load_checkpoint(s)) for s in sources]
+    first_path, first = loaded[0]
+
+    def structure(data: dict) -> tuple:
+        state = data["learner"]
+        network = DDQNConfig.from_dict(state["config"]).network
+        return (*(state[k] for k in _STRUCTURE), network)
+
+    names = ("n_drones", "in_channels", "n_actions", "weights", "network")
+    online = first["learner"]["online"]
+    for path, data in loaded[1:]:
+        for name, mine, theirs in zip(names, structure(first), structure(data), strict=True):
+            if mine != theirs:
+                raise ValueError(
+                    f"cannot average {str(path)!r} with {str(first_path)!r}: {name} "
+                    f"{theirs!r} vs {mine!r}"
+                )
+        if data["env_config"] != first["env_config"]:
+            differ = sorted(
+                k
+                for k in set(data["env_config"]) | set(first["env_config"])
+                if data["env_config"].get(k) != first["env_config"].get(k)
+            )
+            raise ValueError(
+                f"cannot average {str(path)!r} with {str(first_path)!r}: their environment "
+                f"configs differ in {differ}"
+            )
+        theirs = data["learner"]["online"]
+        if set(theirs) != set(online) or any(theirs[k].shape != online[k].shape for k in online):
+            raise ValueError(
+                f"cannot average {str(path)!r} with {str(first_path)!r}: their networks' "
+                "parameter names or shapes differ"
+            )
+    mean = {
+        k: (sum(d["learner"]["online"][k].double() for _, d in loaded) / len(loaded)).to(
+            online[k].dtype
+        )
+        for k in online
+    }
+
+    def steps(data: dict) -> int:
+        return int(data["learner"].get("counters", {}).get("env_steps", 0))
+
+    newest = max(loaded, key=lambda item: steps(item[1]))[1]
+    learner = MultiDroneDDQN.policy_state(newest["learner"]) | {"online": mean}
+    record = [{"file": str(path), "env_steps": steps(data)} for path, data in loaded]
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "learner": learner,
+        "env_config": _json_compatible(first["env_config"], "env_config"),
+        "extra": _json_compatible(
+            {**newest["extra"], "averaged_from": record, **(extra or {})}, "extra"
+        ),
+    }
+    payload["sha256"] = _digest(payload)
+    destination = Path(destination)
+    with atomic_write(destination) as handle:
+        torch.save(payload, handle)
+    return destination
+
+
 class Policy:
     """Greedy multi-drone policy: ``policy(observations, infos) -> actions``.
 

@@ -14,6 +14,7 @@ from swarm_patrol.agents.learner import MultiDroneDDQN
 from swarm_patrol.agents.policy import (
     CheckpointError,
     Policy,
+    average_policies,
     load_checkpoint,
     load_policy,
     save_checkpoint,
@@ -159,3 +160,43 @@ def test_policy_only_checkpoint_is_smaller_and_not_resumable(tmp_path: Path) -> 
     assert load_policy(small)(obs, {}) == load_policy(full)(obs, {})
     with pytest.raises(ValueError, match="resumable=False"):
         MultiDroneDDQN.from_state_dict(load_checkpoint(small)["learner"])
+
+
+def test_average_policies_means_the_weights(tmp_path: Path) -> None:
+    learners = [_learner("independent", seed=s) for s in (0, 1, 2)]
+    paths = [
+        save_checkpoint(tmp_path / f"s{i}.pt", lrn, ENV_CONFIG, {"run": "r"}, resumable=i != 1)
+        for i, lrn in enumerate(learners)
+    ]
+    out = average_policies(paths, tmp_path / "avg.pt", {"note": "x"})
+    data = load_checkpoint(out)
+    for name, tensor in data["learner"]["online"].items():
+        stack = torch.stack([lrn.online.stacked_state()[name] for lrn in learners])
+        torch.testing.assert_close(tensor, stack.mean(0), rtol=0, atol=1e-7)
+        assert tensor.dtype == stack.dtype
+    assert [r["file"] for r in data["extra"]["averaged_from"]] == [str(p) for p in paths]
+    assert data["extra"]["run"] == "r" and data["extra"]["note"] == "x"
+    assert data["env_config"] == ENV_CONFIG
+    with pytest.raises(ValueError, match="resumable=False"):
+        MultiDroneDDQN.from_state_dict(data["learner"])
+    # One network averaged with copies of itself is that network, exactly.
+    same = average_policies([paths[0]] * 3, tmp_path / "same.pt")
+    obs = _as_dict(_obs(np.random.default_rng(3), 2))
+    q_same, q_first = load_policy(same).q_values(obs), load_policy(paths[0]).q_values(obs)
+    for name in obs:
+        np.testing.assert_array_equal(q_same[name], q_first[name])
+
+
+def test_average_policies_refuses_what_cannot_be_averaged(tmp_path: Path) -> None:
+    a = save_checkpoint(tmp_path / "a.pt", _learner("shared"), ENV_CONFIG)
+    b = save_checkpoint(tmp_path / "b.pt", _learner("independent"), ENV_CONFIG)
+    other_env = save_checkpoint(
+        tmp_path / "c.pt", _learner("shared", seed=4), {**ENV_CONFIG, "n_drones": 3}
+    )
+    with pytest.raises(ValueError, match="weights 'independent' vs 'shared'"):
+        average_policies([a, b], tmp_path / "out.pt")
+    with pytest.raises(ValueError, match=r"environment configs differ in \['n_drones'\]"):
+        average_policies([a, other_env], tmp_path / "out.pt")
+    with pytest.raises(ValueError, match="at least one"):
+        average_policies([], tmp_path / "out.pt")
+    assert not (tmp_path / "out.pt").exists()
