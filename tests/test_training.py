@@ -493,6 +493,12 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     readme = (export_run(run, tmp_path / "avg", "avg_best2.pt") / "README.md").read_text()
     assert "`avg_best2.pt`, the mean of the weights of the networks of steps" in readme
     assert select_main([str(run), "--maps", "1", "--average", "3"]) == 2  # only 2 to average
+    # --best 1: only the kept network the run's own validation ranked first (= best.pt).
+    (_, first), _ = load_checkpoint(run / "checkpoints" / "latest.pt")["extra"]["run"]["top"]
+    assert select_main([str(run), "--maps", "1", "--runs", "2", "--best", "1"]) == 0
+    chosen = [r["checkpoint"] for r in rows(run / "selection.csv")]
+    assert chosen == [f"top/step_{int(first):09d}.pt"]
+    assert select_main([str(run), "--best", "0"]) == 2
     assert select_main([str(tmp_path / "nothing")]) == 2
     with pytest.raises(ValueError, match="keep_top"):
         TrainConfig(keep_top=-1)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -28,7 +29,7 @@ import tyro
 from swarm_patrol.agents import average_policies, load_checkpoint
 from swarm_patrol.experiments import PatrolArgs, StaticArgs, run_patrol, run_static
 from swarm_patrol.reporting import write_csv_atomic
-from swarm_patrol.training import TrainConfig
+from swarm_patrol.training import TrainConfig, read_metrics
 
 
 @dataclasses.dataclass
@@ -41,6 +42,9 @@ class Args:
     """Validation maps: the first M seeds of swarm_patrol.seeds.VALIDATION."""
     runs: int | None = None
     """Runs per map: None = 1 (dynamic) or 10 (static)."""
+    best: int | None = None
+    """Fly only the N kept networks with the best scores of the run's own validation
+    (metrics.csv); None: every kept one."""
     workers: int = 1
     """Processes for the evaluation suite."""
     average: tuple[int, ...] = ()
@@ -48,11 +52,21 @@ class Args:
     networks of the ranking, written as checkpoints/avg_best{K}.pt."""
 
 
-def candidates(run: Path) -> list[str]:
-    """Every kept ``top/step_*.pt`` of ``run`` and ``best.pt`` unless one of them is the
-    same network (the same step), as names in checkpoints/."""
+def candidates(run: Path, config: TrainConfig, best: int | None = None) -> list[str]:
+    """Every kept ``top/step_*.pt`` of ``run`` (or the ``best`` of them by the run's own
+    validation) and ``best.pt`` unless one of them is the same network (the same step),
+    as names in checkpoints/."""
     folder = run / "checkpoints"
     names = sorted(str(p.relative_to(folder)) for p in (folder / "top").glob("step_*.pt"))
+    if best is not None:
+        key = "val_ctor_frac" if config.mode == "static" else "val_coverage"
+        sign = -1.0 if config.mode == "static" else 1.0  # ascending: best first
+        scored = {
+            f"top/step_{int(r['env_steps']):09d}.pt": sign * r[key]
+            for r in read_metrics(run / "metrics.csv")
+            if r[key] is not None
+        }
+        names = sorted(sorted(names, key=lambda n: scored.get(n, math.inf))[:best])
     if (folder / "best.pt").is_file():
         step = int(load_checkpoint(folder / "best.pt")["learner"]["counters"]["env_steps"])
         if f"top/step_{step:09d}.pt" not in names:
@@ -96,7 +110,10 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    names = candidates(args.run)
+    if args.best is not None and args.best < 1:
+        print(f"error: --best must be at least 1, got {args.best}", file=sys.stderr)
+        return 2
+    names = candidates(args.run, config, args.best)
     if not names:
         print(f"error: {str(args.run)!r} holds no best.pt and no top/ checkpoints", file=sys.stderr)
         return 2
