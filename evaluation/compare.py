@@ -187,9 +187,11 @@ MISSED = """## Where a target is missed: what was tried, what next
   replay ratio; n-step returns and the camera channels (second round); a teacher that
   flies to the training map's exact optimum, as roll-in and as a large-margin loss ("A
   teacher for the static task"); one update per 32 steps ("Replay ratio, and one
-  drone's patrol (round four)"), which gave the shipped 0.867. Next: a roll-in
-  probability that decays over the run, a lower learning rate late in the run, more
-  validation starts to select on, and the paper's larger network where a GPU is lent.
+  drone's patrol (round four)"), which gave 0.867; the same recipe for 55 minutes and
+  the mean of the weights of its three best networks (round ten, "Three more patrol runs
+  and a longer static run"): 0.892 on the test maps (was 0.867). Next: a roll-in probability that decays over
+  the run, a lower learning rate late in the run, averaging over more of a run's
+  networks, and the paper's larger network where a GPU is lent.
 - **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
   eight). Tried: one-drone runs with the whole-map view and camera channels; four-drone
   shared networks flown alone and selected on one-drone validation, at two learning
@@ -197,10 +199,14 @@ MISSED = """## Where a target is missed: what was tried, what next
   updates in the same time (round six); the base map as an input channel, a learning
   rate decaying to 1e-5, and gamma = 0.95 or 0.98 with the base map, each network chosen
   among a run's six best on 100 validation maps (rounds seven and eight, "A base-map
-  channel and a longer horizon"). On 100 validation maps every run's best networks score
-  0.695-0.71. Next: a horizon longer still with n-step returns, the temporal mask
-  itself as an input, and longer or repeated runs of the gamma = 0.95 recipe to tell its
-  gain (0.6955 against 0.6998 on validation) from noise.
+  channel and a longer horizon"); two more seeds of the gamma = 0.95 recipe and 3-step
+  returns with it, every run's eight best networks flown on 100 validation maps, and the
+  mean of a run's best networks' weights (rounds nine and ten). On 100 validation maps
+  every run's best networks score 0.689-0.71; the shipped one (0.6893 there, the best)
+  scores 0.6765 on the test maps, 22.3% below zig-zag, a little worse than round eight's
+  file (0.6705 on test, 0.6955 on validation): within what the maps can tell apart.
+  Next: the temporal mask itself as an input, a reward for the relevance a step
+  depletes, and more updates in the hour where a GPU is lent.
 
 The sections named are in [docs/training.md](../docs/training.md).
 """
