@@ -248,7 +248,7 @@ def average_policies(
         network = DDQNConfig.from_dict(state["config"]).network
         return (*(state[k] for k in _STRUCTURE), network)
 
-    names = ("n_drones", "in_channels", "n_actions", "weights", "network")
+    names = (*_STRUCTURE, "network")
     online = first["learner"]["online"]
     for path, data in loaded[1:]:
         for name, mine, theirs in zip(names, structure(first), structure(data), strict=True):
