@@ -1225,6 +1225,13 @@ def _train(config: TrainConfig) -> Path:
 # Learning curve -------------------------------------------------------------------------
 
 
+def validation_column(mode: str) -> str:
+    """The metrics.csv column a run of ``mode`` is validated by: ``val_ctor_frac``
+    (static, the fraction of the K = 8 optimum, higher is better) or ``val_coverage``
+    (dynamic, mean coverage score S, lower is better)."""
+    return "val_ctor_frac" if mode == "static" else "val_coverage"
+
+
 def read_metrics(path: str | os.PathLike[str]) -> list[dict[str, float | None]]:
     """Rows of a run's ``metrics.csv`` as floats (None where a cell is empty)."""
     with open(path, newline="", encoding="utf-8") as f:
@@ -1263,7 +1270,7 @@ def plot_learning_curve(
     static = configs[0]["mode"] == "static"
     if any((c["mode"] == "static") != static for c in configs):
         raise ValueError("cannot plot static and dynamic runs on one axis")
-    key = "val_ctor_frac" if static else "val_coverage"
+    key = validation_column(configs[0]["mode"])
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     for i, run_dir in enumerate(dirs):
         rows = [r for r in read_metrics(run_dir / "metrics.csv") if r[key] is not None]
@@ -1356,7 +1363,7 @@ def export_run(
             write_text_atomic(out / name, (run / name).read_text())
     plot_learning_curve(run, out / "learning_curve.png", labels=[out.name])
     metrics = read_metrics(run / "metrics.csv")
-    key = "val_ctor_frac" if config.mode == "static" else "val_coverage"
+    key = validation_column(config.mode)
     what = "best CTOR / K=8 optimum" if config.mode == "static" else "mean coverage score S"
     speed = read_metrics(run / "speed.csv") if (run / "speed.csv").is_file() else []
     minutes = (speed[-1]["elapsed_s"] or 0.0) / 60.0 if speed else float("nan")

@@ -29,7 +29,7 @@ import tyro
 from swarm_patrol.agents import average_policies, load_checkpoint
 from swarm_patrol.experiments import PatrolArgs, StaticArgs, run_patrol, run_static
 from swarm_patrol.reporting import write_csv_atomic
-from swarm_patrol.training import TrainConfig, read_metrics
+from swarm_patrol.training import TrainConfig, read_metrics, validation_column
 
 
 @dataclasses.dataclass
@@ -59,7 +59,7 @@ def candidates(run: Path, config: TrainConfig, best: int | None = None) -> list[
     folder = run / "checkpoints"
     names = sorted(str(p.relative_to(folder)) for p in (folder / "top").glob("step_*.pt"))
     if best is not None:
-        key = "val_ctor_frac" if config.mode == "static" else "val_coverage"
+        key = validation_column(config.mode)
         sign = -1.0 if config.mode == "static" else 1.0  # ascending: best first
         scored = {
             f"top/step_{int(r['env_steps']):09d}.pt": sign * r[key]
