@@ -706,6 +706,11 @@ def run_static(args: StaticArgs) -> Path:
         out / "summary.csv", [dict(zip(summary_fields, r, strict=True)) for r in summary_rows]
     )
     figure = _static_figure(results[0], main, ks, cfg, out / "solutions.png")
+    spread = {
+        spec: _ratio_spread([r[f"ratio_k{ks[0]}"] for r in run_rows if r["policy"] == spec])
+        for spec in policies
+    }
+    spread_figure = _spread_figure(spread, ks[0], out / "run_ratios.png")
     exact_flags = {bool(r["min_actions_exact"]) for r in run_rows}
     text = [
         "# Static maps: best CTOR against the exact optimum (paper Table 1)\n",
@@ -731,6 +736,18 @@ def run_static(args: StaticArgs) -> Path:
         ),
         "\n'start k=0': fraction of runs starting where k = 0 (CTOR 0); 'best k=0': fraction "
         "that never reached CTOR > 0.\n",
+        f"\n## How the runs spread (best CTOR / BF K={ks[0]} of each run)\n",
+        markdown_table(
+            ["policy", "runs", *SPREAD_COLUMNS.values()],
+            [
+                [_label(spec), len(spread[spec]["ratios"])]
+                + [spread[spec][key] for key in SPREAD_COLUMNS]
+                for spec in policies
+            ],
+        ),
+        "\nA policy that finds the best view from some starts and settles on a lesser local "
+        "best from others has a high median and a long lower tail; the fractions say how "
+        f"often each happens.\n\n![run ratios]({spread_figure.name})\n",
         "\n## How the actions ratio is computed\n",
         "Actions taken = the step at which the run first reached its best CTOR. Minimum = "
         "`swarm_patrol.optimal.min_actions` from the start state to that best state, whose "
@@ -754,6 +771,63 @@ def run_static(args: StaticArgs) -> Path:
     ]
     write_text_atomic(out / "report.md", "\n".join(text))
     return out
+
+
+#: Columns of the static report's spread table: key in `_ratio_spread` -> header.
+SPREAD_COLUMNS = {
+    "at_least_0.95": ">= 0.95",
+    "at_least_0.9": ">= 0.9",
+    "below_0.8": "< 0.8",
+    "p10": "10th pct",
+    "p25": "25th pct",
+    "median": "median",
+}
+
+
+def _ratio_spread(ratios: Sequence[float]) -> dict[str, Any]:
+    """Fractions of runs at or above 0.95 and 0.9 of the optimum, below 0.8, and quantiles.
+
+    Runs on maps whose optimum is 0 (ratio NaN) are left out, as in the means.
+    """
+    values = np.array([r for r in ratios if not math.isnan(r)], dtype=np.float64)
+    if values.size == 0:
+        return {"ratios": values} | {key: math.nan for key in SPREAD_COLUMNS}
+    return {
+        "ratios": values,
+        "at_least_0.95": float(np.mean(values >= 0.95)),
+        "at_least_0.9": float(np.mean(values >= 0.9)),
+        "below_0.8": float(np.mean(values < 0.8)),
+        "p10": float(np.quantile(values, 0.1)),
+        "p25": float(np.quantile(values, 0.25)),
+        "median": float(np.median(values)),
+    }
+
+
+def _spread_figure(spread: Mapping[str, dict[str, Any]], k: int, path: Path) -> Path:
+    """Histogram of each policy's run ratios (best CTOR / BF K=k), one outline per policy."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(6.4, 3.6), dpi=100)
+    ax = figure.add_subplot(1, 1, 1)
+    top = max([1.05, *[float(s["ratios"].max()) for s in spread.values() if s["ratios"].size]])
+    bins = np.linspace(0.0, top, 43)
+    for spec, s in spread.items():
+        if s["ratios"].size:
+            weights = np.full(s["ratios"].size, 1.0 / s["ratios"].size)
+            ax.hist(
+                s["ratios"],
+                bins=bins,
+                weights=weights,
+                histtype="step",
+                linewidth=1.5,
+                label=f"{_label(spec)} (median {s['median']:.3f})",
+            )
+    ax.set_xlabel(f"run's best CTOR / exact optimum K={k}")
+    ax.set_ylabel("fraction of runs")
+    ax.legend(fontsize=8, loc="upper left")
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return path
 
 
 def _static_figure(

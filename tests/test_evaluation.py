@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from evaluation import patrol, static, swarm
@@ -27,6 +28,19 @@ def test_static_quick(tmp_path: Path) -> None:
         assert float(row["best_ctor"]) >= float(row["start_ctor"])
         assert int(row["best_step"]) == 0 or int(row["min_actions"]) <= int(row["best_step"])
     assert (out / "solutions.png").stat().st_size > 1000
+    assert (out / "run_ratios.png").stat().st_size > 1000
+    # The spread table: each policy's fractions, counted here from runs.csv.
+    for policy in ("greedy", "random"):
+        ratios = [float(r["ratio_k8"]) for r in rows if r["policy"] == policy]
+        high = sum(r >= 0.95 for r in ratios) / len(ratios)
+        low = sum(r < 0.8 for r in ratios) / len(ratios)
+        spread_section = report.split("## How the runs spread")[1]
+        line = next(
+            x for x in spread_section.splitlines() if x.startswith(f"| {policy} | {len(ratios)} |")
+        )
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert float(cells[2]) == pytest.approx(high, abs=1e-4)
+        assert float(cells[4]) == pytest.approx(low, abs=1e-4)
     # A non-empty --out is refused without --overwrite.
     assert static.main(["--quick", "--out", str(out)]) == 2
     assert static.main(["--quick", "--out", str(out), "--overwrite", "--runs", "1"]) == 0
@@ -108,3 +122,18 @@ def test_report_helpers(tmp_path: Path) -> None:
     prepare_out(out, overwrite=True)
     table = markdown_table(["a", "b"], [[1, 0.5], ["x", float("nan")]])
     assert table.splitlines()[2] == "| 1 | 0.5000 |" and "—" in table
+
+
+def test_ratio_spread_by_hand() -> None:
+    from swarm_patrol.experiments import _ratio_spread
+
+    spread = _ratio_spread([1.0, 0.96, 0.92, 0.85, 0.5, float("nan")])  # NaN: optimum 0
+    assert spread["ratios"].size == 5
+    assert spread["at_least_0.95"] == pytest.approx(2 / 5)
+    assert spread["at_least_0.9"] == pytest.approx(3 / 5)
+    assert spread["below_0.8"] == pytest.approx(1 / 5)
+    assert spread["median"] == pytest.approx(0.92)
+    assert spread["p25"] == pytest.approx(0.85)  # numpy's linear rule: position 1 of 0..4
+    assert spread["p10"] == pytest.approx(0.5 + 0.4 * (0.85 - 0.5))  # position 0.4
+    empty = _ratio_spread([float("nan")])
+    assert empty["ratios"].size == 0 and np.isnan(empty["median"])
