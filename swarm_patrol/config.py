@@ -22,7 +22,7 @@ import numpy as np
 TILT_MARGIN_DEG = 1.0
 
 MODES = ("static", "dynamic")
-REWARDS = ("individual", "difference")
+REWARDS = ("individual", "difference", "best")
 TEMPORAL_UPDATES = ("resolution", "paper")
 BACKENDS = ("numba", "numpy")
 
@@ -114,7 +114,12 @@ class EnvConfig:
     reward_scale: float = 1.0
     """Reward = scale x (CTOR(s') - CTOR(s)); 1 is the paper's eq. 20."""
     reward: str = "individual"
-    """"individual" (eq. 20) or "difference" (credit only for cells no other drone sees)."""
+    """"individual" (eq. 20), "difference" (credit only for cells no other drone sees) or,
+    static mode only, "best": ``reward_scale x max(0, CTOR(s') - B)``, the improvement of
+    the drone's best CTOR so far B (the start's at reset), so that an episode's rewards sum
+    to ``reward_scale x (best CTOR along the run - CTOR at the start)``, the static
+    suite's measure (a documented deviation from eq. 20; pair it with ``observe_best``,
+    without which the reward depends on what the observation does not show)."""
 
     temporal_update: str = "resolution"
     """"resolution" (default, weighted by k) or "paper" (eq. 21 as written)."""
@@ -138,6 +143,11 @@ class EnvConfig:
     """Add three constant observation channels after the others: the drone's altitude,
     tilt and focal length as lattice fractions index / (K - 1) in [0, 1] (a documented
     deviation from the paper, whose network infers them from the footprint)."""
+    observe_best: bool = False
+    """Static mode only: add one constant observation channel after the others with the
+    drone's best CTOR so far this episode (start included) over ``max(R) x best_scale``
+    (the most a footprint could score), clipped to [0, 1]: what ``reward="best"`` pays
+    against (a documented deviation from the paper)."""
     min_separation: float = 0.0
     """Minimum 3-D distance between drones, metres; moves that would break it are blocked.
     0 disables the check."""
@@ -223,6 +233,17 @@ class EnvConfig:
             raise TypeError(f"observe_camera must be a bool, got {self.observe_camera!r}")
         if not isinstance(self.observe_base, bool):
             raise TypeError(f"observe_base must be a bool, got {self.observe_base!r}")
+        if not isinstance(self.observe_best, bool):
+            raise TypeError(f"observe_best must be a bool, got {self.observe_best!r}")
+        for name, on in (
+            ("reward='best'", self.reward == "best"),
+            ("observe_best", self.observe_best),
+        ):
+            if on and self.mode != "static":
+                raise ValueError(
+                    f"{name} needs mode='static' (the best CTOR so far is of a fixed map), "
+                    f"got mode={self.mode!r}"
+                )
         _finite("min_separation", self.min_separation)
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
@@ -250,8 +271,9 @@ class EnvConfig:
     @property
     def n_channels(self) -> int:
         """Observation channels: map, own footprint, optionally the others' footprints, the
-        base map and the camera's altitude, tilt and focal length."""
-        return 2 + int(self.observe_others) + int(self.observe_base) + 3 * int(self.observe_camera)
+        base map, the camera's altitude, tilt and focal length, and the best CTOR so far."""
+        extra = int(self.observe_base) + 3 * int(self.observe_camera) + int(self.observe_best)
+        return 2 + int(self.observe_others) + extra
 
     @property
     def base_channel(self) -> int | None:
@@ -264,6 +286,30 @@ class EnvConfig:
         if not self.observe_camera:
             return None
         return 2 + int(self.observe_others) + int(self.observe_base)
+
+    @property
+    def best_channel(self) -> int | None:
+        """Index of the best-CTOR-so-far channel (``observe_best``, the last), else None."""
+        return self.n_channels - 1 if self.observe_best else None
+
+    @property
+    def best_scale(self) -> float:
+        """max over footprint areas A of k(A) x A, in map cells: ``observe_best`` divides the
+        best CTOR by ``max(R)`` times this, the most a footprint could score if every cell
+        it sees had the map's largest relevance (up to the cells its edges cut)."""
+        _, _, a2, a3 = self.k_corners
+        # k(A) A is A up to a2 and (a3 - A) A / (a3 - a2) after, largest at A = a3 / 2.
+        peak = a3 / 2.0
+        best = a2 if not a2 < peak < a3 else (a3 - peak) * peak / (a3 - a2)
+        rows, cols = self.map_shape
+        return best / (self.width * self.height / (rows * cols))
+
+    @property
+    def constant_channels(self) -> tuple[int, ...]:
+        """The channels that are one value over the plane: camera and best-so-far."""
+        camera = self.camera_channel
+        out = () if camera is None else (camera, camera + 1, camera + 2)
+        return out + (() if self.best_channel is None else (self.best_channel,))
 
     @property
     def binary_channels(self) -> tuple[int, ...]:

@@ -128,7 +128,8 @@ class SwarmPatrolEnv(ParallelEnv):
     the other drones' footprints; ``observe_base=True`` adds the base map ``R / max(R)``
     (what each cell recovers to) after them; with ``observe_camera=True`` three more
     channels, each constant, hold the altitude, tilt and focal length as lattice fractions
-    in [0, 1].
+    in [0, 1]; ``observe_best=True`` (static mode) a last constant channel with the drone's
+    best CTOR so far this episode over ``max(R) x best_scale`` (at most 1).
     Outside the map is 0. The raw state and the scores are in ``infos``.
 
     ## Action Space
@@ -140,7 +141,8 @@ class SwarmPatrolEnv(ParallelEnv):
     ## Rewards
     ``reward_scale x (CTOR(s'; M_t) - CTOR(s; M_t))`` (eq. 20), both on the map in force
     before this step's update. With ``reward="difference"``, only cells no other drone
-    observes count.
+    observes count; with ``reward="best"`` (static mode), ``reward_scale x max(0, CTOR(s')
+    - B)``, the improvement of the drone's best CTOR so far B.
 
     ## Starting State
     Uniform random lattice states (or ``options["states"]``); the temporal mask is all 1.
@@ -286,6 +288,7 @@ class SwarmPatrolEnv(ParallelEnv):
             self._states = states
             self._compute_views()
             rho = observed_relevance(self._masks, self._relevance)
+            self._best = self._k * rho  # reward="best", observe_best: the start counts
             blocked = np.zeros(self.config.n_drones, bool)
             observations = self._observations()
             infos = self._infos(rho, self._k * rho, blocked, 1.0)
@@ -339,8 +342,11 @@ class SwarmPatrolEnv(ParallelEnv):
             gain = self._exclusive_ctor(self._masks, self._k, current_map) - self._exclusive_ctor(
                 old_masks, old_k, current_map
             )
+        elif cfg.reward == "best":
+            gain = np.maximum(ctor - self._best, 0.0)
         else:
             gain = ctor - old_k * observed_relevance(old_masks, current_map)
+        self._best = np.maximum(self._best, ctor)
         rewards = cfg.reward_scale * gain
         score = 1.0
         if cfg.mode == "dynamic":
@@ -491,6 +497,9 @@ class SwarmPatrolEnv(ParallelEnv):
         if cfg.camera_channel is not None:
             c = cfg.camera_channel
             obs[:, c : c + 3] = camera_values(self._states.index, self.lattice.size)[..., None]
+        if cfg.best_channel is not None:
+            scale = self._max_relevance * cfg.best_scale
+            obs[:, cfg.best_channel] = np.minimum(self._best / scale, 1.0)[:, None]
         obs = obs.reshape(n, cfg.n_channels, size, size)
         return {a: obs[self._agent_index[a]] for a in self.agents}
 

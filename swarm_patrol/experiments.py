@@ -347,7 +347,14 @@ def _copy_infos(infos: Mapping[str, Any], e: int, agents: list[str]) -> dict[str
 
 
 #: EnvConfig fields that shape the observation and nothing else.
-OBSERVATION_FIELDS = ("obs_size", "obs_pixel", "observe_others", "observe_base", "observe_camera")
+OBSERVATION_FIELDS = (
+    "obs_size",
+    "obs_pixel",
+    "observe_others",
+    "observe_base",
+    "observe_camera",
+    "observe_best",
+)
 
 
 def observed_as(config: EnvConfig, policy_config: Mapping[str, Any] | None) -> EnvConfig:

@@ -190,6 +190,11 @@ class TrainConfig:
     observe_camera: bool = False
     """Add the drone's altitude, tilt and focal length as three constant observation
     channels (EnvConfig.observe_camera; a deviation from the paper's observation)."""
+    best_reward: bool = False
+    """Static mode: reward the improvement of the drone's best CTOR so far (EnvConfig
+    reward='best', whose rewards sum to the static suite's measure) and show that best as
+    one more constant observation channel (observe_best); deviations from eq. 20 and the
+    paper's observation."""
     env_config: Path | None = None
     """JSON file of an EnvConfig for every other environment option (camera, penalty k,
     temporal update, separation, ...); the options above override its fields."""
@@ -344,6 +349,11 @@ class TrainConfig:
                     "(independent weights have one network per drone)"
                 )
         _positive_int("eval_burn_in", self.eval_burn_in, 0)
+        if self.best_reward is True and self.mode != "static":
+            raise ValueError(
+                "TrainConfig.best_reward needs mode='static' (the best CTOR so far is of a "
+                f"fixed map), got mode={self.mode!r}"
+            )
         _choice("teacher", self.teacher, TEACHERS)
         if self.teacher != "none" and self.mode != "static":
             raise ValueError(
@@ -376,6 +386,7 @@ class TrainConfig:
             "observe_others",
             "observe_base",
             "observe_camera",
+            "best_reward",
             "fold_camera",
             "eval_greedy",
             "save_replay",
@@ -420,8 +431,8 @@ class TrainConfig:
             observe_others=self.observe_others,
             observe_base=self.observe_base,
             observe_camera=self.observe_camera,
+            observe_best=self.best_reward is True,
         )
-        camera = channels.camera_channel
         return DDQNConfig(
             network=self.network,
             gamma=self.gamma,
@@ -444,8 +455,8 @@ class TrainConfig:
             n_step=self.n_step,
             teacher_weight=self.teacher_weight if self.teacher != "none" else 0.0,
             teacher_margin=self.teacher_margin,
-            # The camera channels are constant planes: the replay keeps one value each.
-            replay_constant_channels=() if camera is None else (camera, camera + 1, camera + 2),
+            # The camera and best-so-far channels are constant planes: one value each.
+            replay_constant_channels=channels.constant_channels,
             # The footprints are bit-packed; the base map, like channel 0, is dense.
             replay_binary_channels=channels.binary_channels,
             fold_constant_channels=self.fold_camera,
@@ -465,7 +476,10 @@ class TrainConfig:
             "observe_others": self.observe_others,
             "observe_base": self.observe_base,
             "observe_camera": self.observe_camera,
+            "observe_best": self.best_reward,
         }
+        if self.best_reward:
+            changes["reward"] = "best"
         if map_shape is not None:
             changes["map_shape"] = tuple(map_shape)
         return base.replace(**changes)

@@ -396,3 +396,47 @@ def test_rgb_array_frame_and_gif(tmp_path) -> None:
         assert gif.n_frames == 21
         assert gif.size == (frame.shape[1], frame.shape[0])
     assert not list(tmp_path.glob(".*tmp")), "no temporary file left behind"
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_best_reward_pays_the_improvement_of_the_best_ctor_so_far(backend: str) -> None:
+    """reward="best": each step pays scale x max(0, CTOR(s') - B), B the drone's best CTOR
+    so far (the start's at reset), so an episode's rewards sum to scale x (best CTOR along
+    the run - start CTOR), the static suite's measure; observe_best shows B over max(R) x
+    best_scale in the last channel, constant over the plane. All computed here from the
+    infos' CTOR."""
+    env = swarm_patrol.parallel_env(
+        n_drones=2, reward="best", observe_best=True, observe_camera=True,
+        reward_scale=100.0, max_cycles=80, backend=backend,
+    )  # fmt: skip
+    cfg = env.config
+    assert env.observation_space("drone_0").shape == (6, 64, 64)
+    assert cfg.best_channel == 5 and cfg.constant_channels == (2, 3, 4, 5)
+    obs, infos = env.reset(seed=4)
+    scale = env.relevance_map.max() * cfg.best_scale
+    best = {a: infos[a]["ctor"] for a in env.agents}
+    start = dict(best)
+    total = dict.fromkeys(env.agents, 0.0)
+    rng = np.random.default_rng(2)
+    improved = 0
+    while env.agents:
+        for a in env.agents:
+            plane = obs[a][5]
+            assert np.all(plane == plane[0, 0])
+            assert plane[0, 0] == pytest.approx(min(best[a] / scale, 1.0), rel=1e-6)
+        obs, rewards, _, _, infos = env.step({a: int(rng.integers(12)) for a in env.agents})
+        for a, r in rewards.items():
+            ctor = infos[a]["ctor"]
+            assert r == pytest.approx(100.0 * max(ctor - best[a], 0.0), abs=1e-9)
+            improved += ctor > best[a]
+            best[a] = max(best[a], ctor)
+            total[a] += r
+    assert improved > 2  # the random flights did find better views
+    for a in total:
+        assert total[a] == pytest.approx(100.0 * (best[a] - start[a]), abs=1e-9)
+
+
+def test_best_reward_and_channel_are_static_only() -> None:
+    for option in (dict(reward="best"), dict(observe_best=True)):
+        with pytest.raises(ValueError, match="needs mode='static'"):
+            swarm_patrol.parallel_env(mode="dynamic", **option)

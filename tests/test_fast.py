@@ -257,6 +257,9 @@ EPISODES = {
         observe_others=True, observe_base=True, observe_camera=True,
     ),
     "n1-dynamic-base": dict(n_drones=1, mode="dynamic", observe_base=True),
+    "n3-best-reward-camera": dict(
+        n_drones=3, reward="best", observe_best=True, observe_camera=True, reward_scale=100.0
+    ),
 }  # fmt: skip
 
 

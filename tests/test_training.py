@@ -406,6 +406,29 @@ def test_camera_channels_and_n_step_returns_train_end_to_end(tmp_path: Path) -> 
     assert state["replays"][0]["size"] == 2 * 4 * (25 - 2)
 
 
+def test_best_reward_trains_end_to_end(tmp_path: Path) -> None:
+    """best_reward: the env pays the improvement of the best CTOR so far and shows it as
+    a last constant channel, kept as one value per plane in the replay; refused outside
+    static mode; a loaded policy acts on the 6-channel observation."""
+    with pytest.raises(ValueError, match="best_reward needs mode='static'"):
+        TrainConfig(mode="dynamic", best_reward=True)
+    config = tiny(tmp_path, "best", total_steps=200, observe_camera=True, best_reward=True)
+    env_config = config.make_env_config()
+    assert env_config.reward == "best" and env_config.observe_best is True
+    assert config.ddqn_config().replay_constant_channels == (2, 3, 4, 5)
+    run = train(config)
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["env"]["reward"] == "best" and saved["env"]["observe_best"] is True
+    rewards = [float(r["episode_return"]) for r in rows(run / "metrics.csv") if r["episode_return"]]
+    assert rewards and min(rewards) >= 0.0  # the best so far never falls
+    policy = load_policy(run / "checkpoints" / "latest.pt")
+    assert policy.in_channels == 6
+    env = parallel_env(**{k: v for k, v in policy.env_config.items() if k != "max_cycles"})
+    obs, infos = env.reset(seed=0)
+    assert obs["drone_0"].shape == (6, 64, 64)
+    assert policy(obs, infos)["drone_0"] in range(12)
+
+
 def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None:
     """observe_base: the channel goes into the env, the saved config and the replay as a
     dense (float16) plane, not bits; a loaded policy acts on the 6-channel observation."""

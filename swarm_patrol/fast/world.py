@@ -107,6 +107,10 @@ class FastWorld:
         self.right = right.reshape(size, size)[0, :].copy()
         self.obs_shape = (e, n, config.n_channels, size, size)
         self.camera_channel = config.camera_channel
+        self.best_channel = config.best_channel
+        self.best_reward = config.reward == "best"
+        #: ``(E, N)``: each drone's best CTOR so far (reward="best", observe_best).
+        self.best = np.zeros((e, n))
         self.lattice_size = lattice.size
         self.relevance = np.zeros((e, rows, cols))
         self.mask = np.ones((e, rows, cols))
@@ -164,7 +168,10 @@ class FastWorld:
             self.max_rel, self.xy, self.idx, self.lo, self.hi, self.corners, self.values,
             self.states, obs,
         )  # fmt: skip
-        self._camera(obs, np.asarray(copies, dtype=np.int64))
+        copies = np.asarray(copies, dtype=np.int64)
+        self.best[copies] = self.values[copies, :, 3]  # the start counts
+        self._camera(obs, copies)
+        self._best_plane(obs, copies)
 
     def _camera(self, obs: np.ndarray, copies: np.ndarray | None = None) -> None:
         """The constant camera channels (``observe_camera``) of ``copies`` (None: all)."""
@@ -177,6 +184,15 @@ class FastWorld:
             obs[:, :, c : c + 3] = values
         else:
             obs[copies, :, c : c + 3] = values
+
+    def _best_plane(self, obs: np.ndarray, copies: np.ndarray | None = None) -> None:
+        """The constant best-CTOR-so-far channel (``observe_best``) of ``copies`` (None: all)."""
+        if self.best_channel is None:
+            return
+        rows = slice(None) if copies is None else copies
+        scale = self.max_rel[rows, None] * self.config.best_scale
+        values = np.minimum(self.best[rows] / scale, 1.0)
+        obs[rows, :, self.best_channel] = values[..., None, None]
 
     def step(self, actions: np.ndarray, obs: np.ndarray, *, new_mask: bool = False) -> None:
         """Step every copy with ``actions (E, N)``; the observations go into ``obs``.
@@ -206,7 +222,12 @@ class FastWorld:
             kn.step_copies(*self._shares[0], *args)
             for future in others:
                 future.result()
+        ctor = self.values[..., 3]
+        if self.best_reward:
+            self.values[..., 4] = self.config.reward_scale * np.maximum(ctor - self.best, 0.0)
+        np.maximum(self.best, ctor, out=self.best)
         self._camera(obs)
+        self._best_plane(obs)
         if mask_out is not mask_in:
             self.mask = mask_out
             if not new_mask:

@@ -275,3 +275,17 @@ def test_replace_validates_and_rejects_unknown_names() -> None:
         config.replace(n_drones=0)
     with pytest.raises(TypeError, match="drones"):
         config.replace(drones=3)
+
+
+def test_best_channel_index_and_scale_by_hand() -> None:
+    config = EnvConfig(observe_others=True, observe_camera=True, observe_best=True)
+    assert config.n_channels == 7 and config.best_channel == 6
+    assert config.constant_channels == (3, 4, 5, 6)
+    assert EnvConfig().constant_channels == () and EnvConfig().best_channel is None
+    # Defaults: k(A) A = A to a2 = 256 m^2, then (1024 - A) A / 768, largest at A = 512:
+    # 512 x 512 / 768 = 341.33 m^2, on 1 m^2 cells.
+    assert EnvConfig().best_scale == pytest.approx(512 * 512 / 768)
+    # On 2 m x 2 m cells the same area is a quarter of the cells.
+    assert EnvConfig(map_shape=(50, 50)).best_scale == pytest.approx(512 * 512 / 768 / 4)
+    # a3 / 2 = 500 below a2 = 600: k(A) A is largest at a2 itself.
+    assert EnvConfig(k_corners=(16.0, 64.0, 600.0, 1000.0)).best_scale == pytest.approx(600.0)
