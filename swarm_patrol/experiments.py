@@ -661,6 +661,7 @@ def run_static(args: StaticArgs) -> Path:
                 flat[f"ratio_k{k}"] = (
                     row["best_ctor"] / opt[k]["ctor"] if opt[k]["ctor"] else math.nan
                 )
+            flat["optimum_distance"] = _view_distance(row["start_state"], opt[ks[0]]["state"], cfg)
             run_rows.append(flat)
     run_fields = [
         "map_seed",
@@ -673,6 +674,7 @@ def run_static(args: StaticArgs) -> Path:
         "min_actions_exact",
         "actions_ratio",
         *[f"ratio_k{k}" for k in ks],
+        "optimum_distance",
         "start_state",
         "best_state",
     ]
@@ -713,8 +715,9 @@ def run_static(args: StaticArgs) -> Path:
         out / "summary.csv", [dict(zip(summary_fields, r, strict=True)) for r in summary_rows]
     )
     figure = _static_figure(results[0], main, ks, cfg, out / "solutions.png")
+    column = f"ratio_k{ks[0]}"
     spread = {
-        spec: _ratio_spread([r[f"ratio_k{ks[0]}"] for r in run_rows if r["policy"] == spec])
+        spec: _ratio_spread([r[column] for r in run_rows if r["policy"] == spec])
         for spec in policies
     }
     spread_figure = _spread_figure(spread, ks[0], out / "run_ratios.png")
@@ -755,6 +758,21 @@ def run_static(args: StaticArgs) -> Path:
         "\nA policy that finds the best view from some starts and settles on a lesser local "
         "best from others has a high median and a long lower tail; the fractions say how "
         f"often each happens.\n\n![run ratios]({spread_figure.name})\n",
+        f"\nBy the ground distance from the start's footprint centre to that of the K={ks[0]} "
+        "optimum (metres): runs, mean ratio, fraction below 0.8.\n",
+        markdown_table(
+            [
+                "policy",
+                *[
+                    f"{lo:g}-{hi:g} m" if hi < math.inf else f">= {lo:g} m"
+                    for lo, hi in DISTANCE_BINS
+                ],
+            ],
+            [
+                [_label(spec), *_by_distance([r for r in run_rows if r["policy"] == spec], column)]
+                for spec in policies
+            ],
+        ),
         "\n## How the actions ratio is computed\n",
         "Actions taken = the step at which the run first reached its best CTOR. Minimum = "
         "`swarm_patrol.optimal.min_actions` from the start state to that best state, whose "
@@ -778,6 +796,32 @@ def run_static(args: StaticArgs) -> Path:
     ]
     write_text_atomic(out / "report.md", "\n".join(text))
     return out
+
+
+#: Ground distances (m) from the start's view to the optimum's that the static report bins.
+DISTANCE_BINS = ((0.0, 20.0), (20.0, 40.0), (40.0, 60.0), (60.0, 80.0), (80.0, math.inf))
+
+
+def _view_distance(a: np.ndarray, b: np.ndarray, cfg: EnvConfig) -> float:
+    """Ground distance between the centres (corner means) of two states' footprints."""
+    from swarm_patrol.core.camera import footprint
+
+    centres = footprint(np.stack([a, b]), cfg.sensor_width, cfg.sensor_height).mean(axis=1)
+    return float(np.hypot(*(centres[1] - centres[0])))
+
+
+def _by_distance(rows: Sequence[Mapping[str, Any]], column: str) -> list[str]:
+    """Per distance bin: 'runs: mean ratio, fraction < 0.8' ('-' for an empty bin)."""
+    cells = []
+    for lo, hi in DISTANCE_BINS:
+        ratios = [r[column] for r in rows if lo <= r["optimum_distance"] < hi]
+        ratios = [v for v in ratios if not math.isnan(v)]
+        if ratios:
+            low = float(np.mean(np.array(ratios) < 0.8))
+            cells.append(f"{len(ratios)}: {np.mean(ratios):.4f}, {low:.3f}")
+        else:
+            cells.append("-")
+    return cells
 
 
 #: Columns of the static report's spread table: key in `_ratio_spread` -> header.

@@ -25,6 +25,7 @@ def test_static_quick(tmp_path: Path) -> None:
     rows = list(csv.DictReader((out / "runs.csv").open()))
     assert {r["policy"] for r in rows} == {"greedy", "random"}
     for row in rows:
+        assert 0.0 <= float(row["optimum_distance"]) < float("inf")
         assert float(row["best_ctor"]) >= float(row["start_ctor"])
         assert int(row["best_step"]) == 0 or int(row["min_actions"]) <= int(row["best_step"])
     assert (out / "solutions.png").stat().st_size > 1000
@@ -137,3 +138,23 @@ def test_ratio_spread_by_hand() -> None:
     assert spread["p10"] == pytest.approx(0.5 + 0.4 * (0.85 - 0.5))  # position 0.4
     empty = _ratio_spread([float("nan")])
     assert empty["ratios"].size == 0 and np.isnan(empty["median"])
+
+
+def test_view_distance_and_distance_bins_by_hand() -> None:
+    """At nadir the footprint is centred under the drone: the distance between two views is
+    that of the drones; a run lands in the bin of its distance."""
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.experiments import _by_distance, _view_distance
+
+    cfg = EnvConfig()
+    nadir = np.pi / 2
+    a = np.array([10.0, 20.0, 30.0, 0.3, nadir, 6.0])
+    b = np.array([40.0, 60.0, 15.0, 2.0, nadir, 9.0])
+    assert _view_distance(a, b, cfg) == pytest.approx(50.0)
+    rows = [
+        {"optimum_distance": 5.0, "r": 1.0},
+        {"optimum_distance": 15.0, "r": 0.6},
+        {"optimum_distance": 50.0, "r": 0.9},
+        {"optimum_distance": 200.0, "r": float("nan")},  # optimum 0: left out
+    ]
+    assert _by_distance(rows, "r") == ["2: 0.8000, 0.500", "-", "1: 0.9000, 0.000", "-", "-"]
