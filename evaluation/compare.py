@@ -189,9 +189,14 @@ MISSED = """## Where a target is missed: what was tried, what next
   teacher for the static task"); one update per 32 steps ("Replay ratio, and one
   drone's patrol (round four)"), which gave 0.867; the same recipe for 55 minutes and
   the mean of the weights of its three best networks (round ten, "Three more patrol runs
-  and a longer static run"): 0.892 on the test maps. Next: a roll-in probability that
-  decays over the run, a lower learning rate late in the run, averaging over more of a
-  run's networks, and the paper's larger network where a GPU is lent.
+  and a longer static run"): 0.892 on the test maps; round eleven ("Why the static
+  policy stops short") found the lost runs are long flights (0.97 of the optimum within
+  20 m of the start's view, 0.73 beyond 80 m) and tried gamma 0.95 and 0.98, a reward
+  for improving the run's best view with that best as an input, 5-step returns with
+  it, and a 200 m view of the map: the last, with the mean of its run's five best
+  networks, gives 0.894. Next: a curriculum of starts at growing distances from the
+  optimum, the best-so-far reward over longer runs, and the paper's larger network
+  where a GPU is lent.
 - **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
   eight). Tried: one-drone runs with the whole-map view and camera channels; four-drone
   shared networks flown alone and selected on one-drone validation, at two learning

@@ -257,7 +257,7 @@ def test_base_channel_is_the_map_a_depleted_cell_recovers_to() -> None:
         observe_others=True,
         observe_base=True,
         observe_camera=True,
-        obs_pixel=2.0,  # a crop of 128 m: every drone sees the whole 100 m map
+        obs_pixel=2.0,  # a crop of 128 m: from near the middle, the whole 100 m map
     )
     assert env.config.base_channel == 3 and env.config.camera_channel == 4
     obs, _ = env.reset(seed=5)
