@@ -217,8 +217,9 @@ def test_from_dict_validates() -> None:
             obs_pixel=1.5, observe_others=True, observe_base=True, observe_camera=True,
             min_separation=3.0,
         ),
+        EnvConfig(reward="best", observe_best=True),
     ],
-    ids=["defaults", "every-field-changed"],
+    ids=["defaults", "every-field-changed", "best-so-far"],
 )  # fmt: skip
 def test_json_round_trip(config: EnvConfig) -> None:
     """to_json -> from_json gives an equal config with tuples back as tuples."""
@@ -235,7 +236,8 @@ def test_json_round_trip(config: EnvConfig) -> None:
 
 
 def test_every_field_changed_case_covers_every_field() -> None:
-    """The round-trip case above differs from the defaults in every field."""
+    """The round-trip cases above differ from the defaults in every field (observe_best,
+    static mode only, in the best-so-far case)."""
     other = EnvConfig.from_json(
         json.dumps(
             {
@@ -252,8 +254,12 @@ def test_every_field_changed_case_covers_every_field() -> None:
         )
     )  # fmt: skip
     default = EnvConfig()
+    best = EnvConfig(reward="best", observe_best=True)
     for field in dataclasses.fields(EnvConfig):
-        assert getattr(other, field.name) != getattr(default, field.name), field.name
+        changed = getattr(other, field.name) != getattr(default, field.name)
+        if field.name == "observe_best":
+            changed = best.observe_best != default.observe_best
+        assert changed, field.name
 
 
 def test_config_is_frozen() -> None:
