@@ -387,6 +387,19 @@ def test_export_ships_a_small_policy_with_the_command_that_trained_it(
     assert export_main([str(tmp_path), "--out", str(tmp_path / "x")]) == 2
 
 
+def latest_acts_on_its_env(run: Path, channels: int) -> np.ndarray:
+    """The run's latest network, loaded as a policy, reads ``channels`` channels and picks
+    a valid action on a fresh env built from its own saved config; drone 0's first
+    observation."""
+    policy = load_policy(run / "checkpoints" / "latest.pt")
+    assert policy.in_channels == channels
+    env = parallel_env(**{k: v for k, v in policy.env_config.items() if k != "max_cycles"})
+    obs, infos = env.reset(seed=0)
+    assert obs["drone_0"].shape == (channels, 64, 64)
+    assert policy(obs, infos)["drone_0"] in range(12)
+    return obs["drone_0"]
+
+
 def test_camera_channels_and_n_step_returns_train_end_to_end(tmp_path: Path) -> None:
     run = train(
         tiny(tmp_path, "cam", total_steps=200, observe_camera=True, n_step=3, save_replay=True)
@@ -394,12 +407,7 @@ def test_camera_channels_and_n_step_returns_train_end_to_end(tmp_path: Path) -> 
     saved = json.loads((run / "config.json").read_text())
     assert saved["env"]["observe_camera"] is True
     assert saved["ddqn"]["n_step"] == 3 and saved["ddqn"]["replay_constant_channels"] == [2, 3, 4]
-    policy = load_policy(run / "checkpoints" / "latest.pt")
-    assert policy.in_channels == 5
-    env = parallel_env(**{k: v for k, v in policy.env_config.items() if k != "max_cycles"})
-    obs, infos = env.reset(seed=0)
-    assert obs["drone_0"].shape == (5, 64, 64)
-    assert policy(obs, infos)["drone_0"] in range(12)
+    latest_acts_on_its_env(run, 5)
     # Each 25-step episode of the 4 copies loses its last n - 1 = 2 steps' transitions.
     state = load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]
     assert state["counters"]["env_steps"] == 200
@@ -421,12 +429,7 @@ def test_best_reward_trains_end_to_end(tmp_path: Path) -> None:
     assert saved["env"]["reward"] == "best" and saved["env"]["observe_best"] is True
     rewards = [float(r["episode_return"]) for r in rows(run / "metrics.csv") if r["episode_return"]]
     assert rewards and min(rewards) >= 0.0  # the best so far never falls
-    policy = load_policy(run / "checkpoints" / "latest.pt")
-    assert policy.in_channels == 6
-    env = parallel_env(**{k: v for k, v in policy.env_config.items() if k != "max_cycles"})
-    obs, infos = env.reset(seed=0)
-    assert obs["drone_0"].shape == (6, 64, 64)
-    assert policy(obs, infos)["drone_0"] in range(12)
+    latest_acts_on_its_env(run, 6)
 
 
 def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None:
@@ -441,14 +444,9 @@ def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None
     run = train(config)
     saved = json.loads((run / "config.json").read_text())
     assert saved["env"]["observe_base"] is True and saved["train"]["observe_base"] is True
-    policy = load_policy(run / "checkpoints" / "latest.pt")
-    assert policy.in_channels == 6
-    env = parallel_env(**{k: v for k, v in policy.env_config.items() if k != "max_cycles"})
-    obs, infos = env.reset(seed=0)
-    assert obs["drone_0"].shape == (6, 64, 64)
-    np.testing.assert_array_equal(obs["drone_0"][2], obs["drone_0"][0])  # S = 1 at reset
-    assert 0.0 < obs["drone_0"][2].max() <= 1.0
-    assert policy(obs, infos)["drone_0"] in range(12)
+    obs = latest_acts_on_its_env(run, 6)
+    np.testing.assert_array_equal(obs[2], obs[0])  # S = 1 at reset
+    assert 0.0 < obs[2].max() <= 1.0
     # Without the option the footprints are still the bits, channels 1 (and 2).
     others = TrainConfig(observe_camera=True, observe_others=True).ddqn_config()
     assert others.replay_binary_channels == (1, 2)
