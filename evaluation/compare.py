@@ -198,7 +198,7 @@ MISSED = """## Where a target is missed: what was tried, what next
   optimum, the best-so-far reward over longer runs, and the paper's larger network
   where a GPU is lent.
 - **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
-  eight). Tried: one-drone runs with the whole-map view and camera channels; four-drone
+  eight). Tried: one-drone runs with the wide (128 m) view and camera channels; four-drone
   shared networks flown alone and selected on one-drone validation, at two learning
   rates (rounds four and five); eight drones, half the updates per step and 1.33x the
   updates in the same time (round six); the base map as an input channel, a learning
@@ -210,8 +210,10 @@ MISSED = """## Where a target is missed: what was tried, what next
   every run's best networks score 0.689-0.71; the shipped one (0.6893 there, the best)
   scores 0.6765 on the test maps, 22.3% below zig-zag, a little worse than round eight's
   file (0.6705 on test, 0.6955 on validation): within what the maps can tell apart.
-  Next: the temporal mask itself as an input, a reward for the relevance a step
-  depletes, and more updates in the hour where a GPU is lent.
+  Round eleven's pilots (one drone alone on 512-step episodes; a 200 m view) ran above
+  the shipped run's curve and were stopped. Next: the temporal mask itself as an input,
+  a reward for the relevance a step depletes, and more updates in the hour where a GPU
+  is lent.
 
 The sections named are in [docs/training.md](../docs/training.md).
 """
