@@ -646,6 +646,7 @@ def run_static(args: StaticArgs) -> Path:
     run_rows, map_rows = [], []
     for res in results:
         opt = res["optima"]
+        goal = _view_centre(opt[ks[0]]["state"], cfg)  # once per map, for every run
         map_rows.append(
             {"map_seed": res["map_seed"]}
             | {f"optimum_k{k}": opt[k]["ctor"] for k in ks}
@@ -661,7 +662,9 @@ def run_static(args: StaticArgs) -> Path:
                 flat[f"ratio_k{k}"] = (
                     row["best_ctor"] / opt[k]["ctor"] if opt[k]["ctor"] else math.nan
                 )
-            flat["optimum_distance"] = _view_distance(row["start_state"], opt[ks[0]]["state"], cfg)
+            flat["optimum_distance"] = float(
+                np.hypot(*(goal - _view_centre(row["start_state"], cfg)))
+            )
             run_rows.append(flat)
     run_fields = [
         "map_seed",
@@ -802,12 +805,11 @@ def run_static(args: StaticArgs) -> Path:
 DISTANCE_BINS = ((0.0, 20.0), (20.0, 40.0), (40.0, 60.0), (60.0, 80.0), (80.0, math.inf))
 
 
-def _view_distance(a: np.ndarray, b: np.ndarray, cfg: EnvConfig) -> float:
-    """Ground distance between the centres (corner means) of two states' footprints."""
+def _view_centre(state: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """Ground point (x, y) at the centre (corner mean) of a state's footprint."""
     from swarm_patrol.core.camera import footprint
 
-    centres = footprint(np.stack([a, b]), cfg.sensor_width, cfg.sensor_height).mean(axis=1)
-    return float(np.hypot(*(centres[1] - centres[0])))
+    return footprint(state[None], cfg.sensor_width, cfg.sensor_height)[0].mean(axis=0)
 
 
 def _by_distance(rows: Sequence[Mapping[str, Any]], column: str) -> list[str]:

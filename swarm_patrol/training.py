@@ -431,7 +431,7 @@ class TrainConfig:
             observe_others=self.observe_others,
             observe_base=self.observe_base,
             observe_camera=self.observe_camera,
-            observe_best=self.best_reward is True,
+            observe_best=self.best_reward,
         )
         return DDQNConfig(
             network=self.network,

@@ -144,13 +144,13 @@ def test_view_distance_and_distance_bins_by_hand() -> None:
     """At nadir the footprint is centred under the drone: the distance between two views is
     that of the drones; a run lands in the bin of its distance."""
     from swarm_patrol.config import EnvConfig
-    from swarm_patrol.experiments import _by_distance, _view_distance
+    from swarm_patrol.experiments import _by_distance, _view_centre
 
     cfg = EnvConfig()
     nadir = np.pi / 2
     a = np.array([10.0, 20.0, 30.0, 0.3, nadir, 6.0])
     b = np.array([40.0, 60.0, 15.0, 2.0, nadir, 9.0])
-    assert _view_distance(a, b, cfg) == pytest.approx(50.0)
+    assert np.hypot(*(_view_centre(b, cfg) - _view_centre(a, cfg))) == pytest.approx(50.0)
     rows = [
         {"optimum_distance": 5.0, "r": 1.0},
         {"optimum_distance": 15.0, "r": 0.6},
