@@ -218,8 +218,10 @@ class TrainConfig:
     """Threshold of the Huber loss."""
     grad_clip: float | None = 10.0
     """Max global gradient 2-norm per network; None: no clipping."""
-    target: Literal["double", "target"] = "double"
-    """'double' (eq. 12, Double DQN) or 'target' (eq. 11)."""
+    target: Literal["double", "target", "clipped"] = "double"
+    """'double' (eq. 12, Double DQN), 'target' (eq. 11) or 'clipped': the smaller of the
+    target and online networks' values of the online network's choice (a deviation from
+    the paper, against overestimation at long horizons; docs/agents.md)."""
     eps_start: float = 1.0
     """Exploration rate at step 0 (eq. 8)."""
     eps_end: float = 0.05

@@ -281,6 +281,11 @@ def test_config_validation_and_json_round_trip() -> None:
     config = TrainConfig(map_file=Path("m.npy"), total_steps=10, grad_clip=None)
     assert TrainConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
     assert config.ddqn_config().actions_per_epoch == 8
+    clipped = TrainConfig(target="clipped")
+    assert clipped.ddqn_config().target == "clipped"
+    assert TrainConfig.from_dict(json.loads(json.dumps(clipped.to_dict()))) == clipped
+    with pytest.raises(ValueError, match="target"):
+        TrainConfig(target="triple").ddqn_config()
 
 
 def test_validation_maps_never_overlap_training_maps() -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
+    clipped_double_target,
     double_dqn_target,
     epsilon_at,
     max_target,
@@ -47,6 +48,7 @@ __all__ = [
     "ReplayMemory",
     "ReplaySample",
     "average_policies",
+    "clipped_double_target",
     "count_parameters",
     "double_dqn_target",
     "epsilon_at",

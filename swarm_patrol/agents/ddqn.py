@@ -4,7 +4,10 @@
 - Target (eq. 12, Double DQN): Y = r + gamma (1 - done) Q(s', argmax_a Q(s', a; theta);
   theta-): the online network picks the next action, the target network values it.
   ``target="target"`` gives eq. 11 instead (the target network's own max) for
-  comparison; ``done`` masks the bootstrap at terminal states.
+  comparison, and ``target="clipped"`` the smaller of the target and online networks'
+  values of that action (clipped Double Q-learning, Fujimoto et al. 2018, with the one
+  online/target pair DQN has; against overestimation at long horizons);
+  ``done`` masks the bootstrap at terminal states.
 - Soft target update (eq. 13): theta- <- (1 - alpha) theta- + alpha theta, with
   alpha = ``tau``, after every gradient step.
 - Exploration (eq. 8): epsilon-greedy, epsilon decaying exponentially with the number t
@@ -36,7 +39,7 @@ from swarm_patrol.agents.networks import NETWORKS, q_forward
 from swarm_patrol.agents.replay import ReplaySample
 
 LOSSES = ("mse", "huber")
-TARGETS = ("double", "target")
+TARGETS = ("double", "target", "clipped")
 
 
 def _check_int(name: str, value: Any, low: int) -> None:
@@ -78,7 +81,8 @@ class DDQNConfig:
         loss: ``"mse"`` (eq. 9, the paper) or ``"huber"``.
         huber_delta: Threshold of the Huber loss, > 0 (unused for MSE).
         grad_clip: Max global gradient 2-norm per network, > 0, or None for no clipping.
-        target: ``"double"`` (eq. 12, the paper) or ``"target"`` (eq. 11).
+        target: ``"double"`` (eq. 12, the paper), ``"target"`` (eq. 11) or ``"clipped"``
+            (:func:`clipped_double_target`; a deviation from the paper).
         eps_start: Epsilon at t = 0, in [0, 1].
         eps_end: Asymptotic epsilon, in [0, eps_start].
         eps_decay: e-folding time of epsilon in environment steps, > 0.
@@ -117,7 +121,7 @@ class DDQNConfig:
     loss: Literal["mse", "huber"] = "mse"
     huber_delta: float = 1.0
     grad_clip: float | None = 10.0
-    target: Literal["double", "target"] = "double"
+    target: Literal["double", "target", "clipped"] = "double"
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_decay: float = 10_000.0
@@ -257,6 +261,27 @@ def double_dqn_target(
     return rewards + gamma * (1.0 - dones) * next_value
 
 
+def clipped_double_target(
+    q_online_next: torch.Tensor,
+    q_target_next: torch.Tensor,
+    rewards: torch.Tensor,
+    dones: torch.Tensor,
+    gamma: float,
+) -> torch.Tensor:
+    """r + gamma (1 - done) min(Q_target(s', a*), Q_online(s', a*)), a* = argmax_a
+    Q_online(s', a): eq. 12 where the target network values a* below the online one, the
+    online network's own maximum where it does not. Shapes as in eq. 12.
+
+    The bootstrap is never above either network's estimate, which damps the
+    overestimation that a max over noisy values feeds back through gamma (Fujimoto et al.
+    2018 take the minimum over two online critics; DQN has one online/target pair)."""
+    best = q_online_next.argmax(dim=1, keepdim=True)
+    next_value = torch.minimum(
+        q_target_next.gather(1, best), q_online_next.gather(1, best)
+    ).squeeze(1)
+    return rewards + gamma * (1.0 - dones) * next_value
+
+
 def max_target(
     q_target_next: torch.Tensor, rewards: torch.Tensor, dones: torch.Tensor, gamma: float
 ) -> torch.Tensor:
@@ -327,11 +352,10 @@ def ddqn_loss(
     discount = config.gamma**config.n_step  # the transitions hold n-step returns
     with torch.no_grad():
         q_target_next = q_forward(target, batch.next_obs, constant)
-        if config.target == "double":
+        if config.target in ("double", "clipped"):
             q_online_next = q_forward(online, batch.next_obs, constant)
-            y = double_dqn_target(
-                q_online_next, q_target_next, batch.rewards, batch.dones, discount
-            )
+            rule = double_dqn_target if config.target == "double" else clipped_double_target
+            y = rule(q_online_next, q_target_next, batch.rewards, batch.dones, discount)
         else:
             y = max_target(q_target_next, batch.rewards, batch.dones, discount)
     loss = td_loss(q_taken, y, config.loss, config.huber_delta)

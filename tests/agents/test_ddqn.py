@@ -13,6 +13,7 @@ from torch import nn
 
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
+    clipped_double_target,
     ddqn_loss,
     double_dqn_target,
     epsilon_at,
@@ -58,6 +59,21 @@ def test_double_target_differs_from_max_target_by_hand() -> None:
     assert double_dqn_target(q_online_next, q_target_next, rewards, done, 0.5).tolist() == [0.5, 1]
 
 
+def test_clipped_target_takes_the_smaller_value_of_the_online_choice_by_hand() -> None:
+    q_online_next = torch.tensor([[1.0, 3.0, 2.0], [0.0, 0.0, 9.0]])
+    q_target_next = torch.tensor([[5.0, 1.0, 4.0], [7.0, 8.0, 16.0]])
+    rewards = torch.tensor([0.5, 1.0])
+    # Online argmax: action 1 (online 3, target 1) then 2 (online 9, target 16).
+    y = clipped_double_target(q_online_next, q_target_next, rewards, torch.zeros(2), 0.5)
+    assert y.tolist() == [0.5 + 0.5 * 1.0, 1.0 + 0.5 * 9.0]
+    # Never above eq. 12's target, equal to it where the target net values a* lower.
+    y_double = double_dqn_target(q_online_next, q_target_next, rewards, torch.zeros(2), 0.5)
+    assert y.tolist()[0] == y_double.tolist()[0] and y.tolist()[1] < y_double.tolist()[1]
+    assert clipped_double_target(
+        q_online_next, q_target_next, rewards, torch.ones(2), 0.5
+    ).tolist() == [0.5, 1.0]
+
+
 def _two_transitions(
     teacher_actions: torch.Tensor | None = None,
 ) -> tuple[TableQ, TableQ, ReplaySample]:
@@ -87,6 +103,9 @@ def test_ddqn_loss_uses_online_argmax_and_target_values() -> None:
     # Plain max over the target net would give y_0 = 1 + 0.5 * 20 = 11.
     loss_max, _ = ddqn_loss(online, target, batch, DDQNConfig(gamma=0.5, target="target"))
     assert loss_max.item() == ((2 - 11) ** 2 + (0 - 2) ** 2) / 2
+    # The clipped rule takes min(target 10, online 3) for s'_0: y_0 = 1 + 0.5 * 3 = 2.5.
+    loss_clip, _ = ddqn_loss(online, target, batch, DDQNConfig(gamma=0.5, target="clipped"))
+    assert loss_clip.item() == ((2 - 2.5) ** 2 + (0 - 2) ** 2) / 2
     # The target network receives no gradient.
     loss.backward()
     assert target.table.grad is None and online.table.grad is not None
