@@ -1,0 +1,86 @@
+"""training.values: a network's Q-values beside the discounted returns of its flights."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_training import tiny
+
+from swarm_patrol.agents import load_policy
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.maps import random_relevance_map
+from swarm_patrol.experiments import run_episodes, start_states
+from swarm_patrol.training import train, validation_map_seeds
+from training.values import discounted_returns, fly, main, run_gamma, summary
+
+
+def test_discounted_returns_by_hand() -> None:
+    rewards = np.array([[1.0], [2.0], [3.0]])
+    # G_2 = 3, G_1 = 2 + 0.5 * 3 = 3.5, G_0 = 1 + 0.5 * 3.5 = 2.75.
+    assert discounted_returns(rewards, 0.5)[:, 0].tolist() == [2.75, 3.5, 3.0]
+    assert discounted_returns(rewards, 0.0)[:, 0].tolist() == [1.0, 2.0, 3.0]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return train(tiny(tmp_path_factory.mktemp("values"), "v", total_steps=200, gamma=0.8))
+
+
+def test_flights_match_the_suite_and_the_networks_own_values(run: Path) -> None:
+    """The rewards are those of the evaluation suite's greedy episodes of the same network
+    from the same starts, the returns their discounted sums, the values the policy's own
+    Q-values of the start observations."""
+    path = run / "checkpoints" / "latest.pt"
+    assert run_gamma(path) == 0.8
+    seeds = validation_map_seeds(2)
+    values = fly(path, seeds, 0.8)
+    policy = load_policy(path)
+    config = EnvConfig.from_dict(
+        {k: v for k, v in dict(policy.env_config).items() if k in EnvConfig.field_names()}
+    )
+    steps = config.episode_length
+    assert values.q.shape == values.returns.shape == (steps, 2, 1)
+    maps = [random_relevance_map(config.map_shape, m) for m in seeds]
+    starts = [start_states(0, m, 0, config) for m in seeds]
+    episodes = run_episodes(config, str(path), maps, starts, [0, 1])
+    for e, episode in enumerate(episodes):
+        np.testing.assert_allclose(values.rewards[:, e], episode.rewards, rtol=1e-12)
+        direct = sum(0.8**t * episode.rewards[t, 0] for t in range(steps))
+        assert values.returns[0, e, 0] == pytest.approx(direct, rel=1e-12)
+    env_obs = _reset_observations(config, maps, starts)
+    for e, obs in enumerate(env_obs):
+        q = policy.q_values({"drone_0": obs})["drone_0"]
+        assert values.q[0, e, 0] == pytest.approx(float(q.max()), rel=1e-6)
+    s = summary(values)
+    assert s["q_start"] == pytest.approx(values.q[0].mean())
+    assert s["return_first_half"] == pytest.approx(values.returns[: steps // 2].mean())
+
+
+def _reset_observations(config: EnvConfig, maps: list, starts: list) -> list[np.ndarray]:
+    from swarm_patrol.env import parallel_env
+
+    out = []
+    for relevance, start in zip(maps, starts, strict=True):
+        env = parallel_env(config=config)
+        obs, _ = env.reset(seed=0, options={"relevance_map": relevance, "states": start})
+        out.append(obs["drone_0"])
+        env.close()
+    return out
+
+
+def test_cli_prints_a_row_per_checkpoint_and_refuses_bad_input(
+    run: Path, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    latest = run / "checkpoints" / "latest.pt"
+    assert main([str(latest), "--maps", "1", "--gamma", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert f"| {latest} | 0.5 |" in out
+    assert main([str(latest), "--maps", "0"]) == 2
+    assert "--maps" in capsys.readouterr().err
+    assert main([str(tmp_path / "missing.pt"), "--maps", "1"]) == 2
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"not a checkpoint")
+    assert main([str(broken), "--maps", "1"]) == 2
+    assert "broken.pt" in capsys.readouterr().err

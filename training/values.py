@@ -1,0 +1,132 @@
+"""Do a network's values match its returns? ``python -m training.values CHECKPOINT...``
+
+Flies each checkpoint greedily, from the same starts on the first ``--maps`` validation
+maps, in the environment it was trained in (its saved env config: task, reward, reward
+scale and episode length), and sets the Q-value of each state it visits, max_a Q(s_t, a),
+beside the discounted return that followed, G_t = r_t + gamma r_{t+1} + ... up to the
+episode's end (gamma: the run's). A network that learned its own returns has values near
+them; values well above them are overestimation, which a max over noisy estimates feeds
+back through gamma (docs/training.md, round twelve). The tail past the episode's end is
+not bootstrapped, so G_t falls short of the infinite-horizon value near the end; the
+table compares the start states and the first half of each episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+import tyro
+
+from swarm_patrol.agents import load_checkpoint, load_policy
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.maps import random_relevance_map
+from swarm_patrol.experiments import start_states
+from swarm_patrol.training import validation_map_seeds
+from swarm_patrol.vector import BatchedSwarmPatrol
+
+
+@dataclasses.dataclass
+class Args:
+    """Options of the check."""
+
+    checkpoints: tyro.conf.Positional[tuple[Path, ...]]
+    """Checkpoints (a run's top/step_*.pt, best.pt, latest.pt, or an exported policy.pt)."""
+    maps: int = 16
+    """Validation maps: the first M seeds of swarm_patrol.seeds.VALIDATION, one start each."""
+    gamma: float | None = None
+    """Discount of the returns; None: the training run's (saved with the checkpoint)."""
+    seed: int = 0
+    """Seed of the start states."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Values:
+    """What one checkpoint's flights recorded: ``(T, E, N)`` arrays, T steps of E copies
+    of N drones."""
+
+    q: np.ndarray  # max_a Q(s_t, a) of each drone's observation
+    returns: np.ndarray  # G_t = sum_k gamma^k r_{t+k}, truncated at the episode's end
+    rewards: np.ndarray
+
+
+def run_gamma(path: Path) -> float:
+    """The discount the checkpoint's training run used."""
+    extra = load_checkpoint(path)["extra"]
+    gamma = extra.get("train_config", {}).get("gamma")
+    if gamma is None:
+        raise ValueError(f"{path} does not record its run's gamma; pass --gamma")
+    return float(gamma)
+
+
+def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """``G_t = r_t + gamma G_{t+1}`` along axis 0, with G_T = 0."""
+    out = np.zeros_like(rewards, dtype=np.float64)
+    running = np.zeros(rewards.shape[1:], dtype=np.float64)
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + gamma * running
+        out[t] = running
+    return out
+
+
+def fly(path: Path, map_seeds: list[int], gamma: float, seed: int = 0) -> Values:
+    """Greedy flights of the checkpoint at ``path``, one per map, in its training env."""
+    policy = load_policy(path)
+    saved = dict(policy.env_config or {})
+    known = set(EnvConfig.field_names())
+    config = EnvConfig.from_dict({k: v for k, v in saved.items() if k in known})
+    maps = [random_relevance_map(config.map_shape, m) for m in map_seeds]
+    starts = [start_states(seed, m, 0, config) for m in map_seeds]
+    batch = BatchedSwarmPatrol(len(maps), config=config, threads=1)
+    obs, _ = batch.reset(
+        seed=list(range(len(maps))), options={"relevance_map": maps, "states": starts}
+    )
+    q_seen, rewards = [], []
+    for _ in range(config.episode_length):
+        with torch.no_grad():
+            q = policy.network.forward_drones(torch.as_tensor(np.asarray(obs, np.float32)))
+        q_seen.append(q.max(dim=-1).values.cpu().numpy().astype(np.float64))
+        obs, reward, _, _, _ = batch.step(q.argmax(dim=-1).cpu().numpy().astype(np.int64))
+        rewards.append(np.asarray(reward, dtype=np.float64))
+    batch.close()
+    r = np.stack(rewards)
+    return Values(np.stack(q_seen), discounted_returns(r, gamma), r)
+
+
+def summary(values: Values) -> dict[str, float]:
+    """Mean value and return at the start states and over each episode's first half."""
+    half = max(1, len(values.q) // 2)
+    return {
+        "q_start": float(values.q[0].mean()),
+        "return_start": float(values.returns[0].mean()),
+        "q_first_half": float(values.q[:half].mean()),
+        "return_first_half": float(values.returns[:half].mean()),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = tyro.cli(Args, args=argv, description=__doc__)
+    try:
+        if args.maps < 1:
+            raise ValueError(f"--maps must be >= 1, got {args.maps}")
+        map_seeds = validation_map_seeds(args.maps)
+        print("| checkpoint | gamma | Q(s_0) | G_0 | mean Q, first half | mean G, first half |")
+        print("|---|---|---|---|---|---|")
+        for path in args.checkpoints:
+            gamma = args.gamma if args.gamma is not None else run_gamma(path)
+            s = summary(fly(path, map_seeds, gamma, args.seed))
+            print(
+                f"| {path} | {gamma:g} | {s['q_start']:.3f} | {s['return_start']:.3f} | "
+                f"{s['q_first_half']:.3f} | {s['return_first_half']:.3f} |"
+            )
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
