@@ -194,9 +194,12 @@ MISSED = """## Where a target is missed: what was tried, what next
   20 m of the start's view, 0.73 beyond 80 m) and tried gamma 0.95 and 0.98, a reward
   for improving the run's best view with that best as an input, 5-step returns with
   it, and a 200 m view of the map: the last, with the mean of its run's five best
-  networks, gives 0.894. Next: a curriculum of starts at growing distances from the
-  optimum, the best-so-far reward over longer runs, and the paper's larger network
-  where a GPU is lent.
+  networks, gives 0.894. Round twelve ("Long horizons and overestimation") found why
+  that reward collapsed at gamma 0.98: the values overestimate the returns two- to
+  four-fold; clipped Double Q-learning did not stop it, a ten times slower target
+  network did, but learnt too slowly for the hour on that round's slower machine. Next:
+  that recipe for a full hour on a faster machine or a GPU, a curriculum of starts at
+  growing distances from the optimum, and the paper's larger network.
 - **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
   eight). Tried: one-drone runs with the wide (128 m) view and camera channels; four-drone
   shared networks flown alone and selected on one-drone validation, at two learning
@@ -211,7 +214,9 @@ MISSED = """## Where a target is missed: what was tried, what next
   scores 0.6765 on the test maps, 22.3% below zig-zag, a little worse than round eight's
   file (0.6705 on test, 0.6955 on validation): within what the maps can tell apart.
   Round eleven's pilots (one drone alone on 512-step episodes; a 200 m view) ran above
-  the shipped run's curve and were stopped. Next: the temporal mask itself as an input,
+  the shipped run's curve and were stopped; round twelve's gamma 0.98 with a slow target
+  network ran above it for 57 minutes (0.74-0.79 on one-drone validation, the shipped
+  run 0.69-0.74). Next: the temporal mask itself as an input,
   a reward for the relevance a step depletes, and more updates in the hour where a GPU
   is lent.
 
