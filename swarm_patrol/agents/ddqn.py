@@ -275,11 +275,9 @@ def clipped_double_target(
     The bootstrap is never above either network's estimate, which damps the
     overestimation that a max over noisy values feeds back through gamma (Fujimoto et al.
     2018 take the minimum over two online critics; DQN has one online/target pair)."""
-    best = q_online_next.argmax(dim=1, keepdim=True)
-    next_value = torch.minimum(
-        q_target_next.gather(1, best), q_online_next.gather(1, best)
-    ).squeeze(1)
-    return rewards + gamma * (1.0 - dones) * next_value
+    # The online network still picks a*; the element-wise minimum is what values it.
+    lower = torch.minimum(q_target_next, q_online_next)
+    return double_dqn_target(q_online_next, lower, rewards, dones, gamma)
 
 
 def max_target(
