@@ -165,9 +165,14 @@ def base_config(args: CommonArgs) -> EnvConfig:
         path = next((p for p in paths if Path(p).is_file()), None)  # RLlib ones are folders
         saved = getattr(load_checkpoint_policy(path), "env_config", None) if path else None
         if saved:
-            known = set(EnvConfig.field_names())
-            return EnvConfig.from_dict({k: v for k, v in dict(saved).items() if k in known})
+            return saved_env_config(saved)
     return EnvConfig()
+
+
+def saved_env_config(saved: Mapping[str, Any]) -> EnvConfig:
+    """The EnvConfig a checkpoint saved, its fields unknown to this version left out."""
+    known = set(EnvConfig.field_names())
+    return EnvConfig.from_dict({k: v for k, v in dict(saved).items() if k in known})
 
 
 # Policies and episodes --------------------------------------------------------------------

@@ -11,7 +11,7 @@ from test_training import tiny
 from swarm_patrol.agents import load_policy
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
-from swarm_patrol.experiments import run_episodes, start_states
+from swarm_patrol.experiments import run_episodes, saved_env_config, start_states
 from swarm_patrol.training import train, validation_map_seeds
 from training.values import discounted_returns, fly, main, run_gamma, summary
 
@@ -37,9 +37,7 @@ def test_flights_match_the_suite_and_the_networks_own_values(run: Path) -> None:
     seeds = validation_map_seeds(2)
     values = fly(path, seeds, 0.8)
     policy = load_policy(path)
-    config = EnvConfig.from_dict(
-        {k: v for k, v in dict(policy.env_config).items() if k in EnvConfig.field_names()}
-    )
+    config = saved_env_config(policy.env_config)
     steps = config.episode_length
     assert values.q.shape == values.returns.shape == (steps, 2, 1)
     maps = [random_relevance_map(config.map_shape, m) for m in seeds]

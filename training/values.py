@@ -22,9 +22,8 @@ import torch
 import tyro
 
 from swarm_patrol.agents import load_checkpoint, load_policy
-from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
-from swarm_patrol.experiments import start_states
+from swarm_patrol.experiments import saved_env_config, start_states
 from swarm_patrol.training import validation_map_seeds
 from swarm_patrol.vector import BatchedSwarmPatrol
 
@@ -75,9 +74,7 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
 def fly(path: Path, map_seeds: list[int], gamma: float, seed: int = 0) -> Values:
     """Greedy flights of the checkpoint at ``path``, one per map, in its training env."""
     policy = load_policy(path)
-    saved = dict(policy.env_config or {})
-    known = set(EnvConfig.field_names())
-    config = EnvConfig.from_dict({k: v for k, v in saved.items() if k in known})
+    config = saved_env_config(policy.env_config or {})
     maps = [random_relevance_map(config.map_shape, m) for m in map_seeds]
     starts = [start_states(seed, m, 0, config) for m in map_seeds]
     batch = BatchedSwarmPatrol(len(maps), config=config, threads=1)
