@@ -13,7 +13,7 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
 from swarm_patrol.experiments import run_episodes, saved_env_config, start_states
 from swarm_patrol.training import train, validation_map_seeds
-from training.values import discounted_returns, fly, main, run_gamma, summary
+from training.values import discounted_returns, fly, main, summary
 
 
 def test_discounted_returns_by_hand() -> None:
@@ -33,9 +33,9 @@ def test_flights_match_the_suite_and_the_networks_own_values(run: Path) -> None:
     from the same starts, the returns their discounted sums, the values the policy's own
     Q-values of the start observations."""
     path = run / "checkpoints" / "latest.pt"
-    assert run_gamma(path) == 0.8
     seeds = validation_map_seeds(2)
-    values = fly(path, seeds, 0.8)
+    values = fly(path, seeds)
+    assert values.gamma == 0.8  # the run's, from the checkpoint
     policy = load_policy(path)
     config = saved_env_config(policy.env_config)
     steps = config.episode_length

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import tyro
 
-from swarm_patrol.agents import load_checkpoint, load_policy
+from swarm_patrol.agents import load_policy
 from swarm_patrol.core.maps import random_relevance_map
 from swarm_patrol.experiments import saved_env_config, start_states
 from swarm_patrol.training import validation_map_seeds
@@ -50,15 +50,7 @@ class Values:
     q: np.ndarray  # max_a Q(s_t, a) of each drone's observation
     returns: np.ndarray  # G_t = sum_k gamma^k r_{t+k}, truncated at the episode's end
     rewards: np.ndarray
-
-
-def run_gamma(path: Path) -> float:
-    """The discount the checkpoint's training run used."""
-    extra = load_checkpoint(path)["extra"]
-    gamma = extra.get("train_config", {}).get("gamma")
-    if gamma is None:
-        raise ValueError(f"{path} does not record its run's gamma; pass --gamma")
-    return float(gamma)
+    gamma: float  # the discount of ``returns``
 
 
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
@@ -71,9 +63,14 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-def fly(path: Path, map_seeds: list[int], gamma: float, seed: int = 0) -> Values:
-    """Greedy flights of the checkpoint at ``path``, one per map, in its training env."""
+def fly(path: Path, map_seeds: list[int], gamma: float | None = None, seed: int = 0) -> Values:
+    """Greedy flights of the checkpoint at ``path``, one per map, in its training env;
+    ``gamma`` None: the discount the network was trained with (its saved DDQN config)."""
     policy = load_policy(path)
+    if gamma is None:
+        if policy.config is None:
+            raise ValueError(f"{path} does not record its run's gamma; pass --gamma")
+        gamma = float(policy.config.gamma)
     config = saved_env_config(policy.env_config or {})
     maps = [random_relevance_map(config.map_shape, m) for m in map_seeds]
     starts = [start_states(seed, m, 0, config) for m in map_seeds]
@@ -90,7 +87,7 @@ def fly(path: Path, map_seeds: list[int], gamma: float, seed: int = 0) -> Values
         rewards.append(np.asarray(reward, dtype=np.float64))
     batch.close()
     r = np.stack(rewards)
-    return Values(np.stack(q_seen), discounted_returns(r, gamma), r)
+    return Values(np.stack(q_seen), discounted_returns(r, gamma), r, gamma)
 
 
 def summary(values: Values) -> dict[str, float]:
@@ -113,10 +110,10 @@ def main(argv: list[str] | None = None) -> int:
         print("| checkpoint | gamma | Q(s_0) | G_0 | mean Q, first half | mean G, first half |")
         print("|---|---|---|---|---|---|")
         for path in args.checkpoints:
-            gamma = args.gamma if args.gamma is not None else run_gamma(path)
-            s = summary(fly(path, map_seeds, gamma, args.seed))
+            values = fly(path, map_seeds, args.gamma, args.seed)
+            s = summary(values)
             print(
-                f"| {path} | {gamma:g} | {s['q_start']:.3f} | {s['return_start']:.3f} | "
+                f"| {path} | {values.gamma:g} | {s['q_start']:.3f} | {s['return_start']:.3f} | "
                 f"{s['q_first_half']:.3f} | {s['return_first_half']:.3f} |"
             )
     except (FileNotFoundError, ValueError) as exc:
