@@ -134,6 +134,7 @@ class OptimumTeacher:
         self._maps: np.ndarray | None = None
         self._goal_xy = np.zeros((0, 2))
         self._goal_index = np.zeros((0, 4), dtype=np.int64)
+        self._goal_ctor = np.zeros(0)
 
     # ------------------------------------------------------------------ goals
 
@@ -158,20 +159,25 @@ class OptimumTeacher:
         maps = np.asarray(relevance_maps, dtype=np.float64)
         if maps.ndim != 3:
             raise ValueError(f"relevance_maps must have shape (E, m, n), got {maps.shape}")
-        goals = [
-            self.goal_of(
-                exact_optimum(m, self.goal_lattice, config=self.config, top=1, threads=1).state
-            )
-            for m in maps
+        optima = [
+            exact_optimum(m, self.goal_lattice, config=self.config, top=1, threads=1) for m in maps
         ]
+        goals = [self.goal_of(o.state) for o in optima]
         self._maps = maps.copy()
         self._goal_xy = np.stack([g[0] for g in goals])
         self._goal_index = np.stack([g[1] for g in goals])
+        self._goal_ctor = np.array([float(o.ctor) for o in optima])
 
     @property
     def goals(self) -> tuple[np.ndarray, np.ndarray]:
         """``(E, 2)`` goal positions and ``(E, 4)`` goal lattice indices."""
         return self._goal_xy.copy(), self._goal_index.copy()
+
+    @property
+    def optimum_ctor(self) -> np.ndarray:
+        """``(E,)`` each copy's exact optimum CTOR on the K = ``goal_lattice`` lattice (the
+        CTOR of the state its goal was rounded from)."""
+        return self._goal_ctor.copy()
 
     # ---------------------------------------------------------------- actions
 

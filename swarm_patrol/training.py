@@ -263,6 +263,12 @@ class TrainConfig:
     epsilon-greedy one (with teacher='optimum'); 0: the teacher only labels."""
     teacher_lattice: int = 8
     """K of the exact optimum the teacher flies to (8: about 6 ms per map)."""
+    value_ceiling: float | None = None
+    """With best_reward and teacher='optimum': cap every bootstrap value at reward_scale x
+    max(0, H c* - B(s')), H this number (>= 1), c* the training map's exact optimum CTOR on
+    the teacher's lattice and B(s') the drone's best CTOR so far at s': what its flight
+    can still gain. Training only (the network never sees c*); H > 1 leaves room for
+    views of the finer flight lattice above c*. None: no cap (the paper)."""
 
     # --- validation, checkpoints, logging ----------------------------------------------
     eval_every: int = 20_000
@@ -371,6 +377,24 @@ class TrainConfig:
                 f"TrainConfig.teacher_prob must be a number in [0, 1], got {self.teacher_prob!r}"
             )
         _positive_int("teacher_lattice", self.teacher_lattice, 2)
+        if self.value_ceiling is not None:
+            if (
+                isinstance(self.value_ceiling, bool)
+                or not isinstance(self.value_ceiling, (int, float))
+                or not self.value_ceiling >= 1.0
+                or not math.isfinite(self.value_ceiling)
+            ):
+                raise ValueError(
+                    "TrainConfig.value_ceiling must be None or a finite number >= 1 (the "
+                    f"headroom over the map's optimum), got {self.value_ceiling!r}"
+                )
+            if not (self.best_reward is True and self.teacher == "optimum"):
+                raise ValueError(
+                    "TrainConfig.value_ceiling needs best_reward=True (the value it bounds "
+                    "is the best view still to gain) and teacher='optimum' (which computes "
+                    f"the map's optimum), got best_reward={self.best_reward!r}, "
+                    f"teacher={self.teacher!r}"
+                )
         if self.mode == "dynamic" and self.eval_burn_in >= self.validation_steps:
             raise ValueError(
                 f"TrainConfig.eval_burn_in ({self.eval_burn_in}) must be < the validation "
@@ -1108,9 +1132,12 @@ def _train(config: TrainConfig) -> Path:
                 options["map_seed"] = seeds.training_map_seeds(rng, config.num_envs).tolist()
             reset_seeds = rng.integers(0, 2**31 - 1, size=config.num_envs).tolist()
             obs, infos = envs.reset(seed=reset_seeds, options=options)
+            optimum_ctor = None
             if teacher is not None:
                 teacher.set_maps(envs.relevance_maps)
                 torch.set_num_threads(threads)  # numba's kernel reset libgomp's count
+                if config.value_ceiling is not None:
+                    optimum_ctor = teacher.optimum_ctor
             ctor_best = infos["ctor"].copy()
             returns = np.zeros((config.num_envs, config.n_drones))
             coverage = np.zeros(config.num_envs)
@@ -1147,9 +1174,15 @@ def _train(config: TrainConfig) -> Path:
                 # observation, not terminal (truncation), as the learner expects.
                 final_obs = infos["final_obs"] if last else next_obs
                 now = infos["final_info"] if last else infos
-                learner.observe(obs, actions, rewards, final_obs, terminations, truncations, taught)
-                returns += rewards
                 ctor_best = np.maximum(ctor_best, now["ctor"])
+                ceilings = None
+                if optimum_ctor is not None:  # value_ceiling: what a flight can still gain
+                    room = config.value_ceiling * optimum_ctor[:, None] - ctor_best
+                    ceilings = env_config.reward_scale * np.maximum(room, 0.0)
+                learner.observe(
+                    obs, actions, rewards, final_obs, terminations, truncations, taught, ceilings
+                )
+                returns += rewards
                 coverage += now["coverage_score"]
                 if stepper is None or last:  # a round ends with no update left pending
                     update_s += run_updates(losses, q_means, grad_norms)

@@ -23,6 +23,7 @@ import torch
 from swarm_patrol import seeds
 from swarm_patrol.agents import CheckpointError, load_checkpoint, load_policy
 from swarm_patrol.agents.learner import MultiDroneDDQN
+from swarm_patrol.config import EnvConfig
 from swarm_patrol.env import parallel_env
 from swarm_patrol.training import (
     METRIC_FIELDS,
@@ -578,6 +579,33 @@ def test_the_optimum_teacher_labels_transitions_leads_the_behaviour_and_resumes_
     assert tiny(tmp_path, "plain").ddqn_config().teacher_weight == 0.0
 
 
+def test_value_ceilings_bound_what_each_flight_still_gains(tmp_path: Path) -> None:
+    """On an 8-lattice with the teacher's K = 8 optimum c*, the ceiling of s' is S (c* -
+    B(s')): at least every reward still to come in the episode, and it falls by exactly
+    each reward paid (the best-so-far reward's rewards are S x the rises of B)."""
+    env_file = tmp_path / "k8.json"
+    env_file.write_text(EnvConfig(lattice_size=8).to_json())
+    options = {"best_reward": True, "teacher": "optimum", "value_ceiling": 1.0}
+    run = train(tiny(tmp_path, "capped", total_steps=200, save_replay=True,
+                     env_config=env_file, **options))  # fmt: skip
+    saved = load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]["replays"][0]
+    # 2 rounds x 25 steps x 4 copies, stored step by step in copy order.
+    rewards = saved["arrays"]["rewards"].numpy().astype(np.float64).reshape(2, 25, 4)
+    ceilings = saved["arrays"]["ceilings"].numpy().astype(np.float64).reshape(2, 25, 4)
+    assert np.isfinite(ceilings).all() and ceilings.min() >= 0.0
+    assert rewards.sum() > 0  # some flights improved their best view
+    paid = np.cumsum(rewards, axis=1)
+    # ceiling + rewards paid so far = S (c* - B(s_0)): the same all episode long.
+    total = ceilings + paid
+    np.testing.assert_allclose(total, np.broadcast_to(total[:, :1], total.shape), rtol=1e-5)
+    to_come = paid[:, -1:] - paid
+    assert (ceilings >= to_come - 1e-3).all()
+    # The default stores no bound.
+    plain = train(tiny(tmp_path, "plain", total_steps=100, save_replay=True, best_reward=True))
+    saved = load_checkpoint(plain / "checkpoints" / "latest.pt")["learner"]["replays"][0]
+    assert np.isinf(saved["arrays"]["ceilings"].numpy()).all()
+
+
 @pytest.mark.parametrize(
     ("changes", "match"),
     [
@@ -586,6 +614,11 @@ def test_the_optimum_teacher_labels_transitions_leads_the_behaviour_and_resumes_
         ({"teacher": "optimum", "teacher_prob": 1.5}, r"teacher_prob must be a number in \[0, 1\]"),
         ({"teacher": "optimum", "teacher_margin": 0.0}, r"teacher_margin"),
         ({"teacher_lattice": 1}, r"teacher_lattice"),
+        ({"value_ceiling": 0.9}, r"value_ceiling must be None or a finite number >= 1"),
+        ({"value_ceiling": float("nan")}, r"value_ceiling must be None or a finite"),
+        ({"value_ceiling": True}, r"value_ceiling must be None or a finite"),
+        ({"value_ceiling": 1.0, "teacher": "optimum"}, r"value_ceiling needs best_reward"),
+        ({"value_ceiling": 1.0, "best_reward": True}, r"teacher='optimum'"),
     ],
 )
 def test_bad_teacher_options_are_refused(changes: dict, match: str) -> None:

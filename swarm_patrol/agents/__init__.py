@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
+    cap_values,
     clipped_double_target,
     double_dqn_target,
     epsilon_at,
@@ -48,6 +49,7 @@ __all__ = [
     "ReplayMemory",
     "ReplaySample",
     "average_policies",
+    "cap_values",
     "clipped_double_target",
     "count_parameters",
     "double_dqn_target",

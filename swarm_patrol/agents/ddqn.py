@@ -243,6 +243,7 @@ def double_dqn_target(
     rewards: torch.Tensor,
     dones: torch.Tensor,
     gamma: float,
+    ceilings: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Eq. 12: r + gamma (1 - done) Q_target(s', argmax_a Q_online(s', a)).
 
@@ -252,13 +253,27 @@ def double_dqn_target(
         rewards: ``(B,)``.
         dones: ``(B,)``, 1 where s' is terminal.
         gamma: Discount factor.
+        ceilings: ``(B,)`` upper bounds on the value of s' (``inf``: none), or None:
+            the bootstrap is min(Q_target(s', a*), ceiling) (a deviation from the paper,
+            :func:`cap_values`).
 
     Returns:
         ``(B,)`` targets Y.
     """
     best = q_online_next.argmax(dim=1, keepdim=True)
-    next_value = q_target_next.gather(1, best).squeeze(1)
+    next_value = cap_values(q_target_next.gather(1, best).squeeze(1), ceilings)
     return rewards + gamma * (1.0 - dones) * next_value
+
+
+def cap_values(values: torch.Tensor, ceilings: torch.Tensor | None) -> torch.Tensor:
+    """The bootstrap values capped at what s' can still earn: min(values, ceilings)
+    element-wise (``inf`` leaves a value unchanged, exactly), or ``values`` for None.
+
+    Where the true value of s' is known to lie below a ceiling (the static task's
+    best-so-far reward: what a flight can still gain is at most the map's optimum less
+    the best view so far, ``TrainConfig.value_ceiling``), a target above it is an
+    overestimate that eq. 12 would otherwise feed back through gamma."""
+    return values if ceilings is None else torch.minimum(values, ceilings)
 
 
 def clipped_double_target(
@@ -267,24 +282,31 @@ def clipped_double_target(
     rewards: torch.Tensor,
     dones: torch.Tensor,
     gamma: float,
+    ceilings: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """r + gamma (1 - done) min(Q_target(s', a*), Q_online(s', a*)), a* = argmax_a
     Q_online(s', a): eq. 12 where the target network values a* below the online one, the
-    online network's own maximum where it does not. Shapes as in eq. 12.
+    online network's own maximum where it does not. Shapes and ``ceilings`` as in eq. 12.
 
     The bootstrap is never above either network's estimate, which damps the
     overestimation that a max over noisy values feeds back through gamma (Fujimoto et al.
     2018 take the minimum over two online critics; DQN has one online/target pair)."""
     # The online network still picks a*; the element-wise minimum is what values it.
     lower = torch.minimum(q_target_next, q_online_next)
-    return double_dqn_target(q_online_next, lower, rewards, dones, gamma)
+    return double_dqn_target(q_online_next, lower, rewards, dones, gamma, ceilings)
 
 
 def max_target(
-    q_target_next: torch.Tensor, rewards: torch.Tensor, dones: torch.Tensor, gamma: float
+    q_target_next: torch.Tensor,
+    rewards: torch.Tensor,
+    dones: torch.Tensor,
+    gamma: float,
+    ceilings: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Eq. 11: r + gamma (1 - done) max_a Q_target(s', a); shapes as in eq. 12."""
-    return rewards + gamma * (1.0 - dones) * q_target_next.max(dim=1).values
+    """Eq. 11: r + gamma (1 - done) max_a Q_target(s', a); shapes and ``ceilings`` as in
+    eq. 12."""
+    next_value = cap_values(q_target_next.max(dim=1).values, ceilings)
+    return rewards + gamma * (1.0 - dones) * next_value
 
 
 def td_loss(
@@ -337,8 +359,9 @@ def margin_loss(q: torch.Tensor, teacher_actions: torch.Tensor, margin: float) -
 def ddqn_loss(
     online: nn.Module, target: nn.Module, batch: ReplaySample, config: DDQNConfig
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """TD loss of one network on one mini-batch (eq. 9 with the target of eq. 12 or 11),
-    plus ``teacher_weight`` x :func:`margin_loss` where the batch carries teacher actions.
+    """TD loss of one network on one mini-batch (eq. 9 with the target of eq. 12 or 11,
+    its bootstrap capped at the batch's ``ceilings`` where it carries them), plus
+    ``teacher_weight`` x :func:`margin_loss` where the batch carries teacher actions.
 
     Returns:
         The scalar loss (differentiable in ``online``'s parameters) and the ``(B,)``
@@ -353,9 +376,11 @@ def ddqn_loss(
         if config.target in ("double", "clipped"):
             q_online_next = q_forward(online, batch.next_obs, constant)
             rule = double_dqn_target if config.target == "double" else clipped_double_target
-            y = rule(q_online_next, q_target_next, batch.rewards, batch.dones, discount)
+            y = rule(
+                q_online_next, q_target_next, batch.rewards, batch.dones, discount, batch.ceilings
+            )
         else:
-            y = max_target(q_target_next, batch.rewards, batch.dones, discount)
+            y = max_target(q_target_next, batch.rewards, batch.dones, discount, batch.ceilings)
     loss = td_loss(q_taken, y, config.loss, config.huber_delta)
     if config.teacher_weight > 0 and batch.teacher_actions is not None:
         teacher = margin_loss(q_all, batch.teacher_actions, config.teacher_margin)

@@ -216,6 +216,7 @@ class MultiDroneDDQN:
         dones: np.ndarray,
         truncations: np.ndarray | None = None,
         teacher_actions: np.ndarray | None = None,
+        ceilings: np.ndarray | None = None,
     ) -> None:
         """Store one joint step of every drone (and of every environment copy).
 
@@ -234,6 +235,9 @@ class MultiDroneDDQN:
 
         ``teacher_actions`` (same shape as ``actions``, -1 for none) are a teacher's
         actions in ``obs``, stored for the margin loss (``config.teacher_weight``).
+        ``ceilings`` (same shape, ``inf`` for none) bound the value of ``next_obs``: the
+        target caps its bootstrap there (:func:`~swarm_patrol.agents.ddqn.cap_values`);
+        with n > 1 a stored transition takes the ceiling of its s_{t+n}.
         """
         tail = self._obs_tail()
         o = self._as_env_drone(obs, "obs", tail)
@@ -251,6 +255,12 @@ class MultiDroneDDQN:
                 or teach.max() >= self.n_actions
             ):
                 raise ValueError(f"teacher_actions must be integers in [-1, {self.n_actions})")
+        if ceilings is None:
+            cap = np.full(a.shape, np.inf, dtype=np.float32)
+        else:
+            cap = self._as_env_drone(ceilings, "ceilings", ())
+            if np.isnan(cap).any():
+                raise ValueError("ceilings must not be NaN (inf: no bound)")
         e = o.shape[0]
         for name, arr in (
             ("next_obs", o2),
@@ -258,6 +268,7 @@ class MultiDroneDDQN:
             ("rewards", r),
             ("dones", d),
             ("teacher_actions", teach),
+            ("ceilings", cap),
         ):
             if arr.shape[0] != e:
                 raise ValueError(f"{name} has {arr.shape[0]} environment copies, obs has {e}")
@@ -275,7 +286,7 @@ class MultiDroneDDQN:
         self.env_steps += e
         n_step = self.config.n_step
         if n_step == 1:
-            self._store(o, a, r, o2, d, teach)
+            self._store(o, a, r, o2, d, teach, cap)
             return
         # callers reuse buffers: copy
         self._window.append((o.copy(), a.copy(), r.copy(), d.copy(), teach.copy()))
@@ -286,7 +297,7 @@ class MultiDroneDDQN:
             for k, (_, _, rk, dk, _) in enumerate(self._window):
                 returns += np.where(alive, self.config.gamma**k * rk, 0.0)
                 alive &= ~dk.astype(bool)
-            self._store(first_obs, first_actions, returns, o2, ~alive, first_teach)
+            self._store(first_obs, first_actions, returns, o2, ~alive, first_teach, cap)
             self._window.popleft()
         if ended:
             self._window.clear()
@@ -299,6 +310,7 @@ class MultiDroneDDQN:
         o2: np.ndarray,
         d: np.ndarray,
         teach: np.ndarray,
+        cap: np.ndarray,
     ) -> None:
         """Add ``(E, N, ...)`` transitions to the replay memories."""
         tail = self._obs_tail()
@@ -312,10 +324,11 @@ class MultiDroneDDQN:
                 o2.reshape(n, *tail),
                 d.reshape(n),
                 teach.reshape(n),
+                cap.reshape(n),
             )
         else:
             for g, memory in enumerate(self.replays):
-                memory.add(o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g], teach[:, g])
+                memory.add(o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g], teach[:, g], cap[:, g])
 
     def update(self) -> dict[str, float]:
         """One Double-DQN gradient step of every network, then the soft update (eq. 13).

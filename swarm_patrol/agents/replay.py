@@ -44,6 +44,9 @@ class ReplaySample(NamedTuple):
         dones: float32 ``(B,)``, 1.0 where s' is terminal (no bootstrap).
         teacher_actions: int64 ``(B,)``, a teacher's action in s, -1 where none was
             given (:mod:`swarm_patrol.teacher`); None for memories built by hand.
+        ceilings: float32 ``(B,)``, an upper bound on the value of s' that the target
+            caps its bootstrap at (``inf`` where none was given); None for memories built
+            by hand.
     """
 
     obs: torch.Tensor
@@ -52,6 +55,7 @@ class ReplaySample(NamedTuple):
     next_obs: torch.Tensor
     dones: torch.Tensor
     teacher_actions: torch.Tensor | None = None
+    ceilings: torch.Tensor | None = None
 
 
 class ReplayMemory:
@@ -116,6 +120,7 @@ class ReplayMemory:
         self._rewards = np.zeros(cap, dtype=np.float32)
         self._dones = np.zeros(cap, dtype=np.uint8)
         self._teacher = np.full(cap, -1, dtype=np.int8)
+        self._ceilings = np.full(cap, np.inf, dtype=np.float32)
         self._pos = 0
         self._size = 0
         self.rng = np.random.default_rng(seed)
@@ -140,6 +145,7 @@ class ReplayMemory:
             "rewards": self._rewards,
             "dones": self._dones,
             "teacher": self._teacher,
+            "ceilings": self._ceilings,
         }
 
     def _encode(self, obs: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -172,6 +178,7 @@ class ReplayMemory:
         next_obs: np.ndarray,
         dones: np.ndarray,
         teacher_actions: np.ndarray | None = None,
+        ceilings: np.ndarray | None = None,
     ) -> None:
         """Store M transitions given as arrays with leading axis M.
 
@@ -184,6 +191,8 @@ class ReplayMemory:
             dones: ``(M,)`` true where s' is terminal. Pass terminations, not time-limit
                 truncations: a truncated episode still bootstraps from s'.
             teacher_actions: ``(M,)`` a teacher's action in s, -1 for none; None: none.
+            ceilings: ``(M,)`` upper bounds on the value of s' (not NaN; ``inf`` for
+                none); None: none.
         """
         obs = np.asarray(obs)
         next_obs = np.asarray(next_obs)
@@ -192,6 +201,10 @@ class ReplayMemory:
         dones = np.asarray(dones)
         m = obs.shape[0] if obs.ndim == 4 else -1
         teacher = np.full(max(m, 0), -1) if teacher_actions is None else np.asarray(teacher_actions)
+        if ceilings is None:
+            ceiling = np.full(max(m, 0), np.inf, dtype=np.float32)
+        else:
+            ceiling = np.asarray(ceilings, dtype=np.float32)
         for arr_name, arr, shape in (
             ("obs", obs, (m, *self.obs_shape)),
             ("next_obs", next_obs, (m, *self.obs_shape)),
@@ -199,6 +212,7 @@ class ReplayMemory:
             ("rewards", rewards, (m,)),
             ("dones", dones, (m,)),
             ("teacher_actions", teacher, (m,)),
+            ("ceilings", ceiling, (m,)),
         ):
             if m < 0 or arr.shape != shape:
                 raise ValueError(
@@ -215,11 +229,14 @@ class ReplayMemory:
             raise ValueError("teacher_actions must be integers in [-1, 127] (-1: none)")
         if not np.isfinite(rewards).all():
             raise ValueError("rewards must be finite")
+        if np.isnan(ceiling).any():
+            raise ValueError("ceilings must not be NaN (inf: no bound)")
         if m == 0:
             return
         if m > self.capacity:  # only the newest `capacity` survive anyway
-            obs, next_obs, actions, rewards, dones, teacher = (
-                a[-self.capacity :] for a in (obs, next_obs, actions, rewards, dones, teacher)
+            obs, next_obs, actions, rewards, dones, teacher, ceiling = (
+                a[-self.capacity :]
+                for a in (obs, next_obs, actions, rewards, dones, teacher, ceiling)
             )
             m = self.capacity
         obs_dense, obs_bits, obs_const = self._encode(obs, "obs")
@@ -235,6 +252,7 @@ class ReplayMemory:
         self._rewards[idx] = rewards
         self._dones[idx] = dones.astype(bool)
         self._teacher[idx] = teacher
+        self._ceilings[idx] = ceiling
         self._pos = int((self._pos + m) % self.capacity)
         self._size = min(self._size + m, self.capacity)
 
@@ -271,6 +289,7 @@ class ReplayMemory:
             next_obs=next_obs.to(device),
             dones=torch.from_numpy(self._dones[idx].astype(np.float32)).to(device),
             teacher_actions=torch.from_numpy(self._teacher[idx].astype(np.int64)).to(device),
+            ceilings=torch.from_numpy(self._ceilings[idx]).to(device),
         )
 
     def sample(self, batch_size: int, device: torch.device | str = "cpu") -> ReplaySample:
@@ -319,10 +338,12 @@ class ReplayMemory:
             )
         n = int(state["size"])
         for k, a in self._arrays().items():
-            if k in state["arrays"]:  # older memories lack constant channels, teacher
+            if k in state["arrays"]:  # older memories lack constant channels, teacher, ceilings
                 a[:n] = state["arrays"][k].numpy()
             elif k == "teacher":
                 a[:n] = -1
+            elif k == "ceilings":
+                a[:n] = np.inf
         self._size = n
         self._pos = int(state["pos"])
         self.rng.bit_generator.state = state["rng"]

@@ -13,6 +13,7 @@ from torch import nn
 
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
+    cap_values,
     clipped_double_target,
     ddqn_loss,
     double_dqn_target,
@@ -72,6 +73,41 @@ def test_clipped_target_takes_the_smaller_value_of_the_online_choice_by_hand() -
     assert clipped_double_target(
         q_online_next, q_target_next, rewards, torch.ones(2), 0.5
     ).tolist() == [0.5, 1.0]
+
+
+def test_every_target_caps_its_bootstrap_at_the_ceiling_by_hand() -> None:
+    q_online_next = torch.tensor([[1.0, 3.0, 2.0], [0.0, 0.0, 9.0]])
+    q_target_next = torch.tensor([[5.0, 1.0, 4.0], [7.0, 8.0, 16.0]])
+    rewards, alive = torch.tensor([0.5, 1.0]), torch.zeros(2)
+    ceilings = torch.tensor([0.5, math.inf])
+    # Eq. 12 values a* = 1, 2 at 1 and 16; capped: min(1, 0.5) and 16 (no bound).
+    y = double_dqn_target(q_online_next, q_target_next, rewards, alive, 0.5, ceilings)
+    assert y.tolist() == [0.5 + 0.5 * 0.5, 1.0 + 0.5 * 16.0]
+    # Eq. 11's maxima 5 and 16, capped at 0.5 and not at all.
+    y = max_target(q_target_next, rewards, alive, 0.5, ceilings)
+    assert y.tolist() == [0.5 + 0.5 * 0.5, 1.0 + 0.5 * 16.0]
+    # The clipped rule's min(1, 3) = 1 and min(16, 9) = 9, then the cap.
+    y = clipped_double_target(q_online_next, q_target_next, rewards, alive, 0.5, ceilings)
+    assert y.tolist() == [0.5 + 0.5 * 0.5, 1.0 + 0.5 * 9.0]
+    # A terminal s' does not bootstrap, capped or not.
+    y = double_dqn_target(q_online_next, q_target_next, rewards, torch.ones(2), 0.5, ceilings)
+    assert y.tolist() == [0.5, 1.0]
+    # An infinite ceiling leaves every value exactly as it was; a value below stays.
+    values = torch.tensor([-2.0, 0.1 + 0.2, 1e30])
+    assert torch.equal(cap_values(values, torch.full((3,), math.inf)), values)
+    capped = cap_values(values, torch.tensor([-1.0, 1.0, 3.0]))
+    assert capped.tolist() == [-2.0, float(values[1]), 3.0]
+    assert cap_values(values, None) is values
+
+
+def test_ddqn_loss_caps_the_bootstrap_where_the_batch_carries_ceilings() -> None:
+    online, target, batch = _two_transitions()
+    # s'_0's bootstrap 10 capped at 4: y_0 = 1 + 0.5 * 4 = 3; s'_1 is terminal: y_1 = 2.
+    capped = batch._replace(ceilings=torch.tensor([4.0, 0.0]))
+    loss, _ = ddqn_loss(online, target, capped, DDQNConfig(gamma=0.5))
+    assert loss.item() == ((2 - 3) ** 2 + (0 - 2) ** 2) / 2
+    unbounded = batch._replace(ceilings=torch.full((2,), math.inf))
+    assert ddqn_loss(online, target, unbounded, DDQNConfig(gamma=0.5))[0].item() == 10.0
 
 
 def _two_transitions(

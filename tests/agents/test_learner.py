@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -413,6 +414,31 @@ def test_teacher_actions_reach_the_replay_with_their_own_step() -> None:
     with pytest.raises(ValueError, match="teacher_actions must be integers in"):
         shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
                        teacher_actions=np.full((3, 2), 12))  # fmt: skip
+
+
+def test_ceilings_reach_the_replay_with_their_next_state() -> None:
+    """A transition stores the ceiling given with its s': with n-step returns that of
+    s_{t+n}, the last of its n steps; none given is no bound."""
+    shared = MultiDroneDDQN(2, 2, _config(), seed=0)
+    obs = np.zeros((3, 2, 2, 64, 64), dtype=np.float32)
+    caps = np.array([[0.0, 1.0], [2.0, np.inf], [4.0, 5.0]])
+    shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
+                   ceilings=caps)  # fmt: skip
+    shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)))
+    got = shared.replays[0].get(np.arange(12)).ceilings.tolist()
+    assert got == [0.0, 1.0, 2.0, math.inf, 4.0, 5.0] + [math.inf] * 6
+    windowed = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
+    for t in range(3):
+        windowed.observe(_scalar_obs(t / 10), np.array([[t]]), np.array([[1.0]]),
+                         _scalar_obs((t + 1) / 10), np.array([[0]]),
+                         ceilings=np.array([[10.0 - t]]))  # fmt: skip
+    assert windowed.replays[0].get(np.arange(2)).ceilings.tolist() == [9.0, 8.0]
+    with pytest.raises(ValueError, match="ceilings must not be NaN"):
+        shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
+                       ceilings=np.full((3, 2), np.nan))  # fmt: skip
+    with pytest.raises(ValueError, match="ceilings must have shape"):
+        shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
+                       ceilings=np.zeros(3))  # fmt: skip
 
 
 def test_n_step_target_bootstraps_with_gamma_to_the_n() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import math
 
 import numpy as np
 import pytest
@@ -175,3 +176,28 @@ def test_teacher_actions_are_stored_default_to_none_and_survive_a_round_trip() -
     for bad in (np.array([0, -2]), np.array([0.5, 1.0]), np.array([0, 1, 2])):
         with pytest.raises(ValueError, match="teacher_actions"):
             memory.add(obs[:2], np.array([0, 0]), np.zeros(2), obs[:2], np.zeros(2), bad)
+
+
+def test_ceilings_are_stored_default_to_no_bound_and_survive_a_round_trip() -> None:
+    rng = np.random.default_rng(5)
+    memory = ReplayMemory(4, seed=0)
+    obs = _obs(3, rng)
+    memory.add(obs, np.array([1, 2, 3]), np.zeros(3), obs, np.zeros(3))
+    # The newest transitions overwrite the oldest: slots 3, 0 hold the second add.
+    memory.add(obs[:2], np.array([4, 5]), np.zeros(2), obs[:2], np.zeros(2), None,
+               np.array([2.5, 0.0]))  # fmt: skip
+    got = memory.get(np.arange(4)).ceilings
+    assert got is not None and got.dtype == torch.float32
+    assert got.tolist() == [0.0, math.inf, math.inf, 2.5]
+    state = memory.state_dict()
+    clone = ReplayMemory(4, seed=0)
+    clone.load_state_dict(state)
+    assert clone.get(np.arange(4)).ceilings.tolist() == [0.0, math.inf, math.inf, 2.5]
+    # A memory saved before the column existed loads with no bounds.
+    del state["arrays"]["ceilings"]
+    old = ReplayMemory(4, seed=0)
+    old.load_state_dict(state)
+    assert old.get(np.arange(4)).ceilings.tolist() == [math.inf] * 4
+    for bad, match in ((np.array([0.0, np.nan]), "NaN"), (np.array([1.0]), "ceilings")):
+        with pytest.raises(ValueError, match=match):
+            memory.add(obs[:2], np.array([0, 0]), np.zeros(2), obs[:2], np.zeros(2), None, bad)
