@@ -222,6 +222,10 @@ class TrainConfig:
     """'double' (eq. 12, Double DQN), 'target' (eq. 11) or 'clipped': the smaller of the
     target and online networks' values of the online network's choice (a deviation from
     the paper, against overestimation at long horizons; docs/agents.md)."""
+    advantage_alpha: float = 0.0
+    """Advantage learning (Bellemare et al. 2016; a deviation from the paper): the target
+    less alpha x (max_b Q_target(s, b) - Q_target(s, a)), which widens the gap between the
+    best action and the others and keeps the greedy policy; in [0, 1), 0: off."""
     eps_start: float = 1.0
     """Exploration rate at step 0 (eq. 8)."""
     eps_end: float = 0.05
@@ -481,6 +485,7 @@ class TrainConfig:
             n_step=self.n_step,
             teacher_weight=self.teacher_weight if self.teacher != "none" else 0.0,
             teacher_margin=self.teacher_margin,
+            advantage_alpha=self.advantage_alpha,
             # The camera and best-so-far channels are constant planes: one value each.
             replay_constant_channels=channels.constant_channels,
             # The footprints are bit-packed; the base map, like channel 0, is dense.

@@ -287,6 +287,11 @@ def test_config_validation_and_json_round_trip() -> None:
     assert TrainConfig.from_dict(json.loads(json.dumps(clipped.to_dict()))) == clipped
     with pytest.raises(ValueError, match="target"):
         TrainConfig(target="triple").ddqn_config()
+    gaps = TrainConfig(advantage_alpha=0.9, value_ceiling=1.1, best_reward=True, teacher="optimum")
+    assert gaps.ddqn_config().advantage_alpha == 0.9
+    assert TrainConfig.from_dict(json.loads(json.dumps(gaps.to_dict()))) == gaps
+    with pytest.raises(ValueError, match="advantage_alpha must be < 1"):
+        TrainConfig(advantage_alpha=1.0).ddqn_config()
 
 
 def test_validation_maps_never_overlap_training_maps() -> None:

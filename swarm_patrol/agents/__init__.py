@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
+    advantage_correction,
     cap_values,
     clipped_double_target,
     double_dqn_target,
@@ -48,6 +49,7 @@ __all__ = [
     "QNetworkStack",
     "ReplayMemory",
     "ReplaySample",
+    "advantage_correction",
     "average_policies",
     "cap_values",
     "clipped_double_target",

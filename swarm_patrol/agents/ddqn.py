@@ -109,6 +109,10 @@ class DDQNConfig:
             The loss is the mean over the mini-batch transitions that carry a teacher
             action a_T of max_a [Q(s, a) + l(a_T, a)] - Q(s, a_T).
         teacher_margin: l(a_T, a) for a != a_T (0 for a = a_T), > 0.
+        advantage_alpha: alpha of advantage learning (Bellemare et al. 2016, "Increasing
+            the action gap"), in [0, 1): the target becomes Y - alpha (max_b Q_target(s, b)
+            - Q_target(s, a)) (:func:`advantage_correction`); 0 (the default, the paper)
+            leaves eq. 12 as it is.
     """
 
     network: Literal["paper", "cpu"] = "paper"
@@ -136,6 +140,7 @@ class DDQNConfig:
     fused_adam: bool = True
     teacher_weight: float = 0.0
     teacher_margin: float = 0.8
+    advantage_alpha: float = 0.0
 
     def __post_init__(self) -> None:
         _check_choice("network", self.network, sorted(NETWORKS))
@@ -178,6 +183,9 @@ class DDQNConfig:
         _check_int("updates_per_epoch", self.updates_per_epoch, 1)
         _check_float("teacher_weight", self.teacher_weight, 0.0, math.inf)
         _check_float("teacher_margin", self.teacher_margin, 0.0, math.inf, low_open=True)
+        _check_float("advantage_alpha", self.advantage_alpha, 0.0, 1.0)
+        if self.advantage_alpha == 1.0:
+            raise ValueError("DDQNConfig.advantage_alpha must be < 1 (in [0, 1)), got 1.0")
         if not isinstance(self.fused_adam, bool):
             raise ValueError(f"DDQNConfig.fused_adam must be a bool, got {self.fused_adam!r}")
         if not isinstance(self.fold_constant_channels, bool):
@@ -309,6 +317,26 @@ def max_target(
     return rewards + gamma * (1.0 - dones) * next_value
 
 
+def advantage_correction(
+    q_target: torch.Tensor, actions: torch.Tensor, alpha: float
+) -> torch.Tensor:
+    """alpha (max_b Q_target(s, b) - Q_target(s, a)): what advantage learning takes off
+    the target of a transition (s, a) (Bellemare et al. 2016, eq. of the operator T_AL).
+
+    The greedy action's target is unchanged and every other action's falls by alpha times
+    its gap, so the fixed point keeps the optimal values and greedy policy while the
+    gaps between actions grow by 1 / (1 - alpha) (eq. 12's gaps shrink with 1 - gamma,
+    below the network's errors at long horizons).
+
+    Args:
+        q_target: ``(B, A)`` target-network Q-values of s.
+        actions: ``(B,)`` the actions taken.
+        alpha: in [0, 1).
+    """
+    taken = q_target.gather(1, actions.unsqueeze(1)).squeeze(1)
+    return alpha * (q_target.max(dim=1).values - taken)
+
+
 def td_loss(
     q_taken: torch.Tensor, targets: torch.Tensor, loss: str = "mse", huber_delta: float = 1.0
 ) -> torch.Tensor:
@@ -360,7 +388,8 @@ def ddqn_loss(
     online: nn.Module, target: nn.Module, batch: ReplaySample, config: DDQNConfig
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """TD loss of one network on one mini-batch (eq. 9 with the target of eq. 12 or 11,
-    its bootstrap capped at the batch's ``ceilings`` where it carries them), plus
+    its bootstrap capped at the batch's ``ceilings`` where it carries them, less the
+    advantage-learning correction with ``advantage_alpha`` > 0), plus
     ``teacher_weight`` x :func:`margin_loss` where the batch carries teacher actions.
 
     Returns:
@@ -381,6 +410,9 @@ def ddqn_loss(
             )
         else:
             y = max_target(q_target_next, batch.rewards, batch.dones, discount, batch.ceilings)
+        if config.advantage_alpha > 0:
+            q_target_now = q_forward(target, batch.obs, constant)
+            y = y - advantage_correction(q_target_now, batch.actions, config.advantage_alpha)
     loss = td_loss(q_taken, y, config.loss, config.huber_delta)
     if config.teacher_weight > 0 and batch.teacher_actions is not None:
         teacher = margin_loss(q_all, batch.teacher_actions, config.teacher_margin)

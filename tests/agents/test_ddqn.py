@@ -13,6 +13,7 @@ from torch import nn
 
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
+    advantage_correction,
     cap_values,
     clipped_double_target,
     ddqn_loss,
@@ -108,6 +109,21 @@ def test_ddqn_loss_caps_the_bootstrap_where_the_batch_carries_ceilings() -> None
     assert loss.item() == ((2 - 3) ** 2 + (0 - 2) ** 2) / 2
     unbounded = batch._replace(ceilings=torch.full((2,), math.inf))
     assert ddqn_loss(online, target, unbounded, DDQNConfig(gamma=0.5))[0].item() == 10.0
+
+
+def test_advantage_learning_lowers_the_targets_of_the_other_actions_by_hand() -> None:
+    q_target = torch.tensor([[4.0, 1.0, 3.0], [2.0, 7.0, 7.0]])
+    # Row 0 took action 1 (gap 4 - 1 = 3), row 1 action 2 (tied with the maximum: 0).
+    got = advantage_correction(q_target, torch.tensor([1, 2]), 0.5)
+    assert got.tolist() == [1.5, 0.0]
+    online, target, batch = _two_transitions()
+    with torch.no_grad():
+        target.table[0] = torch.tensor([4.0, 1.0])  # s_0 took action 1: gap 3
+        target.table[1] = torch.tensor([2.0, 7.0])  # s_1 took action 0: gap 5
+    # Eq. 12's targets 6 and 2 (as in the test below) less 0.5 x 3 and 0.5 x 5.
+    loss, _ = ddqn_loss(online, target, batch, DDQNConfig(gamma=0.5, advantage_alpha=0.5))
+    assert loss.item() == ((2 - 4.5) ** 2 + (0 - (-0.5)) ** 2) / 2
+    assert ddqn_loss(online, target, batch, DDQNConfig(gamma=0.5))[0].item() == 10.0
 
 
 def _two_transitions(
@@ -252,6 +268,8 @@ def test_learning_rate_decays_linearly_then_stays() -> None:
         ("lr_decay_steps", 0, r"DDQNConfig.lr_decay_steps must be an int >= 1, got 0"),
         ("teacher_weight", -1.0, r"DDQNConfig.teacher_weight must be a number in \[0.0"),
         ("teacher_margin", 0.0, r"DDQNConfig.teacher_margin must be a number in \(0.0"),
+        ("advantage_alpha", -0.1, r"DDQNConfig.advantage_alpha must be a number in \[0.0"),
+        ("advantage_alpha", 1.0, r"DDQNConfig.advantage_alpha must be < 1"),
     ],
 )
 def test_config_validation_names_field_value_and_range(field: str, value, match: str) -> None:
