@@ -194,12 +194,17 @@ MISSED = """## Where a target is missed: what was tried, what next
   20 m of the start's view, 0.73 beyond 80 m) and tried gamma 0.95 and 0.98, a reward
   for improving the run's best view with that best as an input, 5-step returns with
   it, and a 200 m view of the map: the last, with the mean of its run's five best
-  networks, gives 0.894. Round twelve ("Long horizons and overestimation") found why
-  that reward collapsed at gamma 0.98: the values overestimate the returns two- to
-  four-fold; clipped Double Q-learning did not stop it, a ten times slower target
-  network did, but learnt too slowly for the hour on that round's slower machine. Next:
-  that recipe for a full hour on a faster machine or a GPU, a curriculum of starts at
-  growing distances from the optimum, and the paper's larger network.
+  networks, gives 0.894. Round twelve ("Long horizons and overestimation") found that
+  reward collapsing at gamma 0.98 with values far above the network's own returns;
+  clipped Double Q-learning did not stop it, a ten times slower target network delayed
+  it. Round thirteen ("Advantage learning at a longer horizon") found the values only
+  1.2-1.6x the optimum teacher's returns: the network no longer acted on them, its
+  action gaps being below its errors; a cap on the values at what a flight can still
+  gain did nothing, advantage learning (alpha 0.9) removed the collapse, and the mean of
+  its run's five best networks gives 0.921 (beyond 80 m from the optimum's view 0.902,
+  was 0.726). Next: that recipe for the full hour on a faster machine or a GPU (its
+  curve was still rising after 55 minutes and 19k updates), gamma 0.99 with it, and the
+  paper's larger network.
 - **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
   eight). Tried: one-drone runs with the wide (128 m) view and camera channels; four-drone
   shared networks flown alone and selected on one-drone validation, at two learning
