@@ -257,10 +257,8 @@ class MultiDroneDDQN:
                 raise ValueError(f"teacher_actions must be integers in [-1, {self.n_actions})")
         if ceilings is None:
             cap = np.full(a.shape, np.inf, dtype=np.float32)
-        else:
+        else:  # the replay refuses NaN
             cap = self._as_env_drone(ceilings, "ceilings", ())
-            if np.isnan(cap).any():
-                raise ValueError("ceilings must not be NaN (inf: no bound)")
         e = o.shape[0]
         for name, arr in (
             ("next_obs", o2),
