@@ -221,9 +221,12 @@ MISSED = """## Where a target is missed: what was tried, what next
   Round eleven's pilots (one drone alone on 512-step episodes; a 200 m view) ran above
   the shipped run's curve and were stopped; round twelve's gamma 0.98 with a slow target
   network ran above it for 57 minutes (0.74-0.79 on one-drone validation, the shipped
-  run 0.69-0.74). Next: the temporal mask itself as an input,
-  a reward for the relevance a step depletes, and more updates in the hour where a GPU
-  is lent.
+  run 0.69-0.74). Round fourteen's advantage learning (alpha 0.9, gamma 0.95 and 0.98;
+  "Advantage learning on the patrol task") tripled the action gaps but scored 0.708 and
+  0.717 on 100 validation maps: the patrol values already match their returns. Next:
+  more updates in the hour on a faster machine or where a GPU is lent, more seeds chosen
+  together, the temporal mask itself as an input, and a reward for the relevance a step
+  depletes.
 
 The sections named are in [docs/training.md](../docs/training.md).
 """

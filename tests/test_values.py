@@ -13,7 +13,7 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
 from swarm_patrol.experiments import run_episodes, saved_env_config, start_states
 from swarm_patrol.training import train, validation_map_seeds
-from training.values import discounted_returns, fly, main, summary
+from training.values import NEAR_TIE, Values, discounted_returns, fly, main, summary
 
 
 def test_discounted_returns_by_hand() -> None:
@@ -51,9 +51,25 @@ def test_flights_match_the_suite_and_the_networks_own_values(run: Path) -> None:
     for e, obs in enumerate(env_obs):
         q = policy.q_values({"drone_0": obs})["drone_0"]
         assert values.q[0, e, 0] == pytest.approx(float(q.max()), rel=1e-6)
+        best, second = np.sort(np.asarray(q, dtype=np.float64))[::-1][:2]
+        assert values.gap[0, e, 0] == pytest.approx(best - second, rel=1e-5, abs=1e-7)
+    assert values.gap.shape == values.q.shape and (values.gap >= 0).all()
     s = summary(values)
     assert s["q_start"] == pytest.approx(values.q[0].mean())
     assert s["return_first_half"] == pytest.approx(values.returns[: steps // 2].mean())
+
+
+def test_summary_gaps_by_hand() -> None:
+    """Four steps of one drone: the first half is steps 0 and 1."""
+    q = np.array([[[2.0]], [[-4.0]], [[1.0]], [[1.0]]])
+    gap = np.array([[[0.01]], [[1.0]], [[5.0]], [[5.0]]])
+    zeros = np.zeros_like(q)
+    s = summary(Values(q=q, returns=zeros, rewards=zeros, gamma=0.9, gap=gap))
+    assert s["gap_median"] == pytest.approx((0.01 + 1.0) / 2)
+    # gap / |Q|: 0.005 (a near-tie) and 0.25.
+    assert s["gap_ratio_median"] == pytest.approx((0.005 + 0.25) / 2)
+    assert NEAR_TIE == 0.01 and s["near_ties"] == 0.5
+    assert s["q_first_half"] == pytest.approx(-1.0)
 
 
 def _reset_observations(config: EnvConfig, maps: list, starts: list) -> list[np.ndarray]:
@@ -75,6 +91,7 @@ def test_cli_prints_a_row_per_checkpoint_and_refuses_bad_input(
     assert main([str(latest), "--maps", "1", "--gamma", "0.5"]) == 0
     out = capsys.readouterr().out
     assert f"| {latest} | 0.5 |" in out
+    assert "near-ties" in out and out.splitlines()[-1].count("|") == 10
     assert main([str(latest), "--maps", "0"]) == 2
     assert "--maps" in capsys.readouterr().err
     assert main([str(tmp_path / "missing.pt"), "--maps", "1"]) == 2

@@ -8,7 +8,10 @@ episode's end (gamma: the run's). A network that learned its own returns has val
 them; values well above them are overestimation, which a max over noisy estimates feeds
 back through gamma (docs/training.md, round twelve). The tail past the episode's end is
 not bootstrapped, so G_t falls short of the infinite-horizon value near the end; the
-table compares the start states and the first half of each episode.
+table compares the start states and the first half of each episode. It also gives the
+action gap over that first half, the best action's value less the second best's: where
+it is a small fraction of the values (a near-tie), the greedy choice turns on the
+network's errors (docs/training.md, rounds thirteen and fourteen).
 """
 
 from __future__ import annotations
@@ -51,6 +54,11 @@ class Values:
     returns: np.ndarray  # G_t = sum_k gamma^k r_{t+k}, truncated at the episode's end
     rewards: np.ndarray
     gamma: float  # the discount of ``returns``
+    gap: np.ndarray  # max_a Q(s_t, a) less the second-best action's value
+
+
+#: A state is a near-tie when its action gap is below this fraction of |max_a Q|.
+NEAR_TIE = 0.01
 
 
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
@@ -78,26 +86,35 @@ def fly(path: Path, map_seeds: list[int], gamma: float | None = None, seed: int 
     obs, _ = batch.reset(
         seed=list(range(len(maps))), options={"relevance_map": maps, "states": starts}
     )
-    q_seen, rewards = [], []
+    q_seen, gaps, rewards = [], [], []
     for _ in range(config.episode_length):
         with torch.no_grad():
             q = policy.network.forward_drones(torch.as_tensor(np.asarray(obs, np.float32)))
-        q_seen.append(q.max(dim=-1).values.cpu().numpy().astype(np.float64))
+        top2 = torch.topk(q, 2, dim=-1).values.cpu().numpy().astype(np.float64)
+        q_seen.append(top2[..., 0])
+        gaps.append(top2[..., 0] - top2[..., 1])
         obs, reward, _, _, _ = batch.step(q.argmax(dim=-1).cpu().numpy().astype(np.int64))
         rewards.append(np.asarray(reward, dtype=np.float64))
     batch.close()
     r = np.stack(rewards)
-    return Values(np.stack(q_seen), discounted_returns(r, gamma), r, gamma)
+    return Values(np.stack(q_seen), discounted_returns(r, gamma), r, gamma, np.stack(gaps))
 
 
 def summary(values: Values) -> dict[str, float]:
-    """Mean value and return at the start states and over each episode's first half."""
+    """Mean value and return at the start states and over each episode's first half; the
+    median action gap over that half, absolute and as a fraction of |max_a Q|, and the
+    share of its states that are near-ties (gap below ``NEAR_TIE`` of |max_a Q|)."""
     half = max(1, len(values.q) // 2)
+    gap, q = values.gap[:half], values.q[:half]
+    ratio = gap / np.maximum(np.abs(q), 1e-12)
     return {
         "q_start": float(values.q[0].mean()),
         "return_start": float(values.returns[0].mean()),
-        "q_first_half": float(values.q[:half].mean()),
+        "q_first_half": float(q.mean()),
         "return_first_half": float(values.returns[:half].mean()),
+        "gap_median": float(np.median(gap)),
+        "gap_ratio_median": float(np.median(ratio)),
+        "near_ties": float(np.mean(ratio < NEAR_TIE)),
     }
 
 
@@ -107,14 +124,18 @@ def main(argv: list[str] | None = None) -> int:
         if args.maps < 1:
             raise ValueError(f"--maps must be >= 1, got {args.maps}")
         map_seeds = validation_map_seeds(args.maps)
-        print("| checkpoint | gamma | Q(s_0) | G_0 | mean Q, first half | mean G, first half |")
-        print("|---|---|---|---|---|---|")
+        print(
+            "| checkpoint | gamma | Q(s_0) | G_0 | mean Q, first half | mean G, first half "
+            f"| median gap | median gap / Q | near-ties (< {NEAR_TIE:.0%}) |"
+        )
+        print("|---|---|---|---|---|---|---|---|---|")
         for path in args.checkpoints:
             values = fly(path, map_seeds, args.gamma, args.seed)
             s = summary(values)
             print(
                 f"| {path} | {values.gamma:g} | {s['q_start']:.3f} | {s['return_start']:.3f} | "
-                f"{s['q_first_half']:.3f} | {s['return_first_half']:.3f} |"
+                f"{s['q_first_half']:.3f} | {s['return_first_half']:.3f} | "
+                f"{s['gap_median']:.4f} | {s['gap_ratio_median']:.2%} | {s['near_ties']:.0%} |"
             )
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
