@@ -201,10 +201,11 @@ MISSED = """## Where a target is missed: what was tried, what next
   1.2-1.6x the optimum teacher's returns: the network no longer acted on them, its
   action gaps being below its errors; a cap on the values at what a flight can still
   gain did nothing, advantage learning (alpha 0.9) removed the collapse, and the mean of
-  its run's five best networks gives 0.921 (beyond 80 m from the optimum's view 0.902,
-  was 0.726). Next: that recipe for the full hour on a faster machine or a GPU (its
-  curve was still rising after 55 minutes and 19k updates), gamma 0.99 with it, and the
-  paper's larger network.
+  its run's five best networks gave 0.921 (beyond 80 m from the optimum's view 0.902,
+  was 0.726); the mean of all ten networks it kept gives 0.926 (round fourteen). Next:
+  that recipe for the full hour on a faster machine or a GPU (its curve was still rising
+  after 55 minutes and 19k updates), keeping more networks for the mean, gamma 0.99 with
+  it, and the paper's larger network.
 - **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
   eight). Tried: one-drone runs with the wide (128 m) view and camera channels; four-drone
   shared networks flown alone and selected on one-drone validation, at two learning
