@@ -22,7 +22,7 @@ import numpy as np
 TILT_MARGIN_DEG = 1.0
 
 MODES = ("static", "dynamic")
-REWARDS = ("individual", "difference", "best")
+REWARDS = ("individual", "difference", "best", "coverage")
 TEMPORAL_UPDATES = ("resolution", "paper")
 BACKENDS = ("numba", "numpy")
 
@@ -119,7 +119,14 @@ class EnvConfig:
     the drone's best CTOR so far B (the start's at reset), so that an episode's rewards sum
     to ``reward_scale x (best CTOR along the run - CTOR at the start)``, the static
     suite's measure (a documented deviation from eq. 20; pair it with ``observe_best``,
-    without which the reward depends on what the observation does not show)."""
+    without which the reward depends on what the observation does not show), or, dynamic
+    mode only, "coverage": ``reward_scale x`` each drone's share of the step's drop of the
+    coverage score, ``S_t - S_{t+1}``: the drop of every observed cell split equally among
+    the drones that observe it, the rest (the recovery of the unobserved cells) equally
+    among all drones, so that the drones' rewards sum to ``reward_scale x (S_t - S_{t+1})``
+    and a discounted return from S_0 is ``S_0 - (1 - gamma) / gamma x sum_{t>=1} gamma^t
+    S_t``: a discounted form of the mean S the patrol suite measures (a documented
+    deviation from eq. 20)."""
 
     temporal_update: str = "resolution"
     """"resolution" (default, weighted by k) or "paper" (eq. 21 as written)."""
@@ -244,6 +251,11 @@ class EnvConfig:
                     f"{name} needs mode='static' (the best CTOR so far is of a fixed map), "
                     f"got mode={self.mode!r}"
                 )
+        if self.reward == "coverage" and self.mode != "dynamic":
+            raise ValueError(
+                "reward='coverage' needs mode='dynamic' (it shares out the drop of the "
+                f"coverage score, which only a dynamic map has), got mode={self.mode!r}"
+            )
         _finite("min_separation", self.min_separation)
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")

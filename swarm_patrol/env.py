@@ -144,6 +144,9 @@ class SwarmPatrolEnv(ParallelEnv):
     observes count; with ``reward="best"`` (static mode), ``reward_scale x max(0, CTOR(s')
     - B)``, the improvement of the drone's best CTOR so far B.
 
+    With ``reward="coverage"`` (dynamic mode), each drone's share of the coverage score's
+    drop ``S_t - S_{t+1}`` (:func:`coverage_shares`), times ``reward_scale``.
+
     ## Starting State
     Uniform random lattice states (or ``options["states"]``); the temporal mask is all 1.
 
@@ -329,6 +332,7 @@ class SwarmPatrolEnv(ParallelEnv):
         """The reference step on the numpy core."""
         cfg = self.config
         current_map = self._relevance * self._mask  # M_t
+        old_mask = self._mask
         old_masks, old_k = self._masks, self._k
         new_states, blocked = propose(self._states, np.array(chosen), self.lattice, cfg)
         new_states, blocked = enforce_separation(
@@ -359,6 +363,10 @@ class SwarmPatrolEnv(ParallelEnv):
                 rule=cfg.temporal_update,
             )
             score = coverage_score(self._relevance * self._mask, self._relevance)
+            if cfg.reward == "coverage":
+                rewards = cfg.reward_scale * coverage_shares(
+                    self._relevance, old_mask, self._mask, self._masks
+                )
         observations = self._observations()
         infos = self._infos(rho, ctor, blocked, score)
         reward_dict = {a: float(rewards[self._agent_index[a]]) for a in self.agents}
@@ -557,6 +565,24 @@ class SwarmPatrolEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def coverage_shares(
+    relevance: np.ndarray, mask_before: np.ndarray, mask_after: np.ndarray, masks: np.ndarray
+) -> np.ndarray:
+    """Each drone's share of one step's drop of the coverage score (``reward="coverage"``).
+
+    The drop of cell c is ``R(c) (S_t(c) - S_{t+1}(c)) / sum(R)``; an observed cell's drop
+    goes in equal parts to the drones whose footprints (``masks (N, m, n)``, bool) hold it,
+    the rest (the unobserved cells' recovery, a negative drop) in equal parts to all N
+    drones. The shares sum to ``S_t - S_{t+1}``.
+    """
+    drop = relevance * (mask_before - mask_after) / relevance.sum()
+    count = masks.sum(axis=0)
+    shared = np.where(count > 0, drop / np.maximum(count, 1), 0.0)
+    own = (masks * shared).sum(axis=(1, 2))
+    rest = drop[count == 0].sum()
+    return own + rest / masks.shape[0]
 
 
 def parallel_env(**kwargs: Any) -> SwarmPatrolEnv:

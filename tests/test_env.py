@@ -308,6 +308,71 @@ def test_difference_reward() -> None:
     assert r_diff == pytest.approx(r_ind)
 
 
+def shapely_cells(env, state: np.ndarray) -> np.ndarray:
+    """``(m, n)`` bool: the cells whose centres a state's footprint polygon covers (shapely)."""
+    polygon = shapely.Polygon(
+        swarm_patrol.core.footprint(state, env.config.sensor_width, env.config.sensor_height)
+    )
+    rows, cols = env.config.map_shape
+    xs = (np.arange(cols) + 0.5) * env.config.width / cols
+    ys = (np.arange(rows) + 0.5) * env.config.height / rows
+    gx, gy = np.meshgrid(xs, ys)
+    return shapely.covers(polygon.buffer(1e-7), shapely.points(gx, gy))
+
+
+@pytest.mark.parametrize("rule", ["resolution", "paper"])
+def test_coverage_reward_shares_out_the_drop_of_the_coverage_score(rule: str) -> None:
+    """reward="coverage": an observed cell's drop R (S_t - S_{t+1}) / sum(R) goes in equal
+    parts to the drones that see it, the unobserved cells' (their recovery) in equal parts
+    to all; the rewards sum to scale x (S_t - S_{t+1}). Cells by shapely, maps before and
+    after from the env's public arrays."""
+    env = swarm_patrol.parallel_env(
+        n_drones=3, mode="dynamic", reward="coverage", reward_scale=100.0, max_cycles=60,
+        temporal_update=rule,
+    )  # fmt: skip
+    _, infos = env.reset(seed=5)
+    relevance = env.relevance_map
+    score = infos["drone_0"]["coverage_score"]
+    assert score == 1.0
+    rng = np.random.default_rng(3)
+    shared = 0
+    while env.agents:
+        before = np.array(env.dynamic_map)
+        actions = {a: int(rng.integers(12)) for a in env.agents}
+        _, rewards, _, _, infos = env.step(actions)
+        drop = (before - env.dynamic_map) / relevance.sum()
+        cells = np.array([shapely_cells(env, s) for s in env.drone_states])
+        count = cells.sum(axis=0)
+        shared += int((count > 1).sum())
+        rest = drop[count == 0].sum() / 3
+        for i, agent in enumerate(env.possible_agents):
+            own = (drop[cells[i]] / count[cells[i]]).sum()
+            assert rewards[agent] == pytest.approx(100.0 * (own + rest), abs=1e-9)
+        new_score = infos["drone_0"]["coverage_score"]
+        assert sum(rewards.values()) == pytest.approx(100.0 * (score - new_score), abs=1e-9)
+        score = new_score
+    assert shared > 0  # some steps had cells seen by two drones
+
+
+def test_coverage_reward_of_one_drone_is_the_drop_of_the_score() -> None:
+    env = swarm_patrol.parallel_env(mode="dynamic", reward="coverage", max_cycles=100)
+    _, infos = env.reset(seed=1)
+    score, rewards_seen = 1.0, []
+    rng = np.random.default_rng(0)
+    while env.agents:
+        _, rewards, _, _, infos = env.step({"drone_0": int(rng.integers(12))})
+        new_score = infos["drone_0"]["coverage_score"]
+        assert rewards["drone_0"] == pytest.approx(score - new_score, abs=1e-12)
+        rewards_seen.append(rewards["drone_0"])
+        score = new_score
+    assert min(rewards_seen) < 0.0 < max(rewards_seen)  # recovery can outweigh what is seen
+
+
+def test_coverage_reward_is_dynamic_only() -> None:
+    with pytest.raises(ValueError, match="reward='coverage' needs mode='dynamic'"):
+        swarm_patrol.parallel_env(reward="coverage")
+
+
 def test_min_separation_holds_over_an_episode() -> None:
     env = swarm_patrol.parallel_env(n_drones=8, min_separation=12.0, max_cycles=200)
     env.reset(seed=3)

@@ -260,6 +260,12 @@ EPISODES = {
     "n3-best-reward-camera": dict(
         n_drones=3, reward="best", observe_best=True, observe_camera=True, reward_scale=100.0
     ),
+    "n4-coverage-reward": dict(
+        n_drones=4, mode="dynamic", reward="coverage", observe_base=True, reward_scale=100.0
+    ),
+    "n2-coverage-reward-paper": dict(
+        n_drones=2, mode="dynamic", reward="coverage", temporal_update="paper"
+    ),
 }  # fmt: skip
 
 

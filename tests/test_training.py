@@ -721,3 +721,18 @@ def test_runs_saved_before_the_camera_fold_read_as_not_folding() -> None:
     assert "fold-camera" not in train_command(config)
     with pytest.raises(ValueError, match="fold_camera"):
         TrainConfig(fold_camera=1)  # type: ignore[arg-type]
+
+
+def test_the_coverage_reward_config_trains_a_patrol_run(tmp_path: Path) -> None:
+    """training/configs/wide_view_coverage.json: the coverage reward on the wide view; a
+    static run with it is refused by name."""
+    config_file = ROOT / "training" / "configs" / "wide_view_coverage.json"
+    config = tiny(tmp_path, "coverage", mode="dynamic", env_config=config_file, eval_burn_in=10,
+                  total_steps=100)  # fmt: skip
+    env = config.make_env_config()
+    assert env.reward == "coverage" and env.mode == "dynamic" and env.obs_pixel == 2.0
+    run = train(config)
+    validated = [r for r in rows(run / "metrics.csv") if r["val_coverage"]]
+    assert 0.0 < float(validated[-1]["val_coverage"]) < 1.0
+    with pytest.raises(ValueError, match="reward='coverage' needs mode='dynamic'"):
+        tiny(tmp_path, "static", env_config=config_file).make_env_config()

@@ -492,6 +492,32 @@ def step_copies(
         )  # fmt: skip
 
 
+@_jit
+def coverage_rewards(lo, hi, relevance, sum_rel, mask_in, mask_out, scale, values):
+    """env.coverage_shares of every copy, times ``scale``, into ``values[..., REWARD]``."""
+    n, rows, cols = lo.shape[1], relevance.shape[1], relevance.shape[2]
+    count = np.empty((rows, cols), np.int32)
+    own = np.empty(n)
+    for e in range(lo.shape[0]):
+        _count(e, lo, hi, count)
+        total = 0.0
+        for r in range(rows):
+            for c in range(cols):
+                total += relevance[e, r, c] * (mask_in[e, r, c] - mask_out[e, r, c])
+        covered = 0.0
+        for i in range(n):
+            acc = 0.0
+            for r in range(rows):
+                for c in range(lo[e, i, r], hi[e, i, r]):
+                    drop = relevance[e, r, c] * (mask_in[e, r, c] - mask_out[e, r, c])
+                    acc += drop / count[r, c]
+            own[i] = acc
+            covered += acc
+        rest = (total - covered) / n
+        for i in range(n):
+            values[e, i, REWARD] = scale * (own[i] + rest) / sum_rel[e]
+
+
 def spans_to_masks(lo: np.ndarray, hi: np.ndarray, cols: int) -> np.ndarray:
     """Dense ``(..., m, n)`` bool masks from row spans ``(..., m)``."""
     c = np.arange(cols)

@@ -109,6 +109,7 @@ class FastWorld:
         self.camera_channel = config.camera_channel
         self.best_channel = config.best_channel
         self.best_reward = config.reward == "best"
+        self.coverage_reward = config.reward == "coverage"
         #: ``(E, N)``: each drone's best CTOR so far (reward="best", observe_best).
         self.best = np.zeros((e, n))
         self.lattice_size = lattice.size
@@ -226,6 +227,11 @@ class FastWorld:
         if self.best_reward:
             self.values[..., 4] = self.config.reward_scale * np.maximum(ctor - self.best, 0.0)
         np.maximum(self.best, ctor, out=self.best)
+        if self.coverage_reward:
+            kn.coverage_rewards(
+                self.lo, self.hi, self.relevance, self.sum_rel, mask_in, mask_out,
+                self.config.reward_scale, self.values,
+            )  # fmt: skip
         self._camera(obs)
         self._best_plane(obs)
         if mask_out is not mask_in:
