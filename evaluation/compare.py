@@ -202,32 +202,21 @@ MISSED = """## Where a target is missed: what was tried, what next
   action gaps being below its errors; a cap on the values at what a flight can still
   gain did nothing, advantage learning (alpha 0.9) removed the collapse, and the mean of
   its run's five best networks gave 0.921 (beyond 80 m from the optimum's view 0.902,
-  was 0.726); the mean of all ten networks it kept gives 0.926 (round fourteen). Next:
-  that recipe for the full hour on a faster machine or a GPU (its curve was still rising
-  after 55 minutes and 19k updates), keeping more networks for the mean, gamma 0.99 with
-  it, and the paper's larger network.
-- **One drone's patrol, 25% below zig-zag** (10% below greedy is met since round
-  eight). Tried: one-drone runs with the wide (128 m) view and camera channels; four-drone
-  shared networks flown alone and selected on one-drone validation, at two learning
-  rates (rounds four and five); eight drones, half the updates per step and 1.33x the
-  updates in the same time (round six); the base map as an input channel, a learning
-  rate decaying to 1e-5, and gamma = 0.95 or 0.98 with the base map, each network chosen
-  among a run's six best on 100 validation maps (rounds seven and eight, "A base-map
-  channel and a longer horizon"); two more seeds of the gamma = 0.95 recipe and 3-step
-  returns with it, every run's eight best networks flown on 100 validation maps, and the
-  mean of a run's best networks' weights (rounds nine and ten). On 100 validation maps
-  every run's best networks score 0.689-0.71; the shipped one (0.6893 there, the best)
-  scores 0.6765 on the test maps, 22.3% below zig-zag, a little worse than round eight's
-  file (0.6705 on test, 0.6955 on validation): within what the maps can tell apart.
-  Round eleven's pilots (one drone alone on 512-step episodes; a 200 m view) ran above
-  the shipped run's curve and were stopped; round twelve's gamma 0.98 with a slow target
-  network ran above it for 57 minutes (0.74-0.79 on one-drone validation, the shipped
-  run 0.69-0.74). Round fourteen's advantage learning (alpha 0.9, gamma 0.95 and 0.98;
-  "Advantage learning on the patrol task") tripled the action gaps but scored 0.708 and
-  0.717 on 100 validation maps: the patrol values already match their returns. Next:
-  more updates in the hour on a faster machine or where a GPU is lent, more seeds chosen
-  together, the temporal mask itself as an input, and a reward for the relevance a step
-  depletes.
+  was 0.726); the mean of all ten networks it kept gives 0.926 (round fourteen). A
+  second seed of that recipe (round fifteen) gave means of 0.901-0.902 on validation
+  (the shipped file: 0.910). Round fifteen also found a fifth of the validation runs
+  ending on an action that a range blocks (TiltUp at the tilt limit, ZoomIn at full
+  focal), which leaves the state and so the greedy choice unchanged for the rest of the
+  flight; those runs average 0.85 of the optimum, the others 0.93, and they are 9 of the
+  19 runs below 0.8 on those maps. Next: mask the actions a range blocks (the drone's
+  own state says which), then that recipe for the full hour on a faster machine or a GPU,
+  gamma 0.99 with it, and the paper's larger network.
+- **One drone's patrol, 25% below zig-zag: met in round fifteen** ("A reward that is the
+  coverage score"), after rounds four to fourteen held it at 22-23%: the same recipe
+  trained on each drone's share of the drop of the coverage score (`EnvConfig.reward=
+  "coverage"`) in place of eq. 20's change of CTOR scores 0.6589 on 100 validation maps
+  (was 0.6893) and 25.5% below zig-zag on the test maps. It gets stuck on 7 test maps
+  (S near 1), repeating an action that a range blocks: masking such actions is next.
 
 The sections named are in [docs/training.md](../docs/training.md).
 """

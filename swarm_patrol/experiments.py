@@ -1070,7 +1070,9 @@ def run_patrol(args: PatrolArgs) -> Path:
         "baselines' setup). S = sum(M_t)/sum(R), lower is better. Improvement = "
         "1 - mean(S_policy)/mean(S_zigzag). Idleness: steps since a cell was last observed "
         "(by a footprint with k > 0 under the resolution rule), relevance-weighted mean; "
-        "worst = the largest idleness of any cell.\n",
+        "worst = the largest idleness of any cell. Reward per drone = the episode's summed "
+        f"reward, `reward={cfg.reward!r}` x {cfg.reward_scale:g} (the policy's training "
+        "reward; S does not depend on it).\n",
         "## Summary\n",
         markdown_table(
             [
@@ -1189,7 +1191,8 @@ def run_swarm(args: SwarmArgs) -> Path:
         f"**{args.temporal_update}**. Means over steps {args.burn_in + 1}..{args.steps}. "
         "zigzag = one strip per drone; greedy = independent one-step lookahead; 'shared' / "
         "'independent' = checkpoint policies with shared or per-drone weights. "
-        "Reward per drone = the episode's summed reward, averaged over drones; CTOR per "
+        f"Reward per drone = the episode's summed reward (`reward={base.reward!r}` x "
+        f"{base.reward_scale:g}, the policy's training reward), averaged over drones; CTOR per "
         "drone = mean CTOR of a drone's state on the current map.\n",
         markdown_table(
             [
