@@ -18,20 +18,27 @@ K = 32
 NADIR = math.pi / 2
 
 
-def shapely_ctor(env, state: np.ndarray, relevance: np.ndarray) -> float:
-    """CTOR of a state by shapely: footprint polygon, cell centres inside it, k of its area."""
-    polygon = shapely.Polygon(
+def shapely_footprint(env, state: np.ndarray) -> shapely.Polygon:
+    return shapely.Polygon(
         swarm_patrol.core.footprint(state, env.config.sensor_width, env.config.sensor_height)
     )
-    rows, cols = relevance.shape
+
+
+def shapely_cells(env, state: np.ndarray) -> np.ndarray:
+    """``(m, n)`` bool: the cells whose centres a state's footprint polygon covers (shapely)."""
+    rows, cols = env.config.map_shape
     xs = (np.arange(cols) + 0.5) * env.config.width / cols
     ys = (np.arange(rows) + 0.5) * env.config.height / rows
     gx, gy = np.meshgrid(xs, ys)
-    inside = shapely.covers(polygon.buffer(1e-7), shapely.points(gx, gy))
+    return shapely.covers(shapely_footprint(env, state).buffer(1e-7), shapely.points(gx, gy))
+
+
+def shapely_ctor(env, state: np.ndarray, relevance: np.ndarray) -> float:
+    """CTOR of a state by shapely: footprint polygon, cell centres inside it, k of its area."""
     a0, a1, a2, a3 = env.config.k_corners
-    area = polygon.area
+    area = shapely_footprint(env, state).area
     k = float(np.interp(area, [a0, a1, a2, a3], [0, 1, 1, 0], left=0, right=0))
-    return k * float(relevance[inside].sum())
+    return k * float(relevance[shapely_cells(env, state)].sum())
 
 
 @pytest.mark.parametrize("mode", ["static", "dynamic"])
@@ -306,18 +313,6 @@ def test_difference_reward() -> None:
     r_diff = env.step(acts)[1]
     r_ind = individual.step(acts)[1]
     assert r_diff == pytest.approx(r_ind)
-
-
-def shapely_cells(env, state: np.ndarray) -> np.ndarray:
-    """``(m, n)`` bool: the cells whose centres a state's footprint polygon covers (shapely)."""
-    polygon = shapely.Polygon(
-        swarm_patrol.core.footprint(state, env.config.sensor_width, env.config.sensor_height)
-    )
-    rows, cols = env.config.map_shape
-    xs = (np.arange(cols) + 0.5) * env.config.width / cols
-    ys = (np.arange(rows) + 0.5) * env.config.height / rows
-    gx, gy = np.meshgrid(xs, ys)
-    return shapely.covers(polygon.buffer(1e-7), shapely.points(gx, gy))
 
 
 @pytest.mark.parametrize("rule", ["resolution", "paper"])
