@@ -24,6 +24,7 @@ from swarm_patrol.core.kinematics import (
     N_ACTIONS,
     DroneStates,
     Lattice,
+    action_masks,
     enforce_separation,
     positions,
     propose,
@@ -136,7 +137,8 @@ class SwarmPatrolEnv(ParallelEnv):
     ``Discrete(12)``: 0 MoveForward, 1 MoveBackward, 2 MoveLeft, 3 MoveRight, 4 MoveUp,
     5 MoveDown, 6 RotateLeft, 7 RotateRight, 8 TiltDown (towards nadir), 9 TiltUp,
     10 ZoomIn, 11 ZoomOut. Steps come from a lattice of K values per parameter. An action
-    that would leave a range does nothing (``infos[agent]["blocked"]``).
+    that would leave a range does nothing (``infos[agent]["blocked"]``);
+    ``infos[agent]["action_mask"]`` says beforehand which actions no range blocks.
 
     ## Rewards
     ``reward_scale x (CTOR(s'; M_t) - CTOR(s; M_t))`` (eq. 20), both on the map in force
@@ -168,7 +170,9 @@ class SwarmPatrolEnv(ParallelEnv):
 
     ``infos[agent]``: ``state`` (x, y, z, psi, phi, f), ``footprint`` ((4, 2) ground
     corners, m), ``footprint_area`` (m^2), ``k``, ``observed_relevance`` and ``ctor`` of
-    the new state on ``M_t``, ``blocked``, ``coverage_score`` (``sum(M_{t+1}) / sum(R)``).
+    the new state on ``M_t``, ``blocked``, ``action_mask`` ((12,) int8, 1 for each action
+    that no range blocks from the new state, PettingZoo's convention), ``coverage_score``
+    (``sum(M_{t+1}) / sum(R)``).
 
     ## Version History
     * v0: first release.
@@ -405,6 +409,7 @@ class SwarmPatrolEnv(ParallelEnv):
         corners = world.corners[0].copy()
         self._state_array, self._footprints = states, corners
         score = float(world.score[0])
+        masks = world.action_mask[0].copy()
         infos = {
             agent: {
                 "state": states[i],
@@ -414,6 +419,7 @@ class SwarmPatrolEnv(ParallelEnv):
                 "observed_relevance": v[2],
                 "ctor": v[3],
                 "blocked": blocked,
+                "action_mask": masks[i],
                 "coverage_score": score,
             }
             for i, (agent, v, blocked) in enumerate(
@@ -515,6 +521,7 @@ class SwarmPatrolEnv(ParallelEnv):
         self, rho: np.ndarray, ctor: np.ndarray, blocked: np.ndarray, score: float
     ) -> dict[str, dict[str, Any]]:
         infos = {}
+        masks = action_masks(self._states.xy, self._states.index, self.lattice, self.config)
         for agent in self.possible_agents:
             i = self._agent_index[agent]
             infos[agent] = {
@@ -525,6 +532,7 @@ class SwarmPatrolEnv(ParallelEnv):
                 "observed_relevance": float(rho[i]),
                 "ctor": float(ctor[i]),
                 "blocked": bool(blocked[i]),
+                "action_mask": masks[i],
                 "coverage_score": float(score),
             }
         return infos

@@ -82,6 +82,9 @@ class CommonArgs:
     """Where tasks run: local processes (--workers) or a Ray cluster (needs ray)."""
     address: str | None = None
     """With --executor ray: the cluster address (None starts or joins a local Ray)."""
+    action_mask: bool = True
+    """A checkpoint policy chooses among the actions its drone's infos action_mask allows
+    (those no range blocks); --no-action-mask takes the argmax over all 12."""
 
 
 @dataclasses.dataclass
@@ -97,6 +100,9 @@ class StaticArgs(CommonArgs):
     """Lattice sizes K of the exact optimum (8 is the paper's comparable setting)."""
     compare: tuple[str, ...] = ("greedy", "random")
     """Baselines run on the same starts for comparison."""
+    optima_from: Path | None = None
+    """maps.csv of an earlier static report on the same maps: reuse its exact optima
+    (each state's CTOR is recomputed on the map and must match) instead of searching."""
 
 
 @dataclasses.dataclass
@@ -268,8 +274,12 @@ def run_episode(
     *,
     seed: int = 0,
     idleness: bool = False,
+    action_mask: bool = True,
 ) -> Episode:
-    """One episode of ``env.config.episode_length`` steps from ``start`` on ``relevance``."""
+    """One episode of ``env.config.episode_length`` steps from ``start`` on ``relevance``.
+
+    ``policy(obs, infos)`` chooses the actions; with ``action_mask=False`` its infos lack
+    ``action_mask``, so a checkpoint policy takes the argmax over every action."""
     cfg: EnvConfig = env.config
     obs, infos = env.reset(seed=seed, options={"relevance_map": relevance, "states": start})
     _reset_policy(policy, seed)
@@ -295,7 +305,7 @@ def run_episode(
     record(0)
     done = 0
     for t in range(steps):
-        chosen = policy(obs, infos)
+        chosen = policy(obs, infos if action_mask else _unmasked(infos))
         obs, reward, _, _, infos = env.step(chosen)
         record(t + 1)
         for i, a in enumerate(agents):
@@ -342,12 +352,21 @@ class _CopyView:
         return self._batch.relevance_maps[self._e] * self._batch.temporal_masks[self._e]
 
 
-def _copy_infos(infos: Mapping[str, Any], e: int, agents: list[str]) -> dict[str, dict]:
-    """Copy ``e``'s per-agent infos, as ``SwarmPatrolEnv`` gives them, from batched ones."""
+def _unmasked(infos: Mapping[str, Mapping[str, Any]]) -> dict[str, dict]:
+    """Per-agent infos without their ``action_mask``."""
+    return {a: {k: v for k, v in info.items() if k != "action_mask"} for a, info in infos.items()}
+
+
+def _copy_infos(
+    infos: Mapping[str, Any], e: int, agents: list[str], action_mask: bool = True
+) -> dict[str, dict]:
+    """Copy ``e``'s per-agent infos, as ``SwarmPatrolEnv`` gives them, from batched ones
+    (without ``action_mask`` if ``action_mask`` is False)."""
     from swarm_patrol.vector import INFO_KEYS
 
     shared = {"coverage_score": float(infos["coverage_score"][e])}
-    per_drone = [key for key in INFO_KEYS if key not in shared]
+    skip = {*shared, *(() if action_mask else ("action_mask",))}
+    per_drone = [key for key in INFO_KEYS if key not in skip]
     return {a: {key: infos[key][e, i] for key in per_drone} | shared for i, a in enumerate(agents)}
 
 
@@ -378,6 +397,7 @@ def run_episodes(
     seeds: Sequence[int],
     *,
     idleness: bool = False,
+    action_mask: bool = True,
 ) -> list[Episode]:
     """E episodes of ``config.episode_length`` steps stepped together, one per map/start.
 
@@ -387,6 +407,8 @@ def run_episodes(
     policy chooses every drone's action of every copy in one forward pass; a greedy
     baseline on one shared static map evaluates all its lookahead states in one call.
     Other policies act copy by copy, each instance seeded as :func:`run_episode` seeds it.
+    Policies see the infos' ``action_mask`` unless ``action_mask`` is False (then a
+    checkpoint policy takes the argmax over every action).
     """
     from swarm_patrol.agents.policy import Policy
     from swarm_patrol.baselines import GreedyPolicy
@@ -436,7 +458,7 @@ def run_episodes(
     record(0, infos)
     for t in range(steps):
         if shared is not None:
-            chosen = shared.act_batch(obs)
+            chosen = shared.act_batch(obs, infos["action_mask"] if action_mask else None)
         elif one_map:
             flat = DroneStates.from_array(infos["state"].reshape(-1, 6), batch.lattice, config)
             values = policies[0].candidate_ctor(flat, views[0].dynamic_map).reshape(e_count, n, -1)
@@ -447,7 +469,7 @@ def run_episodes(
             chosen = np.zeros((e_count, n), dtype=np.int64)
             for e, policy in enumerate(policies):
                 picked = policy({a: obs[e, i] for i, a in enumerate(agents)},
-                                _copy_infos(infos, e, agents))  # fmt: skip
+                                _copy_infos(infos, e, agents, action_mask))  # fmt: skip
                 chosen[e] = [int(picked[a]) for a in agents]
         obs, reward, _, _, infos = batch.step(chosen)
         now = infos["final_info"] if t == steps - 1 else infos
@@ -606,6 +628,73 @@ class _StaticTask:
     runs: int
     optimum_k: tuple[int, ...]
     optimum_threads: int | None
+    action_mask: bool = True
+    known_optima: dict[int, dict[str, Any]] | None = None  # K -> {"ctor", "state"} to reuse
+
+
+def read_optima(
+    path: str | os.PathLike[str], seeds: Sequence[int], ks: Sequence[int]
+) -> dict[int, dict[int, dict[str, Any]]]:
+    """The exact optima of ``seeds`` recorded in a static report's ``maps.csv``.
+
+    Returns ``{map_seed: {K: {"ctor", "state", "seconds"}}}`` for the K of ``ks`` the file
+    has (the others are searched again).
+
+    Raises:
+        FileNotFoundError: If ``path`` does not exist.
+        ValueError: If the file is malformed or lacks a map seed of ``seeds``.
+    """
+    import csv
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"--optima-from: {str(path)!r} does not exist")
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows or "map_seed" not in rows[0]:
+        raise ValueError(f"--optima-from: {str(path)!r} is not a static report's maps.csv")
+    present = [k for k in ks if f"optimum_k{k}" in rows[0] and f"optimum_k{k}_state" in rows[0]]
+    out: dict[int, dict[int, dict[str, Any]]] = {}
+    try:
+        for row in rows:
+            seed = int(row["map_seed"])
+            out[seed] = {
+                k: {
+                    "ctor": float(row[f"optimum_k{k}"]),
+                    "state": np.asarray(json.loads(row[f"optimum_k{k}_state"]), dtype=float),
+                    "seconds": float(row.get(f"optimum_k{k}_seconds") or 0.0),
+                }
+                for k in present
+            }
+    except (TypeError, ValueError, KeyError) as err:
+        raise ValueError(f"--optima-from: {str(path)!r} has a malformed row: {err}") from err
+    missing = [s for s in seeds if s not in out]
+    if missing:
+        raise ValueError(
+            f"--optima-from: {str(path)!r} lacks map seeds {missing[:5]}"
+            f"{' ...' if len(missing) > 5 else ''}; it must come from a report on the same "
+            "--split with at least as many --maps"
+        )
+    return {s: out[s] for s in seeds}
+
+
+def _checked_optimum(
+    relevance: np.ndarray, k: int, known: dict[str, Any], config: EnvConfig, map_seed: int
+) -> dict[str, Any]:
+    """A recorded optimum, once its state's CTOR on this map is recomputed and matches."""
+    from swarm_patrol.optimal import ctor_of_states
+
+    state = np.asarray(known["state"], dtype=float)
+    if state.shape != (6,):
+        raise ValueError(f"--optima-from: map {map_seed}, K={k}: the state must have 6 values")
+    value = float(ctor_of_states(state[None], relevance, config)[0])
+    if not math.isclose(value, known["ctor"], rel_tol=1e-9, abs_tol=1e-12):
+        raise ValueError(
+            f"--optima-from: map {map_seed}, K={k}: the recorded optimum {known['ctor']!r} "
+            f"is not its state's CTOR on this map ({value!r}); the file comes from other "
+            "maps or another environment config"
+        )
+    return {"ctor": float(known["ctor"]), "state": state, "seconds": float(known["seconds"])}
 
 
 def _static_task(task: _StaticTask) -> dict[str, Any]:
@@ -613,13 +702,18 @@ def _static_task(task: _StaticTask) -> dict[str, Any]:
     relevance = random_relevance_map(cfg.map_shape, task.map_seed)
     optima = {}
     for k in task.optimum_k:
+        if task.known_optima and k in task.known_optima:
+            optima[k] = _checked_optimum(relevance, k, task.known_optima[k], cfg, task.map_seed)
+            continue
         result = exact_optimum(relevance, k, config=cfg, top=1, threads=task.optimum_threads)
         optima[k] = {"ctor": result.ctor, "state": result.state, "seconds": result.seconds}
     starts = [start_states(task.seed, task.map_seed, run, cfg) for run in range(task.runs)]
     run_seeds = [task.seed + run for run in range(task.runs)]
     runs = []
     for spec in task.policies:  # every run of a policy on this map stepped together
-        episodes = run_episodes(cfg, spec, [relevance] * task.runs, starts, run_seeds)
+        episodes = run_episodes(
+            cfg, spec, [relevance] * task.runs, starts, run_seeds, action_mask=task.action_mask
+        )
         for run, (start, episode) in enumerate(zip(starts, episodes, strict=True)):
             row = best_along(episode, cfg)
             row.update(policy=spec, run=run, map_seed=task.map_seed, start_state=start[0])
@@ -638,15 +732,17 @@ def run_static(args: StaticArgs) -> Path:
     seeds = map_seeds(args.split, args.maps)
     policies = tuple(_policy_list(args.policy, args.compare))
     threads = 1 if args.workers > 1 else None
+    known = read_optima(args.optima_from, seeds, args.optimum_k) if args.optima_from else {}
+    ks = tuple(args.optimum_k)
+    mask = args.action_mask
     tasks = [
-        _StaticTask(s, args.seed, cfg, policies, args.runs, tuple(args.optimum_k), threads)
+        _StaticTask(s, args.seed, cfg, policies, args.runs, ks, threads, mask, known.get(s))
         for s in seeds
     ]
     results = run_tasks(
         _static_task, tasks, args.workers, "static maps", args.executor, args.address
     )
     seconds = time.perf_counter() - started
-    ks = tuple(args.optimum_k)
 
     run_rows, map_rows = [], []
     for res in results:
@@ -922,6 +1018,7 @@ class _DynamicTask:
     config: EnvConfig
     policies: tuple[str, ...]
     runs: int
+    action_mask: bool = True
 
 
 #: Maps whose episodes one dynamic task steps together (one batch per policy).
@@ -929,10 +1026,15 @@ MAPS_PER_TASK = 10
 
 
 def _dynamic_tasks(
-    seeds: Sequence[int], seed: int, config: EnvConfig, policies: tuple[str, ...], runs: int
+    seeds: Sequence[int],
+    seed: int,
+    config: EnvConfig,
+    policies: tuple[str, ...],
+    runs: int,
+    action_mask: bool = True,
 ) -> list[_DynamicTask]:
     chunks = [tuple(seeds[i : i + MAPS_PER_TASK]) for i in range(0, len(seeds), MAPS_PER_TASK)]
-    return [_DynamicTask(chunk, seed, config, policies, runs) for chunk in chunks]
+    return [_DynamicTask(chunk, seed, config, policies, runs, action_mask) for chunk in chunks]
 
 
 def _dynamic_task(task: _DynamicTask) -> list[dict[str, Any]]:
@@ -948,8 +1050,9 @@ def _dynamic_task(task: _DynamicTask) -> list[dict[str, Any]]:
     ]
     for spec in task.policies:
         episodes = run_episodes(
-            cfg, spec, [maps[m] for m, _ in keys], starts, run_seeds, idleness=True
-        )
+            cfg, spec, [maps[m] for m, _ in keys], starts, run_seeds, idleness=True,
+            action_mask=task.action_mask,
+        )  # fmt: skip
         for (m, _), ep in zip(keys, episodes, strict=True):
             out[task.map_seeds.index(m)]["episodes"][spec].append(
                 {
@@ -994,7 +1097,7 @@ def run_patrol(args: PatrolArgs) -> Path:
         mode="dynamic", n_drones=1, max_cycles=args.steps, temporal_update=args.temporal_update
     )
     seeds = map_seeds(args.split, args.maps)
-    tasks = _dynamic_tasks(seeds, args.seed, cfg, policies, args.runs)
+    tasks = _dynamic_tasks(seeds, args.seed, cfg, policies, args.runs, args.action_mask)
     results = _flatten(
         run_tasks(_dynamic_task, tasks, args.workers, "patrol maps", args.executor, args.address)
     )
@@ -1158,7 +1261,9 @@ def run_swarm(args: SwarmArgs) -> Path:
     tasks = [
         task
         for n in args.n_drones
-        for task in _dynamic_tasks(seeds, args.seed, base.replace(n_drones=n), specs, 1)
+        for task in _dynamic_tasks(
+            seeds, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask
+        )
     ]
     results = _flatten(
         run_tasks(_dynamic_task, tasks, args.workers, "swarm tasks", args.executor, args.address)
@@ -1253,9 +1358,10 @@ def cli_main(
     import tyro
 
     args = tyro.cli(args_type, args=argv, description=description)
+    expected = (FileExistsError, FileNotFoundError, NotADirectoryError, ValueError, RuntimeError)
     try:
         out = runner(args)
-    except (FileExistsError, NotADirectoryError, ValueError, RuntimeError) as exc:
+    except expected as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"report written to {out / 'report.md'}")

@@ -195,6 +195,11 @@ class TrainConfig:
     reward='best', whose rewards sum to the static suite's measure) and show that best as
     one more constant observation channel (observe_best); deviations from eq. 20 and the
     paper's observation."""
+    action_mask: bool = False
+    """Explore and act over the actions the env's infos action_mask allows (those no
+    range blocks), bootstrap the target over the legal actions of s' (and advantage
+    learning's max over those of s), and validate greedily over the legal actions, as
+    the evaluation suite flies a policy; False: every action (the paper)."""
     env_config: Path | None = None
     """JSON file of an EnvConfig for every other environment option (camera, penalty k,
     temporal update, separation, ...); the options above override its fields."""
@@ -417,6 +422,7 @@ class TrainConfig:
             "observe_base",
             "observe_camera",
             "best_reward",
+            "action_mask",
             "fold_camera",
             "eval_greedy",
             "save_replay",
@@ -673,6 +679,7 @@ class Validator:
                 for m in self.maps
             ]
         self.greedy: dict[str, Any] | None = None
+        self.action_mask = config.action_mask
 
     def reference(self) -> dict[str, Any]:
         """The greedy one-step baseline on the same runs (static mode), computed once."""
@@ -709,9 +716,10 @@ class Validator:
     def __call__(self, learner: MultiDroneDDQN) -> dict[str, float]:
         """Run every validation episode greedily; returns the metrics.
 
-        Actions are the argmax of the online Q-values (ties to the lowest id) — the
-        same as ``learner.act(obs, epsilon=0)`` without drawing from the learner's
-        exploration generator, so validation never changes the training trajectory.
+        Actions are the argmax of the online Q-values (ties to the lowest id; over the
+        legal actions with ``TrainConfig.action_mask``) — the same as
+        ``learner.act(obs, epsilon=0)`` without drawing from the learner's exploration
+        generator, so validation never changes the training trajectory.
         """
         options: dict[str, Any] = {"states": self.starts}
         if self.fixed_map is None:
@@ -720,7 +728,10 @@ class Validator:
         best = infos["ctor"].copy()
         coverage = np.zeros(len(self.runs))
         for t in range(self.steps):
-            actions = learner.q_values(obs).argmax(axis=-1)
+            q = learner.q_values(obs)
+            if self.action_mask:
+                q = np.where(infos["action_mask"].astype(bool), q, -np.inf)
+            actions = q.argmax(axis=-1)
             obs, _, _, truncations, infos = self.env.step(actions)
             now = infos["final_info"] if truncations.any() else infos
             best = np.maximum(best, now["ctor"])
@@ -1150,7 +1161,8 @@ def _train(config: TrainConfig) -> Path:
             env_s = wait_s = 0.0
             pending = False  # the updates due after the previous observe have not run
             for t in range(config.episode_length):
-                actions = learner.act(obs)
+                legal = infos["action_mask"] if config.action_mask else None
+                actions = learner.act(obs, action_mask=legal)
                 taught = None
                 if teacher is not None:
                     taught = teacher.actions(infos["state"])
@@ -1185,8 +1197,9 @@ def _train(config: TrainConfig) -> Path:
                     room = config.value_ceiling * optimum_ctor[:, None] - ctor_best
                     ceilings = env_config.reward_scale * np.maximum(room, 0.0)
                 learner.observe(
-                    obs, actions, rewards, final_obs, terminations, truncations, taught, ceilings
-                )
+                    obs, actions, rewards, final_obs, terminations, truncations, taught, ceilings,
+                    legal, now["action_mask"] if config.action_mask else None,
+                )  # fmt: skip
                 returns += rewards
                 coverage += now["coverage_score"]
                 if stepper is None or last:  # a round ends with no update left pending

@@ -36,6 +36,7 @@ INFO_KEYS = (
     "observed_relevance",
     "ctor",
     "blocked",
+    "action_mask",
     "coverage_score",
 )
 
@@ -65,7 +66,7 @@ class BatchedSwarmPatrol:
     ## Infos
     A dict of arrays, the per-agent infos of ``SwarmPatrolEnv`` stacked: ``state (E, N, 6)``,
     ``footprint (E, N, 4, 2)``, ``footprint_area``, ``k``, ``observed_relevance``, ``ctor``,
-    ``blocked`` ``(E, N)`` and ``coverage_score (E,)``.
+    ``blocked`` ``(E, N)``, ``action_mask (E, N, 12)`` int8 and ``coverage_score (E,)``.
 
     ## Auto-reset
     A copy whose episode ends (truncation after ``max_cycles`` steps) starts a new one in
@@ -307,6 +308,7 @@ class BatchedSwarmPatrol:
             "observed_relevance": values[..., 2].copy(),
             "ctor": values[..., 3].copy(),
             "blocked": world.blocked.copy(),
+            "action_mask": world.action_mask.copy(),
             "coverage_score": world.score.copy(),
         }
 

@@ -138,6 +138,7 @@ def test_info_keys() -> None:
         for key in ("footprint_area", "k", "observed_relevance", "ctor", "coverage_score"):
             assert isinstance(info[key], float)
         assert info["blocked"] is False
+        assert info["action_mask"].shape == (12,) and info["action_mask"].dtype == np.int8
 
 
 def test_read_only_views() -> None:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from evaluation import patrol, static, swarm
+from swarm_patrol.experiments import read_optima
 from swarm_patrol.reporting import markdown_table, prepare_out, write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,6 +46,37 @@ def test_static_quick(tmp_path: Path) -> None:
     # A non-empty --out is refused without --overwrite.
     assert static.main(["--quick", "--out", str(out)]) == 2
     assert static.main(["--quick", "--out", str(out), "--overwrite", "--runs", "1"]) == 0
+
+
+def test_static_reuses_recorded_optima_and_checks_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """--optima-from gives the searched optima back unchanged; a file from other maps, a
+    tampered value or missing seeds are refused by name."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    quick = ["--quick", "--compare", "random"]
+    assert static.main([*quick, "--out", str(first)]) == 0
+    maps = first / "maps.csv"
+    assert static.main([*quick, "--out", str(second), "--optima-from", str(maps)]) == 0
+    assert (second / "maps.csv").read_text() == maps.read_text()
+    assert (second / "summary.csv").read_text() == (first / "summary.csv").read_text()
+    rows = list(csv.DictReader(maps.open()))
+    seeds = [int(r["map_seed"]) for r in rows]
+    known = read_optima(maps, seeds, (8, 16, 32))
+    assert sorted(known[seeds[0]]) == [8, 16]  # K = 32 is not in the file: searched again
+    with pytest.raises(ValueError, match=r"lacks map seeds \[12345\]"):
+        read_optima(maps, [12345], (8,))
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_optima(tmp_path / "none.csv", seeds, (8,))
+    rows[1]["optimum_k8"] = str(float(rows[1]["optimum_k8"]) * 1.01)
+    tampered = tmp_path / "tampered.csv"
+    with tampered.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    args = [*quick, "--out", str(tmp_path / "third"), "--optima-from", str(tampered)]
+    assert static.main(args) == 2
+    assert "is not its state's CTOR on this map" in capsys.readouterr().err
 
 
 def test_patrol_quick_with_workers(tmp_path: Path) -> None:

@@ -282,6 +282,8 @@ def assert_same_step(a: tuple, b: tuple, where: str) -> None:
         np.testing.assert_array_equal(info["state"], other["state"], err_msg=where)
         np.testing.assert_array_equal(info["footprint"], other["footprint"], err_msg=where)
         assert info["blocked"] is other["blocked"], where
+        assert info["action_mask"].dtype == other["action_mask"].dtype == np.int8
+        np.testing.assert_array_equal(info["action_mask"], other["action_mask"], err_msg=where)
         for key in ("footprint_area", "k", "observed_relevance", "ctor", "coverage_score"):
             assert type(other[key]) is float
             assert info[key] == pytest.approx(other[key], rel=0, abs=SUM_TOL), (where, key)

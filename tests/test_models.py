@@ -58,3 +58,23 @@ def test_shipped_policy_loads_and_acts(name: str) -> None:
     for episode in episodes:
         assert episode.actions.min() >= 0 and episode.actions.max() < 12
         assert not np.array_equal(episode.states[0], episode.states[-1])
+
+
+@pytest.mark.parametrize("name", ["static_n1", "dynamic_n4_shared"])
+def test_masked_policy_never_repeats_a_blocked_action(name: str) -> None:
+    """With the infos' action_mask (the default) a shipped policy never takes an action a
+    range blocks (no separation here, so nothing else blocks one); the plain argmax does
+    on these starts (static_n1 runs into a tilt or zoom limit), so the mask is what
+    removes them."""
+    policy = load_policy(ROOT / "models" / name / "policy.pt")
+    n = SHIPPED[name][0]
+    config = EnvConfig.from_dict(policy.env_config).replace(n_drones=n, max_cycles=100)
+    seeds = map_seeds("validation", 2)
+    maps = [random_relevance_map(config.map_shape, s) for s in seeds for _ in range(4)]
+    starts = [start_states(0, s, run, config) for s in seeds for run in range(4)]
+    path = str(ROOT / "models" / name / "policy.pt")
+    masked = run_episodes(config, path, maps, starts, list(range(8)))
+    assert not any(episode.blocked.any() for episode in masked)
+    if name == "static_n1":
+        plain = run_episodes(config, path, maps, starts, list(range(8)), action_mask=False)
+        assert any(episode.blocked.any() for episode in plain)

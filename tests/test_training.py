@@ -736,3 +736,26 @@ def test_the_coverage_reward_config_trains_a_patrol_run(tmp_path: Path) -> None:
     assert 0.0 < float(validated[-1]["val_coverage"]) < 1.0
     with pytest.raises(ValueError, match="reward='coverage' needs mode='dynamic'"):
         tiny(tmp_path, "static", env_config=config_file).make_env_config()
+
+
+def test_action_mask_training_never_takes_a_blocked_action(tmp_path: Path) -> None:
+    """--action-mask: exploration, the greedy choice and validation keep to the legal
+    actions, so every stored action was legal in its state; the replay holds each
+    state's mask (every action, without the option), and the run is reproducible."""
+    options = {"save_replay": True, "seed": 3, "total_steps": 400}
+    masked = train(tiny(tmp_path, "masked", action_mask=True, **options))
+    again = train(tiny(tmp_path, "again", action_mask=True, **options))
+    plain = train(tiny(tmp_path, "plain", **options))
+    assert (masked / "metrics.csv").read_bytes() == (again / "metrics.csv").read_bytes()
+    assert json.loads((masked / "config.json").read_text())["train"]["action_mask"] is True
+
+    def replay(run: Path) -> dict:
+        return load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]["replays"][0]
+
+    arrays = replay(masked)["arrays"]
+    actions = arrays["actions"].numpy()
+    legal = arrays["masks"].numpy().astype(np.int64)
+    assert ((legal >> actions) & 1).all()  # every action taken was legal in its state
+    assert (legal != 0xFFFF).all() and (legal != (1 << 12) - 1).any()  # real masks, some block
+    unmasked = replay(plain)["arrays"]
+    assert (unmasked["masks"].numpy() == 0xFFFF).all()

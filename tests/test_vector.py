@@ -36,7 +36,7 @@ def assert_infos_match(batch: dict, infos: list[dict], agents: list[str], where:
                 assert batch[key][e] == pytest.approx(info[agents[0]][key], abs=TOL), where
                 continue
             expected = np.array([info[a][key] for a in agents])
-            if key in ("state", "footprint", "blocked"):
+            if key in ("state", "footprint", "blocked", "action_mask"):
                 np.testing.assert_array_equal(batch[key][e], expected, err_msg=where)
             else:
                 np.testing.assert_allclose(batch[key][e], expected, rtol=0, atol=TOL, err_msg=where)

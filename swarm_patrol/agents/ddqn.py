@@ -36,7 +36,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from swarm_patrol.agents.networks import NETWORKS, q_forward
-from swarm_patrol.agents.replay import ReplaySample
+from swarm_patrol.agents.replay import ReplaySample, allowed_actions
 
 LOSSES = ("mse", "huber")
 TARGETS = ("double", "target", "clipped")
@@ -318,7 +318,10 @@ def max_target(
 
 
 def advantage_correction(
-    q_target: torch.Tensor, actions: torch.Tensor, alpha: float
+    q_target: torch.Tensor,
+    actions: torch.Tensor,
+    alpha: float,
+    allowed: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """alpha (max_b Q_target(s, b) - Q_target(s, a)): what advantage learning takes off
     the target of a transition (s, a) (Bellemare et al. 2016, eq. of the operator T_AL).
@@ -332,9 +335,12 @@ def advantage_correction(
         q_target: ``(B, A)`` target-network Q-values of s.
         actions: ``(B,)`` the actions taken.
         alpha: in [0, 1).
+        allowed: ``(B, A)`` bool, the actions legal in s (the max runs over them), or
+            None for all.
     """
     taken = q_target.gather(1, actions.unsqueeze(1)).squeeze(1)
-    return alpha * (q_target.max(dim=1).values - taken)
+    best = q_target if allowed is None else q_target.masked_fill(~allowed, -math.inf)
+    return alpha * (best.max(dim=1).values - taken)
 
 
 def td_loss(
@@ -391,6 +397,9 @@ def ddqn_loss(
     its bootstrap capped at the batch's ``ceilings`` where it carries them, less the
     advantage-learning correction with ``advantage_alpha`` > 0), plus
     ``teacher_weight`` x :func:`margin_loss` where the batch carries teacher actions.
+    Where the batch carries action masks, the target's argmax (or max) over s' and the
+    correction's max over s run over the actions legal there; a mask that allows every
+    action changes nothing.
 
     Returns:
         The scalar loss (differentiable in ``online``'s parameters) and the ``(B,)``
@@ -400,10 +409,16 @@ def ddqn_loss(
     q_all = q_forward(online, batch.obs, constant)
     q_taken = q_all.gather(1, batch.actions.unsqueeze(1)).squeeze(1)
     discount = config.gamma**config.n_step  # the transitions hold n-step returns
+    n_actions = q_all.shape[1]
     with torch.no_grad():
         q_target_next = q_forward(target, batch.next_obs, constant)
+        if batch.next_masks is not None:
+            illegal_next = ~allowed_actions(batch.next_masks, n_actions)
+            q_target_next = q_target_next.masked_fill(illegal_next, -math.inf)
         if config.target in ("double", "clipped"):
             q_online_next = q_forward(online, batch.next_obs, constant)
+            if batch.next_masks is not None:
+                q_online_next = q_online_next.masked_fill(illegal_next, -math.inf)
             rule = double_dqn_target if config.target == "double" else clipped_double_target
             y = rule(
                 q_online_next, q_target_next, batch.rewards, batch.dones, discount, batch.ceilings
@@ -412,7 +427,10 @@ def ddqn_loss(
             y = max_target(q_target_next, batch.rewards, batch.dones, discount, batch.ceilings)
         if config.advantage_alpha > 0:
             q_target_now = q_forward(target, batch.obs, constant)
-            y = y - advantage_correction(q_target_now, batch.actions, config.advantage_alpha)
+            allowed = None if batch.masks is None else allowed_actions(batch.masks, n_actions)
+            y = y - advantage_correction(
+                q_target_now, batch.actions, config.advantage_alpha, allowed
+            )
     loss = td_loss(q_taken, y, config.loss, config.huber_delta)
     if config.teacher_weight > 0 and batch.teacher_actions is not None:
         teacher = margin_loss(q_all, batch.teacher_actions, config.teacher_margin)

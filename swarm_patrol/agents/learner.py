@@ -33,7 +33,7 @@ from torch import nn
 
 from swarm_patrol.agents.ddqn import DDQNConfig, gradient_step, make_adam, soft_update_
 from swarm_patrol.agents.networks import N_ACTIONS, OBS_SIZE, QNetworkStack
-from swarm_patrol.agents.replay import ReplayMemory
+from swarm_patrol.agents.replay import ALL_ACTIONS, ReplayMemory, mask_bits
 
 WEIGHTS = ("shared", "independent")
 STATE_VERSION = 1
@@ -181,13 +181,21 @@ class MultiDroneDDQN:
         out = self.online.forward_drones(x).cpu().numpy()
         return out[0] if np.asarray(obs).ndim == 4 else out
 
-    def act(self, obs: np.ndarray, epsilon: float | None = None) -> np.ndarray:
+    def act(
+        self,
+        obs: np.ndarray,
+        epsilon: float | None = None,
+        action_mask: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Epsilon-greedy actions of all drones (eq. 8), one forward pass for all.
 
         Args:
             obs: ``(N, C, 64, 64)`` or ``(E, N, C, 64, 64)`` observations.
             epsilon: Probability of a uniformly random action, per drone; None uses
                 the schedule (:attr:`epsilon`). 0 is greedy (ties go to the lowest id).
+            action_mask: ``(N, A)`` or ``(E, N, A)`` 0/1, the actions each drone may
+                take (the env's ``infos["action_mask"]``): the random action is uniform
+                over them and the greedy one the best of them. None: every action.
 
         Returns:
             int64 actions of shape ``(N,)`` or ``(E, N)``.
@@ -198,12 +206,28 @@ class MultiDroneDDQN:
         lead = np.asarray(obs).shape[:-3]
         # Draw the same random numbers whatever epsilon is, so runs stay comparable.
         explore = self.rng.random(lead) < eps
-        random_actions = self.rng.integers(0, self.n_actions, size=lead)
+        allowed = None
+        if action_mask is None:
+            random_actions = self.rng.integers(0, self.n_actions, size=lead)
+        else:
+            allowed = np.asarray(action_mask).astype(bool)
+            if allowed.shape != (*lead, self.n_actions):
+                raise ValueError(
+                    f"action_mask must have shape {(*lead, self.n_actions)}, got {allowed.shape}"
+                )
+            counts = allowed.sum(axis=-1)
+            if (counts == 0).any():
+                raise ValueError("action_mask forbids every action of some drone")
+            # The k-th allowed action, k uniform in [0, count): one draw per drone.
+            k = (self.rng.random(lead) * counts).astype(np.int64)
+            random_actions = (np.cumsum(allowed, axis=-1) > k[..., None]).argmax(axis=-1)
         if eps >= 1.0:
             self._obs_batch(obs)  # validate only
             return random_actions.astype(np.int64)
-        greedy = self.q_values(obs).argmax(axis=-1)
-        return np.where(explore, random_actions, greedy).astype(np.int64)
+        q = self.q_values(obs)
+        if allowed is not None:
+            q = np.where(allowed, q, -np.inf)
+        return np.where(explore, random_actions, q.argmax(axis=-1)).astype(np.int64)
 
     # ----------------------------------------------------------------- learning
 
@@ -217,6 +241,8 @@ class MultiDroneDDQN:
         truncations: np.ndarray | None = None,
         teacher_actions: np.ndarray | None = None,
         ceilings: np.ndarray | None = None,
+        masks: np.ndarray | None = None,
+        next_masks: np.ndarray | None = None,
     ) -> None:
         """Store one joint step of every drone (and of every environment copy).
 
@@ -238,6 +264,10 @@ class MultiDroneDDQN:
         ``ceilings`` (same shape, ``inf`` for none) bound the value of ``next_obs``: the
         target caps its bootstrap there (:func:`~swarm_patrol.agents.ddqn.cap_values`);
         with n > 1 a stored transition takes the ceiling of its s_{t+n}.
+        ``masks`` and ``next_masks`` (shape of ``actions`` plus ``(A,)``, 0/1; the env's
+        ``infos["action_mask"]`` before and after the step) are the actions legal in
+        ``obs`` and ``next_obs``; the target then bootstraps over the legal actions of s'
+        only. None: every action (with n > 1: of s_t and s_{t+n}).
         """
         tail = self._obs_tail()
         o = self._as_env_drone(obs, "obs", tail)
@@ -259,6 +289,14 @@ class MultiDroneDDQN:
             cap = np.full(a.shape, np.inf, dtype=np.float32)
         else:  # the replay refuses NaN
             cap = self._as_env_drone(ceilings, "ceilings", ())
+        fields = []
+        for name, given in (("masks", masks), ("next_masks", next_masks)):
+            if given is None:
+                fields.append(np.full(a.shape, ALL_ACTIONS, dtype=np.uint16))
+                continue
+            given = self._as_env_drone(given, name, (self.n_actions,))
+            fields.append(mask_bits(given))
+        legal, next_legal = fields
         e = o.shape[0]
         for name, arr in (
             ("next_obs", o2),
@@ -267,6 +305,8 @@ class MultiDroneDDQN:
             ("dones", d),
             ("teacher_actions", teach),
             ("ceilings", cap),
+            ("masks", legal),
+            ("next_masks", next_legal),
         ):
             if arr.shape[0] != e:
                 raise ValueError(f"{name} has {arr.shape[0]} environment copies, obs has {e}")
@@ -284,18 +324,21 @@ class MultiDroneDDQN:
         self.env_steps += e
         n_step = self.config.n_step
         if n_step == 1:
-            self._store(o, a, r, o2, d, teach, cap)
+            self._store(o, a, r, o2, d, teach, cap, legal, next_legal)
             return
         # callers reuse buffers: copy
-        self._window.append((o.copy(), a.copy(), r.copy(), d.copy(), teach.copy()))
+        self._window.append((o.copy(), a.copy(), r.copy(), d.copy(), teach.copy(), legal))
         if len(self._window) == n_step:
-            first_obs, first_actions, _, _, first_teach = self._window[0]
+            first_obs, first_actions, _, _, first_teach, first_legal = self._window[0]
             returns = np.zeros(r.shape, dtype=np.float64)
             alive = np.ones(r.shape, dtype=bool)
-            for k, (_, _, rk, dk, _) in enumerate(self._window):
+            for k, (_, _, rk, dk, _, _) in enumerate(self._window):
                 returns += np.where(alive, self.config.gamma**k * rk, 0.0)
                 alive &= ~dk.astype(bool)
-            self._store(first_obs, first_actions, returns, o2, ~alive, first_teach, cap)
+            self._store(
+                first_obs, first_actions, returns, o2, ~alive, first_teach, cap, first_legal,
+                next_legal,
+            )  # fmt: skip
             self._window.popleft()
         if ended:
             self._window.clear()
@@ -309,6 +352,8 @@ class MultiDroneDDQN:
         d: np.ndarray,
         teach: np.ndarray,
         cap: np.ndarray,
+        legal: np.ndarray,
+        next_legal: np.ndarray,
     ) -> None:
         """Add ``(E, N, ...)`` transitions to the replay memories."""
         tail = self._obs_tail()
@@ -323,10 +368,15 @@ class MultiDroneDDQN:
                 d.reshape(n),
                 teach.reshape(n),
                 cap.reshape(n),
+                legal.reshape(n),
+                next_legal.reshape(n),
             )
         else:
             for g, memory in enumerate(self.replays):
-                memory.add(o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g], teach[:, g], cap[:, g])
+                memory.add(
+                    o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g], teach[:, g], cap[:, g],
+                    legal[:, g], next_legal[:, g],
+                )  # fmt: skip
 
     def update(self) -> dict[str, float]:
         """One Double-DQN gradient step of every network, then the soft update (eq. 13).

@@ -18,7 +18,8 @@ flushes and fsyncs it, then ``os.replace``-s it over the target, so a crash leav
 old checkpoint or the new one, never half of one.
 
 :func:`load_policy` returns a :class:`Policy`, the greedy policy a ~ argmax_a Q(s, a)
-(eq. 8 with epsilon = 0) over PettingZoo-style dicts keyed ``drone_0 ... drone_{N-1}``.
+(eq. 8 with epsilon = 0) over PettingZoo-style dicts keyed ``drone_0 ... drone_{N-1}``,
+taken over the actions of ``infos[agent]["action_mask"]`` when the caller passes infos.
 It needs only this package (numpy and torch), not the training code or the environment.
 """
 
@@ -423,10 +424,15 @@ class Policy:
         return {name: q_np[i] for i, name in enumerate(names)}
 
     @torch.no_grad()
-    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+    def act_batch(
+        self, observations: np.ndarray, action_mask: np.ndarray | None = None
+    ) -> np.ndarray:
         """Greedy actions ``(E, N)`` of ``(E, N, C, 64, 64)`` observations (E copies of the
         N drones ``drone_0 .. drone_{N-1}``, as :class:`swarm_patrol.vector.
-        BatchedSwarmPatrol` returns them), in one forward pass; ties go to the lowest id."""
+        BatchedSwarmPatrol` returns them), in one forward pass; ties go to the lowest id.
+
+        With ``action_mask (E, N, n_actions)`` (the batched env's ``infos["action_mask"]``)
+        each drone chooses among the actions its mask allows."""
         x_np = np.asarray(observations, dtype=np.float32)
         shape = (self.in_channels, OBS_SIZE, OBS_SIZE)
         if x_np.ndim != 5 or x_np.shape[2:] != shape:
@@ -437,15 +443,40 @@ class Policy:
                 f"this checkpoint has independent weights for {self.n_drones} drones, got {n}"
             )
         x = torch.as_tensor(x_np, device=self.network.device)
-        q = self.network.forward_drones(x)
-        return q.argmax(dim=-1).cpu().numpy().astype(np.int64)
+        q = self.network.forward_drones(x).cpu().numpy()
+        if action_mask is not None:
+            q = masked_q(q, action_mask)
+        return q.argmax(axis=-1).astype(np.int64)
 
     def __call__(
         self, observations: Mapping[str, np.ndarray], infos: Mapping[str, Any] | None = None
     ) -> dict[str, int]:
-        """Greedy actions ``{agent: argmax_a Q(obs, a)}`` (ties go to the lowest id)."""
-        del infos  # the policy acts on observations alone
-        return {name: int(np.argmax(q)) for name, q in self.q_values(observations).items()}
+        """Greedy actions ``{agent: argmax_a Q(obs, a)}`` (ties go to the lowest id).
+
+        Where ``infos[agent]`` holds an ``action_mask`` (as :class:`swarm_patrol.
+        SwarmPatrolEnv` gives it), the argmax runs over the actions it allows; the mask
+        comes from the drone's own state, never from the map. Pass no ``infos`` for the
+        argmax over every action."""
+        actions = {}
+        for name, q in self.q_values(observations).items():
+            mask = (infos or {}).get(name, {}).get("action_mask")
+            actions[name] = int(np.argmax(q if mask is None else masked_q(q, mask)))
+        return actions
+
+
+def masked_q(q: np.ndarray, action_mask: np.ndarray) -> np.ndarray:
+    """``q (..., A)`` with the actions ``action_mask (..., A)`` forbids set to -inf.
+
+    Raises:
+        ValueError: If the shapes differ or a mask forbids every action.
+    """
+    mask = np.asarray(action_mask)
+    if mask.shape != q.shape:
+        raise ValueError(f"action_mask has shape {mask.shape}, expected {q.shape}")
+    allowed = mask.astype(bool)
+    if not allowed.any(axis=-1).all():
+        raise ValueError("action_mask forbids every action of some drone")
+    return np.where(allowed, q, -np.inf)
 
 
 def load_policy(path: str | os.PathLike[str], device: torch.device | str = "cpu") -> Policy:

@@ -47,6 +47,9 @@ class ReplaySample(NamedTuple):
         ceilings: float32 ``(B,)``, an upper bound on the value of s' that the target
             caps its bootstrap at (``inf`` where none was given); None for memories built
             by hand.
+        masks, next_masks: int64 ``(B,)`` bit fields of the actions legal in s and in s'
+            (bit a set: action a is allowed; :data:`ALL_ACTIONS` where none was given);
+            None for memories built by hand.
     """
 
     obs: torch.Tensor
@@ -56,6 +59,28 @@ class ReplaySample(NamedTuple):
     dones: torch.Tensor
     teacher_actions: torch.Tensor | None = None
     ceilings: torch.Tensor | None = None
+    masks: torch.Tensor | None = None
+    next_masks: torch.Tensor | None = None
+
+
+#: The bit field of a state where every action is legal (up to 16 actions).
+ALL_ACTIONS = 0xFFFF
+
+
+def mask_bits(masks: np.ndarray) -> np.ndarray:
+    """``(..., A)`` 0/1 action masks (A <= 16) as uint16 bit fields ``(...)``, bit a for
+    action a."""
+    masks = np.asarray(masks)
+    if masks.shape[-1] > 16:
+        raise ValueError(f"action masks hold at most 16 actions, got {masks.shape[-1]}")
+    weights = (1 << np.arange(masks.shape[-1])).astype(np.uint16)
+    return (masks.astype(bool).astype(np.uint16) * weights).sum(axis=-1).astype(np.uint16)
+
+
+def allowed_actions(bits: torch.Tensor, n_actions: int) -> torch.Tensor:
+    """``(B, n_actions)`` bool: which actions bit fields ``bits (B,)`` allow."""
+    shifts = torch.arange(n_actions, device=bits.device)
+    return ((bits.unsqueeze(1) >> shifts) & 1).bool()
 
 
 class ReplayMemory:
@@ -121,6 +146,8 @@ class ReplayMemory:
         self._dones = np.zeros(cap, dtype=np.uint8)
         self._teacher = np.full(cap, -1, dtype=np.int8)
         self._ceilings = np.full(cap, np.inf, dtype=np.float32)
+        self._masks = np.full(cap, ALL_ACTIONS, dtype=np.uint16)
+        self._next_masks = np.full(cap, ALL_ACTIONS, dtype=np.uint16)
         self._pos = 0
         self._size = 0
         self.rng = np.random.default_rng(seed)
@@ -146,6 +173,8 @@ class ReplayMemory:
             "dones": self._dones,
             "teacher": self._teacher,
             "ceilings": self._ceilings,
+            "masks": self._masks,
+            "next_masks": self._next_masks,
         }
 
     def _encode(self, obs: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -179,6 +208,8 @@ class ReplayMemory:
         dones: np.ndarray,
         teacher_actions: np.ndarray | None = None,
         ceilings: np.ndarray | None = None,
+        masks: np.ndarray | None = None,
+        next_masks: np.ndarray | None = None,
     ) -> None:
         """Store M transitions given as arrays with leading axis M.
 
@@ -193,6 +224,8 @@ class ReplayMemory:
             teacher_actions: ``(M,)`` a teacher's action in s, -1 for none; None: none.
             ceilings: ``(M,)`` upper bounds on the value of s' (not NaN; ``inf`` for
                 none); None: none.
+            masks, next_masks: ``(M,)`` bit fields (:func:`mask_bits`) of the actions
+                legal in s and in s', each allowing at least one; None: every action.
         """
         obs = np.asarray(obs)
         next_obs = np.asarray(next_obs)
@@ -205,6 +238,20 @@ class ReplayMemory:
             ceiling = np.full(max(m, 0), np.inf, dtype=np.float32)
         else:
             ceiling = np.asarray(ceilings, dtype=np.float32)
+        bit_fields = []
+        for name, given in (("masks", masks), ("next_masks", next_masks)):
+            field = np.full(max(m, 0), ALL_ACTIONS) if given is None else np.asarray(given)
+            if field.size and (
+                not np.issubdtype(field.dtype, np.integer)
+                or field.min() < 1
+                or field.max() > ALL_ACTIONS
+            ):
+                raise ValueError(
+                    f"{name} must be bit fields in [1, {ALL_ACTIONS}] (at least one legal "
+                    "action each)"
+                )
+            bit_fields.append(field)
+        legal, next_legal = bit_fields
         for arr_name, arr, shape in (
             ("obs", obs, (m, *self.obs_shape)),
             ("next_obs", next_obs, (m, *self.obs_shape)),
@@ -213,6 +260,8 @@ class ReplayMemory:
             ("dones", dones, (m,)),
             ("teacher_actions", teacher, (m,)),
             ("ceilings", ceiling, (m,)),
+            ("masks", legal, (m,)),
+            ("next_masks", next_legal, (m,)),
         ):
             if m < 0 or arr.shape != shape:
                 raise ValueError(
@@ -234,10 +283,12 @@ class ReplayMemory:
         if m == 0:
             return
         if m > self.capacity:  # only the newest `capacity` survive anyway
-            obs, next_obs, actions, rewards, dones, teacher, ceiling = (
+            obs, next_obs, actions, rewards, dones, teacher, ceiling, legal, next_legal = (
                 a[-self.capacity :]
-                for a in (obs, next_obs, actions, rewards, dones, teacher, ceiling)
-            )
+                for a in (
+                    obs, next_obs, actions, rewards, dones, teacher, ceiling, legal, next_legal
+                )
+            )  # fmt: skip
             m = self.capacity
         obs_dense, obs_bits, obs_const = self._encode(obs, "obs")
         next_dense, next_bits, next_const = self._encode(next_obs, "next_obs")
@@ -253,6 +304,8 @@ class ReplayMemory:
         self._dones[idx] = dones.astype(bool)
         self._teacher[idx] = teacher
         self._ceilings[idx] = ceiling
+        self._masks[idx] = legal
+        self._next_masks[idx] = next_legal
         self._pos = int((self._pos + m) % self.capacity)
         self._size = min(self._size + m, self.capacity)
 
@@ -290,6 +343,8 @@ class ReplayMemory:
             dones=torch.from_numpy(self._dones[idx].astype(np.float32)).to(device),
             teacher_actions=torch.from_numpy(self._teacher[idx].astype(np.int64)).to(device),
             ceilings=torch.from_numpy(self._ceilings[idx]).to(device),
+            masks=torch.from_numpy(self._masks[idx].astype(np.int64)).to(device),
+            next_masks=torch.from_numpy(self._next_masks[idx].astype(np.int64)).to(device),
         )
 
     def sample(self, batch_size: int, device: torch.device | str = "cpu") -> ReplaySample:
@@ -338,8 +393,10 @@ class ReplayMemory:
             )
         n = int(state["size"])
         for k, a in self._arrays().items():
-            if k in state["arrays"]:  # older memories lack constant channels, teacher, ceilings
+            if k in state["arrays"]:  # older memories lack constant channels, teacher, ...
                 a[:n] = state["arrays"][k].numpy()
+            elif k in ("masks", "next_masks"):
+                a[:n] = ALL_ACTIONS
             elif k == "teacher":
                 a[:n] = -1
             elif k == "ceilings":

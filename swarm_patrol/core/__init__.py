@@ -15,6 +15,7 @@ from swarm_patrol.core.kinematics import (
     Action,
     DroneStates,
     Lattice,
+    action_masks,
     enforce_separation,
     propose,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "Action",
     "DroneStates",
     "Lattice",
+    "action_masks",
     "cell_centres",
     "coverage_score",
     "enforce_separation",

@@ -203,6 +203,30 @@ def propose(
     return new, blocked
 
 
+def action_masks(
+    xy: np.ndarray, index: np.ndarray, lattice: Lattice, config: EnvConfig
+) -> np.ndarray:
+    """``(..., 12)`` int8 masks, 1 where an action moves the drone: what :func:`propose`
+    does not block, ``xy (..., 2)`` and ``index (..., 4)`` being the drones' states.
+
+    The mask reads the drone's own state only (its position and its altitude, tilt and
+    focal-length indices), never the map or the other drones, so separation can still
+    block a legal action. Yaw wraps, so rotations are always legal.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    index = np.asarray(index, dtype=np.int64)
+    k = lattice.size
+    out = np.empty((*index.shape[:-1], N_ACTIONS), dtype=np.int8)
+    target = xy[..., None, :] + lattice.delta * lattice.directions[index[..., 1]]
+    limits = np.array([config.width, config.height])
+    tol = EDGE_TOLERANCE * limits
+    out[..., :4] = ((target >= -tol) & (target <= limits + tol)).all(axis=-1)
+    moved = index[..., None, :] + INDEX_STEPS[4:]
+    moved[..., 1] %= k
+    out[..., 4:] = ((moved >= 0) & (moved < k)).all(axis=-1)
+    return out
+
+
 def neighbours(
     states: DroneStates, lattice: Lattice, config: EnvConfig
 ) -> tuple[DroneStates, np.ndarray]:

@@ -255,6 +255,31 @@ def _propose(e, i, action, par, lat, directions, steps, xy, idx):
 
 
 @_jit
+def action_masks(par, directions, steps, xy, idx, out):
+    """kinematics.action_masks of every drone of every copy into ``out (E, N, A)`` int8:
+    1 where :func:`_propose` would not block the action (the same tests, not applied)."""
+    size = directions.shape[0]
+    w, h, tx, ty, delta = par[WIDTH], par[HEIGHT], par[EDGE_X], par[EDGE_Y], par[DELTA]
+    for e in range(xy.shape[0]):
+        for i in range(xy.shape[1]):
+            heading = idx[e, i, 1]
+            for a in range(4):
+                px = xy[e, i, 0] + delta * directions[heading, a, 0]
+                py = xy[e, i, 1] + delta * directions[heading, a, 1]
+                inside = not (px < -tx or px > w + tx or py < -ty or py > h + ty)
+                out[e, i, a] = 1 if inside else 0
+            for a in range(4, steps.shape[0]):
+                legal = 1
+                for j in range(4):
+                    value = idx[e, i, j] + steps[a, j]
+                    if j == 1:
+                        value %= size  # yaw wraps modulo 2 pi
+                    if value < 0 or value >= size:
+                        legal = 0
+                out[e, i, a] = legal
+
+
+@_jit
 def _separate(e, old_xy, old_idx, lat, separation, xy, idx, blocked):
     """kinematics.enforce_separation, in place: drones resolved in agent order."""
     n = xy.shape[1]

@@ -56,7 +56,8 @@ class FastWorld:
     After :meth:`load` or :meth:`step`, the per-drone arrays ``states (E, N, 6)``,
     ``corners (E, N, 4, 2)``, ``values (E, N, 5)`` (columns :data:`VALUE_NAMES`: footprint
     area, k, observed relevance and CTOR of the new state on M_t, and the step's reward),
-    ``blocked (E, N)`` and ``score (E,)`` describe the new states; the next call overwrites
+    ``blocked (E, N)``, ``action_mask (E, N, 12)`` and ``score (E,)`` describe the new
+    states; the next call overwrites
     them. ``relevance``, ``mask`` and the spans ``lo``, ``hi`` are the world itself.
 
     Args:
@@ -131,6 +132,8 @@ class FastWorld:
         self.states = np.zeros((e, n, 6))
         self.values = np.zeros((e, n, kn.N_VALUES))
         self.blocked = np.zeros((e, n), dtype=bool)
+        #: ``(E, N, 12)`` int8: the actions no range blocks from each drone's state.
+        self.action_mask = np.ones((e, n, len(INDEX_STEPS)), dtype=np.int8)
         self.score = np.ones(e)
         self.threads = max(1, min(int(threads), num_envs))
         bounds = np.linspace(0, num_envs, self.threads + 1).round().astype(int).tolist()
@@ -171,6 +174,7 @@ class FastWorld:
         )  # fmt: skip
         copies = np.asarray(copies, dtype=np.int64)
         self.best[copies] = self.values[copies, :, 3]  # the start counts
+        kn.action_masks(self.par, self.directions, self.steps, self.xy, self.idx, self.action_mask)
         self._camera(obs, copies)
         self._best_plane(obs, copies)
 
@@ -232,6 +236,7 @@ class FastWorld:
                 self.lo, self.hi, self.relevance, self.sum_rel, mask_in, mask_out,
                 self.config.reward_scale, self.values,
             )  # fmt: skip
+        kn.action_masks(self.par, self.directions, self.steps, self.xy, self.idx, self.action_mask)
         self._camera(obs)
         self._best_plane(obs)
         if mask_out is not mask_in:

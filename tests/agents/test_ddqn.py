@@ -358,3 +358,37 @@ def test_fold_can_be_turned_off_and_old_configs_read_as_off() -> None:
     assert torch.equal(
         ddqn_loss(online, target, varied, on)[0], ddqn_loss(online, target, batch, on)[0]
     )
+
+
+def test_ddqn_loss_bootstraps_over_the_legal_actions_by_hand() -> None:
+    """Masks in the batch restrict every target's choice at s' (and advantage learning's
+    max at s) to the legal actions; masks that allow every action change nothing."""
+    online, target, batch = _two_transitions()
+    config = DDQNConfig(gamma=0.5)
+    everything = batch._replace(masks=torch.tensor([3, 3]), next_masks=torch.tensor([3, 3]))
+    for rule in ("double", "target", "clipped"):
+        cfg = DDQNConfig(gamma=0.5, target=rule)
+        assert torch.equal(ddqn_loss(online, target, everything, cfg)[0],
+                           ddqn_loss(online, target, batch, cfg)[0])  # fmt: skip
+    # s'_0 allows only action 1 (bit 1): eq. 12 takes it (online 1, target 20): y_0 = 11.
+    only_1 = batch._replace(next_masks=torch.tensor([2, 3]))
+    loss, _ = ddqn_loss(online, target, only_1, config)
+    assert loss.item() == ((2 - 11) ** 2 + (0 - 2) ** 2) / 2
+    # Eq. 11 over action 0 alone (target 10): y_0 = 6; the clipped rule min(10, 3) = 3.
+    only_0 = batch._replace(next_masks=torch.tensor([1, 3]))
+    loss_max, _ = ddqn_loss(online, target, only_0, DDQNConfig(gamma=0.5, target="target"))
+    assert loss_max.item() == ((2 - 6) ** 2 + (0 - 2) ** 2) / 2
+    loss_clip, _ = ddqn_loss(online, target, only_0, DDQNConfig(gamma=0.5, target="clipped"))
+    assert loss_clip.item() == ((2 - 2.5) ** 2 + (0 - 2) ** 2) / 2
+    # Advantage learning: s_0's values (4, 1), it took action 1; with action 0 illegal
+    # at s_0 the max is 1 and the gap 0, so y_0 stays eq. 12's 6.
+    with torch.no_grad():
+        target.table[0] = torch.tensor([4.0, 1.0])
+        target.table[1] = torch.tensor([2.0, 7.0])
+    al = DDQNConfig(gamma=0.5, advantage_alpha=0.5)
+    masked = batch._replace(masks=torch.tensor([2, 3]))
+    assert ddqn_loss(online, target, masked, al)[0].item() == ((2 - 6) ** 2 + 0.5**2) / 2
+    got = advantage_correction(
+        torch.tensor([[4.0, 1.0, 3.0]]), torch.tensor([1]), 0.5, torch.tensor([[False, True, True]])
+    )
+    assert got.tolist() == [1.0]  # max over actions 1 and 2 is 3: 0.5 x (3 - 1)

@@ -493,3 +493,43 @@ def test_a_warm_start_refuses_weights_that_do_not_fit() -> None:
     paper = MultiDroneDDQN(1, 2, _config(network="paper"), seed=0).state_dict(resumable=False)
     with pytest.raises(ValueError, match="'paper'"):
         learner.init_weights(paper)
+
+
+def test_masked_acting_keeps_to_the_legal_actions() -> None:
+    """Random actions are uniform over the legal ones, greedy ones the best legal one."""
+    learner = MultiDroneDDQN(2, 2, _config(), seed=0)
+    rng = np.random.default_rng(1)
+    obs = _random_obs(rng, 500, 2)
+    mask = np.zeros((500, 2, 12), dtype=np.int8)
+    mask[:, 0, [1, 4, 7]] = 1
+    mask[:, 1, 11] = 1
+    explored = learner.act(obs, epsilon=1.0, action_mask=mask)
+    assert set(explored[:, 0].tolist()) == {1, 4, 7} and set(explored[:, 1].tolist()) == {11}
+    counts = np.bincount(explored[:, 0], minlength=12)[[1, 4, 7]]
+    assert counts.min() > 130  # about 167 each
+    q = learner.q_values(obs[:5])
+    greedy = learner.act(obs[:5], epsilon=0.0, action_mask=mask[:5])
+    best = np.array([1, 4, 7])[q[:, 0, [1, 4, 7]].argmax(axis=-1)]
+    assert greedy[:, 0].tolist() == best.tolist() and greedy[:, 1].tolist() == [11] * 5
+    with pytest.raises(ValueError, match="action_mask must have shape"):
+        learner.act(obs[:5], action_mask=mask[:4])
+    with pytest.raises(ValueError, match="forbids every action"):
+        learner.act(obs[:5], action_mask=np.zeros((5, 2, 12)))
+
+
+def test_masks_reach_the_replay_with_their_states() -> None:
+    """A transition stores the mask of its s and of its s': with n-step returns those of
+    s_t and s_{t+n}; none given is every action."""
+    windowed = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
+    for t in range(3):
+        now, after = np.zeros((1, 12), int), np.zeros((1, 12), int)
+        now[0, t], after[0, t + 1] = 1, 1
+        windowed.observe(_scalar_obs(t / 10), np.array([[t]]), np.array([[1.0]]),
+                         _scalar_obs((t + 1) / 10), np.array([[0]]), masks=now,
+                         next_masks=after)  # fmt: skip
+    got = windowed.replays[0].get(np.arange(2))
+    assert got.masks.tolist() == [1 << 0, 1 << 1] and got.next_masks.tolist() == [1 << 2, 1 << 3]
+    plain = MultiDroneDDQN(1, 2, _config(), seed=0)
+    plain.observe(_scalar_obs(0.0), np.array([[0]]), np.array([[1.0]]), _scalar_obs(0.1),
+                  np.array([[0]]))  # fmt: skip
+    assert plain.replays[0].get(np.arange(1)).next_masks.tolist() == [0xFFFF]

@@ -200,3 +200,40 @@ def test_average_policies_refuses_what_cannot_be_averaged(tmp_path: Path) -> Non
     with pytest.raises(ValueError, match="at least one"):
         average_policies([], tmp_path / "out.pt")
     assert not (tmp_path / "out.pt").exists()
+
+
+@pytest.mark.parametrize("weights", ["shared", "independent"])
+def test_action_mask_restricts_the_argmax(weights: str) -> None:
+    """With a mask the policy takes the best allowed action, by its own Q-values; the dict
+    call (infos' action_mask) and the batched call agree."""
+    policy = Policy.from_learner(_learner(weights))
+    rng = np.random.default_rng(3)
+    obs = _obs(rng, 2)
+    q = policy.q_values(_as_dict(obs))
+    masks = np.ones((2, 12), dtype=np.int8)
+    for i in range(2):  # forbid each drone's favourite and a random other action
+        masks[i, np.argmax(q[f"drone_{i}"])] = 0
+        masks[i, rng.integers(12)] = 0
+    expected = {
+        f"drone_{i}": int(np.flatnonzero(masks[i])[np.argmax(q[f"drone_{i}"][masks[i] == 1])])
+        for i in range(2)
+    }
+    infos = {f"drone_{i}": {"action_mask": masks[i]} for i in range(2)}
+    assert policy(_as_dict(obs), infos) == expected
+    assert all(masks[i, expected[f"drone_{i}"]] for i in range(2))
+    batched = policy.act_batch(np.stack([obs, obs]), np.stack([masks, masks]))
+    assert batched.tolist() == [[expected["drone_0"], expected["drone_1"]]] * 2
+    # Without a mask (no infos, or infos without the key) every action counts.
+    plain = {name: int(np.argmax(v)) for name, v in q.items()}
+    assert policy(_as_dict(obs)) == plain == policy(_as_dict(obs), {"drone_0": {}})
+    assert policy.act_batch(obs[None]).tolist() == [[plain["drone_0"], plain["drone_1"]]]
+
+
+def test_action_mask_errors_name_the_problem() -> None:
+    policy = Policy.from_learner(_learner("shared"))
+    obs = _obs(np.random.default_rng(0), 2)
+    with pytest.raises(ValueError, match="action_mask has shape"):
+        policy.act_batch(obs[None], np.ones((1, 2, 11), dtype=np.int8))
+    none = {"drone_0": {"action_mask": np.zeros(12, np.int8)}}
+    with pytest.raises(ValueError, match="forbids every action"):
+        policy(_as_dict(obs), none)

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 import torch
 
-from swarm_patrol.agents.replay import ReplayMemory, ReplaySample
+from swarm_patrol.agents.replay import (
+    ALL_ACTIONS,
+    ReplayMemory,
+    ReplaySample,
+    allowed_actions,
+    mask_bits,
+)
 
 
 def _obs(m: int, rng: np.random.Generator, channels: int = 2) -> np.ndarray:
@@ -201,3 +207,30 @@ def test_ceilings_are_stored_default_to_no_bound_and_survive_a_round_trip() -> N
     for bad, match in ((np.array([0.0, np.nan]), "NaN"), (np.array([1.0]), "ceilings")):
         with pytest.raises(ValueError, match=match):
             memory.add(obs[:2], np.array([0, 0]), np.zeros(2), obs[:2], np.zeros(2), None, bad)
+
+
+def test_action_masks_are_stored_default_to_every_action_and_survive_a_round_trip() -> None:
+    rng = np.random.default_rng(6)
+    memory = ReplayMemory(4, seed=0)
+    obs = _obs(3, rng)
+    legal = np.array([[1, 0, 1], [0, 1, 1], [1, 1, 1]])
+    memory.add(obs, np.array([0, 1, 2]), np.zeros(3), obs, np.zeros(3),
+               masks=mask_bits(legal), next_masks=mask_bits(legal[::-1]))  # fmt: skip
+    memory.add(obs[:1], np.array([0]), np.zeros(1), obs[:1], np.zeros(1))
+    got = memory.get(np.arange(4))
+    assert got.masks.tolist() == [0b101, 0b110, 0b111, ALL_ACTIONS]
+    assert got.next_masks.tolist() == [0b111, 0b110, 0b101, ALL_ACTIONS]
+    assert allowed_actions(got.masks, 3).tolist() == [*legal.astype(bool).tolist(), [True] * 3]
+    state = memory.state_dict()
+    clone = ReplayMemory(4, seed=0)
+    clone.load_state_dict(state)
+    assert clone.get(np.arange(4)).next_masks.tolist() == got.next_masks.tolist()
+    # A memory saved before the columns existed loads with every action legal.
+    del state["arrays"]["masks"], state["arrays"]["next_masks"]
+    old = ReplayMemory(4, seed=0)
+    old.load_state_dict(state)
+    assert old.get(np.arange(4)).masks.tolist() == [ALL_ACTIONS] * 4
+    with pytest.raises(ValueError, match="at least one legal action"):
+        memory.add(obs[:1], np.array([0]), np.zeros(1), obs[:1], np.zeros(1), masks=np.array([0]))
+    with pytest.raises(ValueError, match="at most 16 actions"):
+        mask_bits(np.ones((1, 17)))

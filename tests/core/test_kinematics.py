@@ -17,6 +17,7 @@ from swarm_patrol.core.kinematics import (
     Action,
     DroneStates,
     Lattice,
+    action_masks,
     enforce_separation,
     propose,
 )
@@ -306,6 +307,40 @@ def test_propose_matches_independent_model(seed: int, n: int) -> None:
             if block:
                 np.testing.assert_array_equal(new.xy[i], states.xy[i])
         states = new
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 12))
+def test_action_masks_match_the_independent_model(seed: int, n: int) -> None:
+    """The mask is 1 exactly where the independent model says an action is not blocked;
+    states on the edges and ends of every range are common (half the drones are pushed
+    there), and leading axes are kept."""
+    rng = np.random.default_rng(seed)
+    states = DroneStates.random(2 * n, LATTICE, rng)
+    edge = rng.random((2 * n, 6)) < 0.5
+    states.xy = np.where(edge[:, :2], rng.choice([0.0, 1.0], (2 * n, 2)) * [W, H], states.xy)
+    states.index = np.where(edge[:, 2:], rng.choice([0, K - 1], (2 * n, 4)), states.index)
+    masks = action_masks(states.xy.reshape(2, n, 2), states.index.reshape(2, n, 4), LATTICE,
+                         CONFIG)  # fmt: skip
+    assert masks.shape == (2, n, N_ACTIONS) and masks.dtype == np.int8
+    masks = masks.reshape(2 * n, N_ACTIONS)
+    for i in range(2 * n):
+        for a in range(N_ACTIONS):
+            _, _, block = expected_effect(states.xy[i], states.index[i], a)
+            if block is not None:
+                assert masks[i, a] == (not block), (i, a)
+            _, blocked = propose(DroneStates(states.xy[i : i + 1], states.index[i : i + 1]),
+                                 np.array([a]), LATTICE, CONFIG)  # fmt: skip
+            assert masks[i, a] == (not blocked[0]), (i, a)
+
+
+def test_action_masks_by_hand() -> None:
+    """A drone in the corner (0, 0), heading +x, at the lowest altitude, at nadir, fully
+    zoomed in: backward, right, down, tilt down and zoom in are blocked."""
+    mask = action_masks(np.array([0.0, 0.0]), np.array([0, 0, K - 1, K - 1]), LATTICE, CONFIG)
+    blocked = {Action.MOVE_BACKWARD, Action.MOVE_RIGHT, Action.MOVE_DOWN, Action.TILT_DOWN,
+               Action.ZOOM_IN}  # fmt: skip
+    assert mask.tolist() == [int(a not in blocked) for a in Action]
 
 
 def test_propose_does_not_modify_its_input() -> None:
