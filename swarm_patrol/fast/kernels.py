@@ -255,28 +255,34 @@ def _propose(e, i, action, par, lat, directions, steps, xy, idx):
 
 
 @_jit
-def action_masks(par, directions, steps, xy, idx, out):
-    """kinematics.action_masks of every drone of every copy into ``out (E, N, A)`` int8:
-    1 where :func:`_propose` would not block the action (the same tests, not applied)."""
+def _masks_copy(e, par, directions, steps, xy, idx, out):
+    """kinematics.action_masks of copy ``e``'s drones into ``out[e] (N, A)`` int8: 1 where
+    :func:`_propose` would not block the action (the same tests, not applied)."""
     size = directions.shape[0]
     w, h, tx, ty, delta = par[WIDTH], par[HEIGHT], par[EDGE_X], par[EDGE_Y], par[DELTA]
+    for i in range(xy.shape[1]):
+        heading = idx[e, i, 1]
+        for a in range(4):
+            px = xy[e, i, 0] + delta * directions[heading, a, 0]
+            py = xy[e, i, 1] + delta * directions[heading, a, 1]
+            inside = not (px < -tx or px > w + tx or py < -ty or py > h + ty)
+            out[e, i, a] = 1 if inside else 0
+        for a in range(4, steps.shape[0]):
+            legal = 1
+            for j in range(4):
+                value = idx[e, i, j] + steps[a, j]
+                if j == 1:
+                    value %= size  # yaw wraps modulo 2 pi
+                if value < 0 or value >= size:
+                    legal = 0
+            out[e, i, a] = legal
+
+
+@_jit
+def action_masks(par, directions, steps, xy, idx, out):
+    """kinematics.action_masks of every drone of every copy into ``out (E, N, A)``."""
     for e in range(xy.shape[0]):
-        for i in range(xy.shape[1]):
-            heading = idx[e, i, 1]
-            for a in range(4):
-                px = xy[e, i, 0] + delta * directions[heading, a, 0]
-                py = xy[e, i, 1] + delta * directions[heading, a, 1]
-                inside = not (px < -tx or px > w + tx or py < -ty or py > h + ty)
-                out[e, i, a] = 1 if inside else 0
-            for a in range(4, steps.shape[0]):
-                legal = 1
-                for j in range(4):
-                    value = idx[e, i, j] + steps[a, j]
-                    if j == 1:
-                        value %= size  # yaw wraps modulo 2 pi
-                    if value < 0 or value >= size:
-                        legal = 0
-                out[e, i, a] = legal
+        _masks_copy(e, par, directions, steps, xy, idx, out)
 
 
 @_jit
@@ -506,15 +512,17 @@ def load_copies(
 def step_copies(
     first, last, actions, par, flags, lat, directions, steps, corner, xs, ys, fwd, right,
     relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
-    corners, values, states, blocked, score, obs,
+    corners, values, states, blocked, score, obs, action_mask,
 ):  # fmt: skip
-    """Step copies ``first <= e < last``. It holds no GIL, so threads can share the copies."""
+    """Step copies ``first <= e < last``. It holds no GIL, so threads can share the copies.
+    ``action_mask (E, N, A)`` receives the new states' :func:`action_masks`."""
     for e in range(first, last):
         _step_copy(
             e, actions, par, flags, lat, directions, steps, corner, xs, ys, fwd, right,
             relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
             corners, values, states, blocked, score, obs,
         )  # fmt: skip
+        _masks_copy(e, par, directions, steps, xy, idx, action_mask)
 
 
 @_jit

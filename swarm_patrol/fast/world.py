@@ -174,7 +174,11 @@ class FastWorld:
         )  # fmt: skip
         copies = np.asarray(copies, dtype=np.int64)
         self.best[copies] = self.values[copies, :, 3]  # the start counts
-        kn.action_masks(self.par, self.directions, self.steps, self.xy, self.idx, self.action_mask)
+        mask = self.action_mask[copies]  # fancy indexing copies: written back below
+        kn.action_masks(
+            self.par, self.directions, self.steps, self.xy[copies], self.idx[copies], mask
+        )
+        self.action_mask[copies] = mask
         self._camera(obs, copies)
         self._best_plane(obs, copies)
 
@@ -219,6 +223,7 @@ class FastWorld:
             self.xs, self.ys, self.fwd, self.right, self.relevance, self.max_rel,
             self.sum_rel, mask_in, mask_out, self.grids, self.xy, self.idx, self.lo,
             self.hi, self.corners, self.values, self.states, self.blocked, self.score, obs,
+            self.action_mask,
         )  # fmt: skip
         if self._pool is None:
             kn.step_copies(0, self.num_envs, *args)
@@ -236,7 +241,6 @@ class FastWorld:
                 self.lo, self.hi, self.relevance, self.sum_rel, mask_in, mask_out,
                 self.config.reward_scale, self.values,
             )  # fmt: skip
-        kn.action_masks(self.par, self.directions, self.steps, self.xy, self.idx, self.action_mask)
         self._camera(obs)
         self._best_plane(obs)
         if mask_out is not mask_in:
