@@ -208,15 +208,22 @@ MISSED = """## Where a target is missed: what was tried, what next
   ending on an action that a range blocks (TiltUp at the tilt limit, ZoomIn at full
   focal), which leaves the state and so the greedy choice unchanged for the rest of the
   flight; those runs average 0.85 of the optimum, the others 0.93, and they are 9 of the
-  19 runs below 0.8 on those maps. Next: mask the actions a range blocks (the drone's
-  own state says which), then that recipe for the full hour on a faster machine or a GPU,
-  gamma 0.99 with it, and the paper's larger network.
+  19 runs below 0.8 on those maps. Round sixteen ("Choosing among the actions that move
+  the drone") has the policy choose among the actions its drone's action mask allows
+  (those no range blocks, from its own state): 0.9286 against 0.9128 on 100 validation
+  maps and 0.942 on the test maps, no run worse than unmasked. A run of the recipe that
+  also explores and bootstraps over the legal actions only (`--action-mask`) gave 0.9297
+  on validation with the mean of its five best networks (the shipped file) and the same
+  0.942 on the test maps. Next: that recipe for the full hour alone on the machine, more
+  seeds averaged over a longer stretch of each run, gamma 0.99 or the paper's larger
+  network with more steps (a faster machine or a GPU).
 - **One drone's patrol, 25% below zig-zag: met in round fifteen** ("A reward that is the
   coverage score"), after rounds four to fourteen held it at 22-23%: the same recipe
   trained on each drone's share of the drop of the coverage score (`EnvConfig.reward=
   "coverage"`) in place of eq. 20's change of CTOR scores 0.6589 on 100 validation maps
-  (was 0.6893) and 25.5% below zig-zag on the test maps. It gets stuck on 7 test maps
-  (S near 1), repeating an action that a range blocks: masking such actions is next.
+  (was 0.6893) and 25.5% below zig-zag on the test maps. It got stuck on 7 test maps
+  (S near 1), repeating an action that a range blocks; flown over the actions its mask
+  allows (round sixteen) it is 28.2% below zig-zag.
 
 The sections named are in [docs/training.md](../docs/training.md).
 """
@@ -230,7 +237,8 @@ def main(args: Args) -> Path:
         "# Results: the shipped policies against the paper and the baselines\n",
         "Every figure is read from the suites' summary.csv files as measured, on held-out "
         "test maps (seeds 2,000,000 on) never used in training or tuning; policies act "
-        "greedily on their own observations. The policies are in `models/` (each with its "
+        "greedily on their own observations, over the actions their drone's action mask "
+        "allows (those no range blocks). The policies are in `models/` (each with its "
         "training command); the exact optimum and the greedy baseline read the whole map "
         "and are references, not policies. The static suite's per-run table is kept "
         "gzipped (`static/runs.csv.gz`).\n",
