@@ -63,6 +63,7 @@ from swarm_patrol.agents import (
     DDQNConfig,
     MultiDroneDDQN,
     load_checkpoint,
+    masked_q,
     save_checkpoint,
 )
 from swarm_patrol.config import MODES, EnvConfig
@@ -730,7 +731,7 @@ class Validator:
         for t in range(self.steps):
             q = learner.q_values(obs)
             if self.action_mask:
-                q = np.where(infos["action_mask"].astype(bool), q, -np.inf)
+                q = masked_q(q, infos["action_mask"])
             actions = q.argmax(axis=-1)
             obs, _, _, truncations, infos = self.env.step(actions)
             now = infos["final_info"] if truncations.any() else infos

@@ -17,7 +17,7 @@ from swarm_patrol.agents.ddqn import (
     soft_update_,
     td_loss,
 )
-from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN
+from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN, masked_q
 from swarm_patrol.agents.networks import (
     NETWORKS,
     CpuQNetwork,
@@ -60,6 +60,7 @@ __all__ = [
     "load_checkpoint",
     "load_policy",
     "make_q_network",
+    "masked_q",
     "max_target",
     "save_checkpoint",
     "soft_update_",

@@ -48,6 +48,21 @@ def _seed_int(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1, dtype=np.uint64)[0])
 
 
+def masked_q(q: np.ndarray, action_mask: np.ndarray) -> np.ndarray:
+    """``q (..., A)`` with the actions ``action_mask (..., A)`` forbids set to -inf.
+
+    Raises:
+        ValueError: If the shapes differ or a mask forbids every action.
+    """
+    mask = np.asarray(action_mask)
+    if mask.shape != q.shape:
+        raise ValueError(f"action_mask has shape {mask.shape}, expected {q.shape}")
+    allowed = mask.astype(bool)
+    if not allowed.any(axis=-1).all():
+        raise ValueError("action_mask forbids every action of some drone")
+    return np.where(allowed, q, -np.inf)
+
+
 class MultiDroneDDQN:
     """Double DQN for N drones with shared or independent weights.
 
@@ -210,23 +225,16 @@ class MultiDroneDDQN:
         if action_mask is None:
             random_actions = self.rng.integers(0, self.n_actions, size=lead)
         else:
-            allowed = np.asarray(action_mask).astype(bool)
-            if allowed.shape != (*lead, self.n_actions):
-                raise ValueError(
-                    f"action_mask must have shape {(*lead, self.n_actions)}, got {allowed.shape}"
-                )
-            counts = allowed.sum(axis=-1)
-            if (counts == 0).any():
-                raise ValueError("action_mask forbids every action of some drone")
+            allowed = np.isfinite(masked_q(np.zeros((*lead, self.n_actions)), action_mask))
             # The k-th allowed action, k uniform in [0, count): one draw per drone.
-            k = (self.rng.random(lead) * counts).astype(np.int64)
+            k = (self.rng.random(lead) * allowed.sum(axis=-1)).astype(np.int64)
             random_actions = (np.cumsum(allowed, axis=-1) > k[..., None]).argmax(axis=-1)
         if eps >= 1.0:
             self._obs_batch(obs)  # validate only
             return random_actions.astype(np.int64)
         q = self.q_values(obs)
         if allowed is not None:
-            q = np.where(allowed, q, -np.inf)
+            q = masked_q(q, allowed)
         return np.where(explore, random_actions, q.argmax(axis=-1)).astype(np.int64)
 
     # ----------------------------------------------------------------- learning

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from swarm_patrol.agents.ddqn import DDQNConfig
-from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN
+from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN, masked_q
 from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
 from swarm_patrol.atomic import atomic_write
 
@@ -462,21 +462,6 @@ class Policy:
             mask = (infos or {}).get(name, {}).get("action_mask")
             actions[name] = int(np.argmax(q if mask is None else masked_q(q, mask)))
         return actions
-
-
-def masked_q(q: np.ndarray, action_mask: np.ndarray) -> np.ndarray:
-    """``q (..., A)`` with the actions ``action_mask (..., A)`` forbids set to -inf.
-
-    Raises:
-        ValueError: If the shapes differ or a mask forbids every action.
-    """
-    mask = np.asarray(action_mask)
-    if mask.shape != q.shape:
-        raise ValueError(f"action_mask has shape {mask.shape}, expected {q.shape}")
-    allowed = mask.astype(bool)
-    if not allowed.any(axis=-1).all():
-        raise ValueError("action_mask forbids every action of some drone")
-    return np.where(allowed, q, -np.inf)
 
 
 def load_policy(path: str | os.PathLike[str], device: torch.device | str = "cpu") -> Policy:

@@ -174,11 +174,7 @@ class FastWorld:
         )  # fmt: skip
         copies = np.asarray(copies, dtype=np.int64)
         self.best[copies] = self.values[copies, :, 3]  # the start counts
-        mask = self.action_mask[copies]  # fancy indexing copies: written back below
-        kn.action_masks(
-            self.par, self.directions, self.steps, self.xy[copies], self.idx[copies], mask
-        )
-        self.action_mask[copies] = mask
+        kn.action_masks(self.par, self.directions, self.steps, self.xy, self.idx, self.action_mask)
         self._camera(obs, copies)
         self._best_plane(obs, copies)
 

@@ -511,7 +511,7 @@ def test_masked_acting_keeps_to_the_legal_actions() -> None:
     greedy = learner.act(obs[:5], epsilon=0.0, action_mask=mask[:5])
     best = np.array([1, 4, 7])[q[:, 0, [1, 4, 7]].argmax(axis=-1)]
     assert greedy[:, 0].tolist() == best.tolist() and greedy[:, 1].tolist() == [11] * 5
-    with pytest.raises(ValueError, match="action_mask must have shape"):
+    with pytest.raises(ValueError, match="action_mask has shape"):
         learner.act(obs[:5], action_mask=mask[:4])
     with pytest.raises(ValueError, match="forbids every action"):
         learner.act(obs[:5], action_mask=np.zeros((5, 2, 12)))
