@@ -30,8 +30,9 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_flights_match_the_suite_and_the_networks_own_values(run: Path) -> None:
     """The rewards are those of the evaluation suite's greedy episodes of the same network
-    from the same starts, the returns their discounted sums, the values the policy's own
-    Q-values of the start observations."""
+    from the same starts (both over the actions the mask allows), the returns their
+    discounted sums, the values and gaps the policy's own Q-values of the start
+    observations over the legal actions (over all 12 with action_mask=False)."""
     path = run / "checkpoints" / "latest.pt"
     seeds = validation_map_seeds(2)
     values = fly(path, seeds)
@@ -47,12 +48,16 @@ def test_flights_match_the_suite_and_the_networks_own_values(run: Path) -> None:
         np.testing.assert_allclose(values.rewards[:, e], episode.rewards, rtol=1e-12)
         direct = sum(0.8**t * episode.rewards[t, 0] for t in range(steps))
         assert values.returns[0, e, 0] == pytest.approx(direct, rel=1e-12)
-    env_obs = _reset_observations(config, maps, starts)
-    for e, obs in enumerate(env_obs):
-        q = policy.q_values({"drone_0": obs})["drone_0"]
-        assert values.q[0, e, 0] == pytest.approx(float(q.max()), rel=1e-6)
-        best, second = np.sort(np.asarray(q, dtype=np.float64))[::-1][:2]
-        assert values.gap[0, e, 0] == pytest.approx(best - second, rel=1e-5, abs=1e-7)
+    plain = fly(path, seeds, action_mask=False)
+    unmasked = run_episodes(config, str(path), maps, starts, [0, 1], action_mask=False)
+    for e, episode in enumerate(unmasked):
+        np.testing.assert_allclose(plain.rewards[:, e], episode.rewards, rtol=1e-12)
+    for e, (obs, mask) in enumerate(_reset_observations(config, maps, starts)):
+        q = np.asarray(policy.q_values({"drone_0": obs})["drone_0"], dtype=np.float64)
+        for got, allowed in ((values, q[mask == 1]), (plain, q)):
+            best, second = np.sort(allowed)[::-1][:2]
+            assert got.q[0, e, 0] == pytest.approx(best, rel=1e-6)
+            assert got.gap[0, e, 0] == pytest.approx(best - second, rel=1e-5, abs=1e-7)
     assert values.gap.shape == values.q.shape and (values.gap >= 0).all()
     s = summary(values)
     assert s["q_start"] == pytest.approx(values.q[0].mean())
@@ -72,14 +77,17 @@ def test_summary_gaps_by_hand() -> None:
     assert s["q_first_half"] == pytest.approx(-1.0)
 
 
-def _reset_observations(config: EnvConfig, maps: list, starts: list) -> list[np.ndarray]:
+def _reset_observations(
+    config: EnvConfig, maps: list, starts: list
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each start's observation and action mask, from a fresh env."""
     from swarm_patrol.env import parallel_env
 
     out = []
     for relevance, start in zip(maps, starts, strict=True):
         env = parallel_env(config=config)
-        obs, _ = env.reset(seed=0, options={"relevance_map": relevance, "states": start})
-        out.append(obs["drone_0"])
+        obs, infos = env.reset(seed=0, options={"relevance_map": relevance, "states": start})
+        out.append((obs["drone_0"], infos["drone_0"]["action_mask"]))
         env.close()
     return out
 

@@ -11,7 +11,9 @@ not bootstrapped, so G_t falls short of the infinite-horizon value near the end;
 table compares the start states and the first half of each episode. It also gives the
 action gap over that first half, the best action's value less the second best's: where
 it is a small fraction of the values (a near-tie), the greedy choice turns on the
-network's errors (docs/training.md, rounds thirteen and fourteen).
+network's errors (docs/training.md, rounds thirteen and fourteen). Like the suites, the
+flights choose among the actions the drone's action mask allows, and the values and gaps
+are over those actions (``--no-action-mask``: over all 12).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 import torch
 import tyro
 
-from swarm_patrol.agents import load_policy
+from swarm_patrol.agents import load_policy, masked_q
 from swarm_patrol.core.maps import random_relevance_map
 from swarm_patrol.experiments import saved_env_config, start_states
 from swarm_patrol.training import validation_map_seeds
@@ -43,6 +45,9 @@ class Args:
     """Discount of the returns; None: the training run's (saved with the checkpoint)."""
     seed: int = 0
     """Seed of the start states."""
+    action_mask: bool = True
+    """Fly and read values over the actions the env's action mask allows, as the suites
+    do; --no-action-mask: over every action."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,9 +76,16 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-def fly(path: Path, map_seeds: list[int], gamma: float | None = None, seed: int = 0) -> Values:
+def fly(
+    path: Path,
+    map_seeds: list[int],
+    gamma: float | None = None,
+    seed: int = 0,
+    action_mask: bool = True,
+) -> Values:
     """Greedy flights of the checkpoint at ``path``, one per map, in its training env;
-    ``gamma`` None: the discount the network was trained with (its saved DDQN config)."""
+    ``gamma`` None: the discount the network was trained with (its saved DDQN config).
+    With ``action_mask`` the flights, values and gaps keep to the legal actions."""
     policy = load_policy(path)
     if gamma is None:
         if policy.config is None:
@@ -83,17 +95,20 @@ def fly(path: Path, map_seeds: list[int], gamma: float | None = None, seed: int 
     maps = [random_relevance_map(config.map_shape, m) for m in map_seeds]
     starts = [start_states(seed, m, 0, config) for m in map_seeds]
     batch = BatchedSwarmPatrol(len(maps), config=config, threads=1)
-    obs, _ = batch.reset(
+    obs, infos = batch.reset(
         seed=list(range(len(maps))), options={"relevance_map": maps, "states": starts}
     )
     q_seen, gaps, rewards = [], [], []
     for _ in range(config.episode_length):
         with torch.no_grad():
             q = policy.network.forward_drones(torch.as_tensor(np.asarray(obs, np.float32)))
-        top2 = torch.topk(q, 2, dim=-1).values.cpu().numpy().astype(np.float64)
+        q = q.cpu().numpy().astype(np.float64)
+        if action_mask:  # rotations are always legal: at least two finite values
+            q = masked_q(q, infos["action_mask"])
+        top2 = -np.sort(-q, axis=-1)[..., :2]
         q_seen.append(top2[..., 0])
         gaps.append(top2[..., 0] - top2[..., 1])
-        obs, reward, _, _, _ = batch.step(q.argmax(dim=-1).cpu().numpy().astype(np.int64))
+        obs, reward, _, _, infos = batch.step(q.argmax(axis=-1).astype(np.int64))
         rewards.append(np.asarray(reward, dtype=np.float64))
     batch.close()
     r = np.stack(rewards)
@@ -130,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print("|---|---|---|---|---|---|---|---|---|")
         for path in args.checkpoints:
-            values = fly(path, map_seeds, args.gamma, args.seed)
+            values = fly(path, map_seeds, args.gamma, args.seed, args.action_mask)
             s = summary(values)
             print(
                 f"| {path} | {values.gamma:g} | {s['q_start']:.3f} | {s['return_start']:.3f} | "
