@@ -48,19 +48,28 @@ def _seed_int(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1, dtype=np.uint64)[0])
 
 
+def allowed_mask(action_mask: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``action_mask`` (0/1, ``shape`` = ``(..., A)``) as bool, checked.
+
+    Raises:
+        ValueError: If the shape differs or a mask forbids every action.
+    """
+    mask = np.asarray(action_mask)
+    if mask.shape != tuple(shape):
+        raise ValueError(f"action_mask has shape {mask.shape}, expected {tuple(shape)}")
+    allowed = mask.astype(bool)
+    if not allowed.any(axis=-1).all():
+        raise ValueError("action_mask forbids every action of some drone")
+    return allowed
+
+
 def masked_q(q: np.ndarray, action_mask: np.ndarray) -> np.ndarray:
     """``q (..., A)`` with the actions ``action_mask (..., A)`` forbids set to -inf.
 
     Raises:
         ValueError: If the shapes differ or a mask forbids every action.
     """
-    mask = np.asarray(action_mask)
-    if mask.shape != q.shape:
-        raise ValueError(f"action_mask has shape {mask.shape}, expected {q.shape}")
-    allowed = mask.astype(bool)
-    if not allowed.any(axis=-1).all():
-        raise ValueError("action_mask forbids every action of some drone")
-    return np.where(allowed, q, -np.inf)
+    return np.where(allowed_mask(action_mask, q.shape), q, -np.inf)
 
 
 class MultiDroneDDQN:
@@ -225,7 +234,7 @@ class MultiDroneDDQN:
         if action_mask is None:
             random_actions = self.rng.integers(0, self.n_actions, size=lead)
         else:
-            allowed = np.isfinite(masked_q(np.zeros((*lead, self.n_actions)), action_mask))
+            allowed = allowed_mask(action_mask, (*lead, self.n_actions))
             # The k-th allowed action, k uniform in [0, count): one draw per drone.
             k = (self.rng.random(lead) * allowed.sum(axis=-1)).astype(np.int64)
             random_actions = (np.cumsum(allowed, axis=-1) > k[..., None]).argmax(axis=-1)
