@@ -179,44 +179,35 @@ PATROL_TITLE = "Patrolling, one drone (paper Fig. 7), resolution-aware update (d
 GIF_NAME = "patrol_4_drones_shared.gif"
 
 
-#: What was tried for each target the shipped policies miss, and what comes next; the
-#: runs and their figures are in docs/training.md (one section per round).
-MISSED = """## Where a target is missed: what was tried, what next
+#: How the targets that took longest were reached; the runs and their figures are in
+#: docs/training.md (one section per round).
+HISTORY = """## How the hardest targets were reached
 
-- **Static, CTOR >= 0.95 of the K = 8 optimum.** Tried: the CPU network at the default
-  replay ratio; n-step returns and the camera channels (second round); a teacher that
-  flies to the training map's exact optimum, as roll-in and as a large-margin loss ("A
-  teacher for the static task"); one update per 32 steps ("Replay ratio, and one
-  drone's patrol (round four)"), which gave 0.867; the same recipe for 55 minutes and
-  the mean of the weights of its three best networks (round ten, "Three more patrol runs
-  and a longer static run"): 0.892 on the test maps; round eleven ("Why the static
+- **Static, CTOR >= 0.95 of the K = 8 optimum: met in round seventeen** ("Two seeds side
+  by side, and an ensemble of them"), after rounds one to sixteen rose from 0.60
+  (greedy's level) to 0.942. Tried on the way: the CPU network at the default replay
+  ratio; n-step returns and the camera channels (second round); a teacher that flies to
+  the training map's exact optimum, as roll-in and as a large-margin loss ("A teacher
+  for the static task"); one update per 32 steps ("Replay ratio, and one drone's patrol
+  (round four)"), which gave 0.867; the same recipe for 55 minutes and the mean of the
+  weights of its three best networks (round ten): 0.892; round eleven ("Why the static
   policy stops short") found the lost runs are long flights (0.97 of the optimum within
   20 m of the start's view, 0.73 beyond 80 m) and tried gamma 0.95 and 0.98, a reward
-  for improving the run's best view with that best as an input, 5-step returns with
-  it, and a 200 m view of the map: the last, with the mean of its run's five best
-  networks, gives 0.894. Round twelve ("Long horizons and overestimation") found that
-  reward collapsing at gamma 0.98 with values far above the network's own returns;
-  clipped Double Q-learning did not stop it, a ten times slower target network delayed
-  it. Round thirteen ("Advantage learning at a longer horizon") found the values only
-  1.2-1.6x the optimum teacher's returns: the network no longer acted on them, its
-  action gaps being below its errors; a cap on the values at what a flight can still
-  gain did nothing, advantage learning (alpha 0.9) removed the collapse, and the mean of
-  its run's five best networks gave 0.921 (beyond 80 m from the optimum's view 0.902,
-  was 0.726); the mean of all ten networks it kept gives 0.926 (round fourteen). A
-  second seed of that recipe (round fifteen) gave means of 0.901-0.902 on validation
-  (the shipped file: 0.910). Round fifteen also found a fifth of the validation runs
-  ending on an action that a range blocks (TiltUp at the tilt limit, ZoomIn at full
-  focal), which leaves the state and so the greedy choice unchanged for the rest of the
-  flight; those runs average 0.85 of the optimum, the others 0.93, and they are 9 of the
-  19 runs below 0.8 on those maps. Round sixteen ("Choosing among the actions that move
-  the drone") has the policy choose among the actions its drone's action mask allows
-  (those no range blocks, from its own state): 0.9286 against 0.9128 on 100 validation
-  maps and 0.942 on the test maps, no run worse than unmasked. A run of the recipe that
-  also explores and bootstraps over the legal actions only (`--action-mask`) gave 0.9297
-  on validation with the mean of its five best networks (the shipped file) and the same
-  0.942 on the test maps. Next: that recipe for the full hour alone on the machine, more
-  seeds averaged over a longer stretch of each run, gamma 0.99 or the paper's larger
-  network with more steps (a faster machine or a GPU).
+  for improving the run's best view with that best as an input, 5-step returns with it,
+  and a 200 m view of the map: the last gave 0.894. Round twelve found that reward
+  collapsing at gamma 0.98 with values far above the network's own returns; clipped
+  Double Q-learning did not stop it, a ten times slower target network delayed it.
+  Round thirteen found the network no longer acting on values whose gaps were below
+  its errors; a cap on the values did nothing, advantage learning (alpha 0.9) removed
+  the collapse: 0.921 (beyond 80 m from the optimum's view 0.902, was 0.726). Round
+  sixteen ("Choosing among the actions that move the drone") has the policy choose
+  among the actions its drone's action mask allows, after round fifteen found a fifth
+  of the runs repeating a blocked action to the end: 0.942. Round seventeen ran that
+  recipe (with `--action-mask` in training) for the full 55 minutes with nothing else
+  on the machine, two seeds side by side on one core each (one hour of the two-core
+  machine, the budget of one training run), and ships the two networks as one policy
+  acting on the mean of their Q-values: 0.9443 on 100 validation maps (each network
+  alone at most 0.9397), **0.953** on the test maps, 0.915 of the K = 32 optimum.
 - **One drone's patrol, 25% below zig-zag: met in round fifteen** ("A reward that is the
   coverage score"), after rounds four to fourteen held it at 22-23%: the same recipe
   trained on each drone's share of the drop of the coverage score (`EnvConfig.reward=
@@ -239,14 +230,16 @@ def main(args: Args) -> Path:
         "test maps (seeds 2,000,000 on) never used in training or tuning; policies act "
         "greedily on their own observations, over the actions their drone's action mask "
         "allows (those no range blocks). The policies are in `models/` (each with its "
-        "training command); the exact optimum and the greedy baseline read the whole map "
+        "training command; the static one is an ensemble of two networks, trained side by "
+        "side in one hour of the two-core machine, acting on the mean of their Q-values); "
+        "the exact optimum and the greedy baseline read the whole map "
         "and are references, not policies. The static suite's per-run table is kept "
         "gzipped (`static/runs.csv.gz`).\n",
         *_static(results),
         *_patrol(results, "patrol", PATROL_TITLE),
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
         *_swarm(results),
-        MISSED,
+        HISTORY,
         "## Regenerate\n",
         "```bash\n" + "\n".join(COMMANDS.values()) + "\n```\n",
     ]

@@ -1452,6 +1452,23 @@ def export_run(
             f"`{checkpoint}`, the mean of the weights of the networks of steps {steps} "
             f"(validated on {validated})"
         )
+    ensemble = data["extra"].get("ensemble_of")
+    if ensemble:  # ensemble_policies: several networks, the mean of their Q-values
+
+        def member(r: dict) -> str:
+            mean = (
+                f", the mean of {len(r['averaged_from'])} networks"
+                if r.get("averaged_from")
+                else ""
+            )
+            return f"`{r['file']}` (seed {r['seed']}, {int(r['env_steps']):,} steps{mean})"
+
+        parts = "; ".join(member(r) for r in ensemble)
+        which = (
+            f"`{checkpoint}`, an ensemble of {len(ensemble)} networks acting on the mean of "
+            f"their Q-values: {parts}; the command above is that of the run it was exported "
+            "from"
+        )
     lines = [
         f"# {out.name}\n",
         f"Double DQN, {config.n_drones} drone(s), {config.mode} maps, {config.weights} weights, "

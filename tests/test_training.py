@@ -525,6 +525,30 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     readme = (export_run(run, tmp_path / "avg", "avg_best2.pt") / "README.md").read_text()
     assert "`avg_best2.pt`, the mean of the weights of the networks of steps" in readme
     assert select_main([str(run), "--maps", "1", "--average", "3"]) == 2  # only 2 to average
+    # training.ensemble: the two kept networks as one policy; it exports and is scored
+    # by the static suite like any other.
+    from swarm_patrol.experiments import StaticArgs, run_static
+    from training.ensemble import main as ensemble_main
+
+    tops = [str(run / "checkpoints" / r["checkpoint"]) for r in ranked[:2]]
+    ensemble = run / "checkpoints" / "ensemble.pt"
+    assert ensemble_main([*tops, "--out", str(ensemble)]) == 0
+    assert load_policy(ensemble).members == 2
+    assert ensemble_main([*tops, "--out", str(ensemble)]) == 2  # exists: not replaced
+    assert ensemble_main([*tops, "--out", str(ensemble), "--overwrite"]) == 0
+    assert ensemble_main([tops[0], "--out", str(tmp_path / "one.pt")]) == 2  # one source
+    assert ensemble_main([tops[0], str(ensemble), "--out", str(tmp_path / "x.pt")]) == 2
+    assert ensemble_main([*tops, "--out", tops[0]]) == 2  # would overwrite a member
+    assert not (tmp_path / "one.pt").exists() and not (tmp_path / "x.pt").exists()
+    readme = (export_run(run, tmp_path / "ens", "ensemble.pt") / "README.md").read_text()
+    assert "`ensemble.pt`, an ensemble of 2 networks acting on the mean of" in readme
+    assert load_policy(tmp_path / "ens" / "policy.pt").members == 2
+    out = run_static(
+        StaticArgs(
+            policy=str(ensemble), maps=1, runs=2, steps=10, optimum_k=(8,), out=tmp_path / "s"
+        )
+    )
+    assert (out / "summary.csv").is_file()
     # --best 1: only the kept network the run's own validation ranked first (= best.pt).
     (_, first), _ = load_checkpoint(run / "checkpoints" / "latest.pt")["extra"]["run"]["top"]
     assert select_main([str(run), "--maps", "1", "--runs", "2", "--best", "1"]) == 0

@@ -576,8 +576,13 @@ class MultiDroneDDQN:
 
         Raises:
             ValueError: If the network type, observation channels or action count differ,
-                or the network counts cannot be matched.
+                the network counts cannot be matched, or ``state`` is an ensemble.
         """
+        if "ensemble" in state:
+            raise ValueError(
+                f"weights are an ensemble of {len(state['ensemble'])} networks; a warm start "
+                "takes one network (start from one of its members)"
+            )
         mine = (self.in_channels, self.n_actions, self.config.network)
         theirs = (
             int(state["in_channels"]),

@@ -13,6 +13,8 @@ Every network maps a float32 observation batch ``(B, C, 64, 64)`` with values in
 - :class:`QNetworkStack` holds G independent copies of one architecture with their
   parameters stacked along a leading axis, so that all drones' networks (independent
   weights) run as a single ``torch.func.vmap`` call; with G = 1 it is a plain network.
+- :class:`QEnsemble` holds K such stacks and answers with the mean of their Q-values
+  (an ensemble of Q-functions, written by :func:`swarm_patrol.agents.ensemble_policies`).
 - :func:`q_forward` is the forward pass used by training updates: observation channels
   known to be constant planes (the camera channels of ``observe_camera``) are folded
   into the first convolution's bias instead of being convolved. Same function, same
@@ -344,3 +346,56 @@ class QNetworkStack(nn.Module):
         net = make_q_network(self.name, self.in_channels, self.n_actions)
         net.load_state_dict({k: v[index].detach().clone() for k, v in self.stacked.items()})
         return net.to(self.device)
+
+
+class QEnsemble(nn.Module):
+    """K stacks of one structure acting as one: their Q-values are averaged.
+
+    Each member is a :class:`QNetworkStack` of the same architecture, channels, actions
+    and G (one network per drone for independent weights, one for shared ones);
+    :meth:`forward_drones` and :meth:`forward_all` return the mean of the members'
+    Q-values, so a greedy policy on them takes the argmax of the mean (an ensemble of
+    Q-functions; the networks are not changed). Meant for inference.
+
+    Raises:
+        ValueError: If ``members`` is empty or its stacks differ in structure.
+    """
+
+    def __init__(self, members: list[QNetworkStack]) -> None:
+        super().__init__()
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        first = members[0]
+        for g, member in enumerate(members[1:], start=1):
+            mine = (first.name, first.in_channels, first.n_actions, first.n_copies)
+            theirs = (member.name, member.in_channels, member.n_actions, member.n_copies)
+            if theirs != mine:
+                raise ValueError(
+                    f"ensemble member {g} is (network, channels, actions, copies) {theirs}, "
+                    f"member 0 {mine}"
+                )
+        self.members = nn.ModuleList(members)
+        self.name = first.name
+        self.in_channels = first.in_channels
+        self.n_actions = first.n_actions
+        self.n_copies = first.n_copies
+
+    def _apply(self, fn: Callable, recurse: bool = True) -> QEnsemble:
+        raise RuntimeError("QEnsemble cannot be moved or cast; build its members with device=...")
+
+    @property
+    def device(self) -> torch.device:
+        """The device of the parameters."""
+        return self.members[0].device
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Alias of :meth:`forward_all`."""
+        return self.forward_all(obs)
+
+    def forward_all(self, obs: torch.Tensor) -> torch.Tensor:
+        """The members' mean of :meth:`QNetworkStack.forward_all`."""
+        return torch.stack([m.forward_all(obs) for m in self.members]).mean(dim=0)
+
+    def forward_drones(self, obs: torch.Tensor) -> torch.Tensor:
+        """The members' mean of :meth:`QNetworkStack.forward_drones`."""
+        return torch.stack([m.forward_drones(obs) for m in self.members]).mean(dim=0)

@@ -9,6 +9,10 @@ crafted file cannot run code:
      "env_config": {...}, "extra": {...},         # what the caller records
      "sha256": "..."}                             # of the entries above (see _digest)
 
+Version 3 is written only for an ensemble (:func:`ensemble_policies`): its learner entry
+also holds ``"ensemble"``, the online weights of every member, so that code which reads
+only versions 1 and 2 refuses it rather than acting on one member alone.
+
 The checksum covers the content (every key, tensor dtype, shape and bytes, and plain
 value), not torch's archive bytes, so it is checked after loading and catches damage
 that still unpickles. Version 1 files (no checksum) are still read.
@@ -39,13 +43,15 @@ import torch
 
 from swarm_patrol.agents.ddqn import DDQNConfig
 from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN, masked_q
-from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
+from swarm_patrol.agents.networks import OBS_SIZE, QEnsemble, QNetworkStack
 from swarm_patrol.atomic import atomic_write
 
 CHECKPOINT_FORMAT = "swarm_patrol.agents.checkpoint"
 CHECKPOINT_VERSION = 2
+#: The version of an ensemble's file (its learner entry holds ``"ensemble"``).
+ENSEMBLE_VERSION = 3
 #: Versions :func:`load_checkpoint` reads; version 1 predates the checksum.
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 _CHECKED = ("format", "version", "learner", "env_config", "extra")
 _AGENT_NAME = re.compile(r"drone_(\d+)")
 
@@ -182,6 +188,17 @@ def load_checkpoint(path: str | os.PathLike[str], device: torch.device | str = "
         missing = [f"learner.{k}" for k in learner_keys if k not in data["learner"]]
     if missing:
         raise CheckpointError(f"{str(path)!r} lacks {missing}")
+    members = data["learner"].get("ensemble")
+    if members is not None and (
+        data["version"] < ENSEMBLE_VERSION
+        or not isinstance(members, list)
+        or len(members) < 2
+        or not all(isinstance(m, dict) for m in members)
+    ):
+        raise CheckpointError(
+            f"{str(path)!r} has a malformed ensemble: expected a version-{ENSEMBLE_VERSION} "
+            "file whose learner.ensemble lists the weights of two or more networks"
+        )
     return data
 
 
@@ -202,10 +219,13 @@ def export_policy(
         CheckpointError: If ``source`` is not a readable checkpoint.
     """
     data = load_checkpoint(source)
+    learner = MultiDroneDDQN.policy_state(data["learner"])
+    if "ensemble" in data["learner"]:
+        learner["ensemble"] = data["learner"]["ensemble"]
     payload = {
         "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "learner": MultiDroneDDQN.policy_state(data["learner"]),
+        "version": ENSEMBLE_VERSION if "ensemble" in learner else CHECKPOINT_VERSION,
+        "learner": learner,
         "env_config": _json_compatible(data["env_config"], "env_config"),
         "extra": _json_compatible({**data["extra"], **(extra or {})}, "extra"),
     }
@@ -217,6 +237,57 @@ def export_policy(
 
 
 _STRUCTURE = ("n_drones", "in_channels", "n_actions", "weights")
+
+
+def _load_compatible(sources: list[str | os.PathLike[str]], verb: str) -> list[tuple[Path, dict]]:
+    """Load ``sources`` and check that they share one structure (drones, channels,
+    actions, weights mode, network, parameter names and shapes) and environment config,
+    none of them an ensemble; ``verb`` names the operation in the errors."""
+    if not sources:
+        raise ValueError(f"{verb} needs at least one source checkpoint")
+    loaded = [(Path(s), load_checkpoint(s)) for s in sources]
+    first_path, first = loaded[0]
+
+    def structure(data: dict) -> tuple:
+        state = data["learner"]
+        network = DDQNConfig.from_dict(state["config"]).network
+        return (*(state[k] for k in _STRUCTURE), network)
+
+    names = (*_STRUCTURE, "network")
+    online = first["learner"]["online"]
+    for path, data in loaded:
+        if "ensemble" in data["learner"]:
+            raise ValueError(
+                f"cannot {verb} {str(path)!r}: it is already an ensemble; name its members"
+            )
+    for path, data in loaded[1:]:
+        for name, mine, theirs in zip(names, structure(first), structure(data), strict=True):
+            if mine != theirs:
+                raise ValueError(
+                    f"cannot {verb} {str(path)!r} with {str(first_path)!r}: {name} "
+                    f"{theirs!r} vs {mine!r}"
+                )
+        if data["env_config"] != first["env_config"]:
+            differ = sorted(
+                k
+                for k in set(data["env_config"]) | set(first["env_config"])
+                if data["env_config"].get(k) != first["env_config"].get(k)
+            )
+            raise ValueError(
+                f"cannot {verb} {str(path)!r} with {str(first_path)!r}: their environment "
+                f"configs differ in {differ}"
+            )
+        theirs = data["learner"]["online"]
+        if set(theirs) != set(online) or any(theirs[k].shape != online[k].shape for k in online):
+            raise ValueError(
+                f"cannot {verb} {str(path)!r} with {str(first_path)!r}: their networks' "
+                "parameter names or shapes differ"
+            )
+    return loaded
+
+
+def _env_steps(data: dict) -> int:
+    return int(data["learner"].get("counters", {}).get("env_steps", 0))
 
 
 def average_policies(
@@ -239,54 +310,18 @@ def average_policies(
             parameter names or shapes, or environment config.
         FileNotFoundError, CheckpointError: If a source is missing or unreadable.
     """
-    if not sources:
-        raise ValueError("average_policies needs at least one source checkpoint")
-    loaded = [(Path(s), load_checkpoint(s)) for s in sources]
-    first_path, first = loaded[0]
-
-    def structure(data: dict) -> tuple:
-        state = data["learner"]
-        network = DDQNConfig.from_dict(state["config"]).network
-        return (*(state[k] for k in _STRUCTURE), network)
-
-    names = (*_STRUCTURE, "network")
+    loaded = _load_compatible(sources, "average")
+    first = loaded[0][1]
     online = first["learner"]["online"]
-    for path, data in loaded[1:]:
-        for name, mine, theirs in zip(names, structure(first), structure(data), strict=True):
-            if mine != theirs:
-                raise ValueError(
-                    f"cannot average {str(path)!r} with {str(first_path)!r}: {name} "
-                    f"{theirs!r} vs {mine!r}"
-                )
-        if data["env_config"] != first["env_config"]:
-            differ = sorted(
-                k
-                for k in set(data["env_config"]) | set(first["env_config"])
-                if data["env_config"].get(k) != first["env_config"].get(k)
-            )
-            raise ValueError(
-                f"cannot average {str(path)!r} with {str(first_path)!r}: their environment "
-                f"configs differ in {differ}"
-            )
-        theirs = data["learner"]["online"]
-        if set(theirs) != set(online) or any(theirs[k].shape != online[k].shape for k in online):
-            raise ValueError(
-                f"cannot average {str(path)!r} with {str(first_path)!r}: their networks' "
-                "parameter names or shapes differ"
-            )
     mean = {
         k: (sum(d["learner"]["online"][k].double() for _, d in loaded) / len(loaded)).to(
             online[k].dtype
         )
         for k in online
     }
-
-    def steps(data: dict) -> int:
-        return int(data["learner"].get("counters", {}).get("env_steps", 0))
-
-    newest = max(loaded, key=lambda item: steps(item[1]))[1]
+    newest = max(loaded, key=lambda item: _env_steps(item[1]))[1]
     learner = MultiDroneDDQN.policy_state(newest["learner"]) | {"online": mean}
-    record = [{"file": str(path), "env_steps": steps(data)} for path, data in loaded]
+    record = [{"file": str(path), "env_steps": _env_steps(data)} for path, data in loaded]
     payload = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
@@ -295,6 +330,66 @@ def average_policies(
         "extra": _json_compatible(
             {**newest["extra"], "averaged_from": record, **(extra or {})}, "extra"
         ),
+    }
+    payload["sha256"] = _digest(payload)
+    destination = Path(destination)
+    with atomic_write(destination) as handle:
+        torch.save(payload, handle)
+    return destination
+
+
+def ensemble_policies(
+    sources: list[str | os.PathLike[str]],
+    destination: str | os.PathLike[str],
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write the policy-only checkpoint of an ensemble of ``sources``: one policy whose
+    Q-values are the mean of theirs (:class:`~swarm_patrol.agents.networks.QEnsemble`).
+
+    Unlike :func:`average_policies`, which merges the weights of networks from one run
+    into one network, this keeps every network: it suits networks from separate runs
+    (other seeds), whose weights do not average. The file holds each member's online
+    weights (version :data:`ENSEMBLE_VERSION`, ``learner["ensemble"]``; ``"online"`` is
+    the first member's), the first source's counters and metadata, and the sources (file,
+    environment steps, training seed, run name and, for a mean of weights, what it was
+    averaged from) in ``extra["ensemble_of"]``; ``extra`` is merged in last.
+    :func:`load_policy` reads it like any other policy; it costs one forward pass per
+    member.
+
+    Raises:
+        ValueError: If there are fewer than two sources, a source is itself an
+            ensemble, or the sources differ in structure, parameter names or shapes, or
+            environment config.
+        FileNotFoundError, CheckpointError: If a source is missing or unreadable.
+    """
+    if len(sources) < 2:
+        raise ValueError(f"an ensemble needs at least two source checkpoints, got {len(sources)}")
+    loaded = _load_compatible(sources, "ensemble")
+    first = loaded[0][1]
+    members = [{k: v.clone() for k, v in d["learner"]["online"].items()} for _, d in loaded]
+    learner = MultiDroneDDQN.policy_state(first["learner"]) | {
+        "online": members[0],
+        "ensemble": members,
+    }
+    record = []
+    for path, data in loaded:
+        trained = data["extra"].get("train_config") or {}
+        member = {
+            "file": str(path),
+            "env_steps": _env_steps(data),
+            "seed": trained.get("seed", data["learner"].get("seed")),
+            "run_name": data["extra"].get("run_name"),
+        }
+        if "averaged_from" in data["extra"]:
+            member["averaged_from"] = data["extra"]["averaged_from"]
+        record.append(member)
+    own = {k: v for k, v in first["extra"].items() if k != "averaged_from"}
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": ENSEMBLE_VERSION,
+        "learner": learner,
+        "env_config": _json_compatible(first["env_config"], "env_config"),
+        "extra": _json_compatible({**own, "ensemble_of": record, **(extra or {})}, "extra"),
     }
     payload["sha256"] = _digest(payload)
     destination = Path(destination)
@@ -312,7 +407,8 @@ class Policy:
     drone_{N-1}`` of the checkpoint (drone i uses network i).
 
     Args:
-        network: The Q-networks (G = 1 for shared weights, G = N for independent).
+        network: The Q-networks (G = 1 for shared weights, G = N for independent), or a
+            :class:`~swarm_patrol.agents.networks.QEnsemble` of such stacks.
         weights: ``"shared"`` or ``"independent"``.
         n_drones: Drones the networks were trained with.
         config: The training hyper-parameters (for the record).
@@ -322,7 +418,7 @@ class Policy:
 
     def __init__(
         self,
-        network: QNetworkStack,
+        network: QNetworkStack | QEnsemble,
         weights: str,
         n_drones: int,
         config: DDQNConfig | None = None,
@@ -357,22 +453,32 @@ class Policy:
         weights = str(learner_state["weights"])
         n_drones = int(learner_state["n_drones"])
         n_copies = 1 if weights == "shared" else n_drones
-        with torch.random.fork_rng(devices=[]):  # don't consume the caller's RNG
-            stack = QNetworkStack(
-                config.network,
-                int(learner_state["in_channels"]),
-                int(learner_state["n_actions"]),
-                n_copies,
-                device,
-            )
-        stack.load_stacked_state(learner_state["online"])
-        stack.requires_grad_(False)
-        return cls(stack, weights, n_drones, config, env_config, extra)
+        members = learner_state.get("ensemble") or [learner_state["online"]]
+        stacks = []
+        for member in members:
+            with torch.random.fork_rng(devices=[]):  # don't consume the caller's RNG
+                stack = QNetworkStack(
+                    config.network,
+                    int(learner_state["in_channels"]),
+                    int(learner_state["n_actions"]),
+                    n_copies,
+                    device,
+                )
+            stack.load_stacked_state(member)
+            stack.requires_grad_(False)
+            stacks.append(stack)
+        network = stacks[0] if len(stacks) == 1 else QEnsemble(stacks)
+        return cls(network, weights, n_drones, config, env_config, extra)
 
     @classmethod
     def from_learner(cls, learner: MultiDroneDDQN, device: torch.device | str = "cpu") -> Policy:
         """A greedy snapshot of ``learner``'s current online networks."""
         return cls.from_state(learner.state_dict(), device=device)
+
+    @property
+    def members(self) -> int:
+        """How many Q-functions the policy averages (1 unless it is an ensemble)."""
+        return len(self.network.members) if isinstance(self.network, QEnsemble) else 1
 
     @property
     def in_channels(self) -> int:

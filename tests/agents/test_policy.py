@@ -14,7 +14,10 @@ from swarm_patrol.agents.learner import MultiDroneDDQN
 from swarm_patrol.agents.policy import (
     CheckpointError,
     Policy,
+    _digest,
     average_policies,
+    ensemble_policies,
+    export_policy,
     load_checkpoint,
     load_policy,
     save_checkpoint,
@@ -200,6 +203,82 @@ def test_average_policies_refuses_what_cannot_be_averaged(tmp_path: Path) -> Non
     with pytest.raises(ValueError, match="at least one"):
         average_policies([], tmp_path / "out.pt")
     assert not (tmp_path / "out.pt").exists()
+
+
+@pytest.mark.parametrize("weights", ["shared", "independent"])
+def test_an_ensemble_acts_on_the_mean_of_its_members_q_values(tmp_path: Path, weights: str) -> None:
+    learners = [_learner(weights, seed=s) for s in (0, 1, 2)]
+    paths = [
+        save_checkpoint(tmp_path / f"s{i}.pt", lrn, ENV_CONFIG) for i, lrn in enumerate(learners)
+    ]
+    out = ensemble_policies(paths, tmp_path / "ens.pt", {"note": "x"})
+    ensemble, members = load_policy(out), [load_policy(p) for p in paths]
+    assert ensemble.members == 3 and all(m.members == 1 for m in members)
+    assert ensemble.weights == weights and ensemble.env_config == ENV_CONFIG
+    record = ensemble.extra["ensemble_of"]
+    assert [r["file"] for r in record] == [str(p) for p in paths]
+    assert [r["seed"] for r in record] == [0, 1, 2] and ensemble.extra["note"] == "x"
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        obs = _obs(rng, 2)
+        q = ensemble.q_values(_as_dict(obs))
+        for name in q:  # the mean of the members' own Q-values, each loaded alone
+            mean = np.mean([m.q_values(_as_dict(obs))[name] for m in members], axis=0)
+            np.testing.assert_allclose(q[name], mean, rtol=1e-6, atol=1e-6)
+        expected = {name: int(np.argmax(values)) for name, values in q.items()}
+        assert ensemble(_as_dict(obs)) == expected
+        batch = np.stack([obs, obs[::-1]])
+        acts = ensemble.act_batch(batch)
+        assert acts[0].tolist() == [expected["drone_0"], expected["drone_1"]]
+        mask = np.zeros((2, 2, 12), dtype=np.int8)
+        mask[..., 3] = mask[..., 7] = 1
+        assert set(ensemble.act_batch(batch, mask).ravel()) <= {3, 7}
+    # An ensemble survives export (the policy-only copy keeps every member).
+    again = load_policy(export_policy(out, tmp_path / "exported.pt"))
+    obs = _as_dict(_obs(rng, 2))
+    assert again.members == 3
+    for name, values in again.q_values(obs).items():
+        np.testing.assert_array_equal(values, ensemble.q_values(obs)[name])
+    # A member that is a mean of weights keeps that record as its own, not the ensemble's.
+    avg = average_policies(paths[:2], tmp_path / "avg.pt")
+    mixed = load_policy(ensemble_policies([avg, paths[2]], tmp_path / "mixed.pt")).extra
+    assert "averaged_from" not in mixed
+    assert len(mixed["ensemble_of"][0]["averaged_from"]) == 2
+    assert "averaged_from" not in mixed["ensemble_of"][1]
+    # Copies of one network make that network, to rounding.
+    same = load_policy(ensemble_policies([paths[0]] * 2, tmp_path / "same.pt"))
+    for name, values in same.q_values(obs).items():
+        np.testing.assert_allclose(values, members[0].q_values(obs)[name], rtol=1e-6)
+
+
+def test_ensembles_refuse_what_cannot_be_combined(tmp_path: Path) -> None:
+    a = save_checkpoint(tmp_path / "a.pt", _learner("shared"), ENV_CONFIG)
+    b = save_checkpoint(tmp_path / "b.pt", _learner("independent"), ENV_CONFIG)
+    c = save_checkpoint(tmp_path / "c.pt", _learner("shared", seed=3), ENV_CONFIG)
+    with pytest.raises(ValueError, match="weights 'independent' vs 'shared'"):
+        ensemble_policies([a, b], tmp_path / "out.pt")
+    with pytest.raises(ValueError, match="at least two"):
+        ensemble_policies([a], tmp_path / "out.pt")
+    ens = ensemble_policies([a, c], tmp_path / "ens.pt")
+    with pytest.raises(ValueError, match="already an ensemble"):
+        ensemble_policies([ens, a], tmp_path / "out.pt")
+    with pytest.raises(ValueError, match="already an ensemble"):
+        average_policies([ens, a], tmp_path / "out.pt")
+    assert not (tmp_path / "out.pt").exists()
+    learner = _learner("shared", seed=7)
+    with pytest.raises(ValueError, match="ensemble of 2 networks"):
+        learner.init_weights(load_checkpoint(ens)["learner"])
+    # A well-checksummed file whose ensemble is malformed, or that claims version 2.
+    data = load_checkpoint(ens)
+    for version, members in (
+        (3, data["learner"]["ensemble"][:1]),
+        (2, data["learner"]["ensemble"]),
+    ):
+        bad = {**data, "version": version, "learner": {**data["learner"], "ensemble": members}}
+        bad["sha256"] = _digest(bad)
+        torch.save(bad, tmp_path / "bad.pt")
+        with pytest.raises(CheckpointError, match="malformed ensemble"):
+            load_policy(tmp_path / "bad.pt")
 
 
 @pytest.mark.parametrize("weights", ["shared", "independent"])

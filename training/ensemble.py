@@ -1,0 +1,62 @@
+"""Make one policy of several trained networks: ``python -m training.ensemble A.pt B.pt
+--out E.pt``.
+
+The ensemble's Q-values are the mean of its members' (``swarm_patrol.agents.
+ensemble_policies``), and it acts greedily on them like any policy: the suites,
+``training.values`` and ``training.export`` take the file as they take one network.
+It suits networks of separate runs (other seeds, the same recipe), whose weights cannot
+be averaged into one network as ``training.select --average`` does for networks of one
+run. Every member must have the same structure and environment config. Each costs one
+forward pass, so an ensemble of K networks acts K times slower.
+
+Example (two seeds trained side by side, one core each, then each run's selection):
+
+    python -m training.ensemble runs/A/checkpoints/avg_best5.pt \\
+        runs/B/checkpoints/avg_best5.pt --out runs/A/checkpoints/ensemble.pt
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import tyro
+
+from swarm_patrol.agents import CheckpointError, ensemble_policies, load_policy
+
+
+@dataclasses.dataclass
+class Args:
+    """Options of the ensemble."""
+
+    sources: tyro.conf.Positional[tuple[Path, ...]]
+    """Two or more checkpoints (policy-only or full) of one structure."""
+    out: Path
+    """The ensemble's policy-only checkpoint (written atomically)."""
+    overwrite: bool = False
+    """Replace ``out`` if it exists."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = tyro.cli(Args, args=argv, description=__doc__)
+    if args.out.exists() and not args.overwrite:
+        print(f"error: {str(args.out)!r} exists (pass --overwrite to replace it)", file=sys.stderr)
+        return 2
+    if args.out.resolve() in {s.resolve() for s in args.sources}:
+        print(f"error: --out {str(args.out)!r} is one of the sources", file=sys.stderr)
+        return 2
+    try:
+        out = ensemble_policies(list(args.sources), args.out)
+    except (FileNotFoundError, CheckpointError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    policy = load_policy(out)
+    print(f"ensemble of {policy.members} networks written to {out}")
+    for record in policy.extra["ensemble_of"]:
+        print(f"  {record['file']}: seed {record['seed']}, {record['env_steps']:,} env steps")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
