@@ -366,7 +366,7 @@ def ensemble_policies(
         raise ValueError(f"an ensemble needs at least two source checkpoints, got {len(sources)}")
     loaded = _load_compatible(sources, "ensemble")
     first = loaded[0][1]
-    members = [{k: v.clone() for k, v in d["learner"]["online"].items()} for _, d in loaded]
+    members = [d["learner"]["online"] for _, d in loaded]
     learner = MultiDroneDDQN.policy_state(first["learner"]) | {
         "online": members[0],
         "ensemble": members,
