@@ -15,9 +15,9 @@ Random actions, observations included:
 - the exact optimum at K = 32 on one test map; its reference is the plain evaluation of
   every lattice state by the numpy core (timed on a sample of states, extrapolated to
   all K^6 of them);
-- the training loop end to end (CPU network, default options): env steps/s, updates/s
-  and the share of time each side is busy, with the env stepped in its own thread
-  (``overlap``, the default) and, as the reference, strictly in turn;
+- the training loop end to end (CPU network, default options, the env copies stepped in
+  their own thread): env steps/s, updates/s and the share of the round each side is
+  busy (no reference: the loop has one form);
 - the time to render and write a GIF.
 """
 
@@ -242,14 +242,14 @@ def optimum_figure(k: int, seed: int, sample: int = 2_000) -> tuple[float, float
     return fast, per_state, per_state * float(k) ** 6
 
 
-def training_figure(rounds: int, overlap: bool, seed: int) -> dict[str, float]:
+def training_figure(rounds: int, seed: int) -> dict[str, float]:
     """The last round's speed.csv row of a short default training run."""
     import csv
 
-    from swarm_patrol.training import TrainConfig, train
+    from swarm_patrol.train import from_flags, train
 
     with tempfile.TemporaryDirectory() as tmp:
-        config = TrainConfig(
+        config = from_flags(
             total_steps=rounds * 16 * 128,
             seed=seed + 1,
             out=Path(tmp),
@@ -262,7 +262,6 @@ def training_figure(rounds: int, overlap: bool, seed: int) -> dict[str, float]:
             eval_greedy=False,
             progress=False,
             replay_capacity=rounds * 16 * 128,
-            overlap=overlap,
         )
         run = train(config)
         with (run / "speed.csv").open(newline="") as handle:
@@ -320,20 +319,14 @@ def main(args: Args) -> None:
             "the paper estimated ~180 h)"
         )
     if args.training_rounds:
-        seq = training_figure(args.training_rounds, False, args.seed)
-        over = training_figure(args.training_rounds, True, args.seed)
+        rates = training_figure(args.training_rounds, args.seed)
         for unit, key in (("env steps/s", "env_steps_per_s"), ("updates/s", "updates_per_s")):
-            print(
-                f"{'training, CPU network':<30} {unit:<14} {seq[key]:>10,.1f} {over[key]:>10,.1f} "
-                f"{over[key] / seq[key]:>6.2f}x"
-            )
-        for name, rates in (("in turn", seq), ("overlapped", over)):
-            print(
-                f"  training {name}: learner busy {rates['update_fraction']:.0%}, env busy "
-                f"{rates['env_fraction']:.0%}, learner waiting for the env "
-                f"{rates['wait_fraction']:.0%} of the round"
-            )
-        print("  (reference column: env and learner in turn; fast column: env in its own thread)")
+            print(f"{'training, CPU network':<30} {unit:<14} {'-':>10} {rates[key]:>10,.1f}")
+        print(
+            f"  training: learner busy {rates['update_fraction']:.0%}, env busy "
+            f"{rates['env_fraction']:.0%}, learner waiting for the env "
+            f"{rates['wait_fraction']:.0%} of the round"
+        )
     if args.startup:
         imp, first_env, first_batch = startup_times(cold=False)
         print(

@@ -179,44 +179,16 @@ PATROL_TITLE = "Patrolling, one drone (paper Fig. 7), resolution-aware update (d
 GIF_NAME = "patrol_4_drones_shared.gif"
 
 
-#: How the targets that took longest were reached; the runs and their figures are in
-#: docs/training.md (one section per round).
-HISTORY = """## How the hardest targets were reached
+#: The recipes behind the targets, and where the record of how they were reached is.
+HOW = """## How the targets were reached
 
-- **Static, CTOR >= 0.95 of the K = 8 optimum: met in round seventeen** ("Two seeds side
-  by side, and an ensemble of them"), after rounds one to sixteen rose from 0.60
-  (greedy's level) to 0.942. Tried on the way: the CPU network at the default replay
-  ratio; n-step returns and the camera channels (second round); a teacher that flies to
-  the training map's exact optimum, as roll-in and as a large-margin loss ("A teacher
-  for the static task"); one update per 32 steps ("Replay ratio, and one drone's patrol
-  (round four)"), which gave 0.867; the same recipe for 55 minutes and the mean of the
-  weights of its three best networks (round ten): 0.892; round eleven ("Why the static
-  policy stops short") found the lost runs are long flights (0.97 of the optimum within
-  20 m of the start's view, 0.73 beyond 80 m) and tried gamma 0.95 and 0.98, a reward
-  for improving the run's best view with that best as an input, 5-step returns with it,
-  and a 200 m view of the map: the last gave 0.894. Round twelve found that reward
-  collapsing at gamma 0.98 with values far above the network's own returns; clipped
-  Double Q-learning did not stop it, a ten times slower target network delayed it.
-  Round thirteen found the network no longer acting on values whose gaps were below
-  its errors; a cap on the values did nothing, advantage learning (alpha 0.9) removed
-  the collapse: 0.921 (beyond 80 m from the optimum's view 0.902, was 0.726). Round
-  sixteen ("Choosing among the actions that move the drone") has the policy choose
-  among the actions its drone's action mask allows, after round fifteen found a fifth
-  of the runs repeating a blocked action to the end: 0.942. Round seventeen ran that
-  recipe (with `--action-mask` in training) for the full 55 minutes with nothing else
-  on the machine, two seeds side by side on one core each (one hour of the two-core
-  machine, the budget of one training run), and ships the two networks as one policy
-  acting on the mean of their Q-values: 0.9443 on 100 validation maps (each network
-  alone at most 0.9397), **0.953** on the test maps, 0.915 of the K = 32 optimum.
-- **One drone's patrol, 25% below zig-zag: met in round fifteen** ("A reward that is the
-  coverage score"), after rounds four to fourteen held it at 22-23%: the same recipe
-  trained on each drone's share of the drop of the coverage score (`EnvConfig.reward=
-  "coverage"`) in place of eq. 20's change of CTOR scores 0.6589 on 100 validation maps
-  (was 0.6893) and 25.5% below zig-zag on the test maps. It got stuck on 7 test maps
-  (S near 1), repeating an action that a range blocks; flown over the actions its mask
-  allows (round sixteen) it is 28.2% below zig-zag.
-
-The sections named are in [docs/training.md](../docs/training.md).
+The static policy is two networks of the `static` recipe (the optimum teacher's roll-in,
+a 200 m view, the best-so-far reward, advantage learning, action masks) trained side by
+side, acting on the mean of their Q-values. The patrol policy is a four-drone network of
+the `patrol` recipe (the coverage-score reward), flown alone over the actions its mask
+allows. What was tried on the way is in
+[docs/research/history.md](../docs/research/history.md); the runs and their figures are
+in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """
 
 
@@ -239,7 +211,7 @@ def main(args: Args) -> Path:
         *_patrol(results, "patrol", PATROL_TITLE),
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
         *_swarm(results),
-        HISTORY,
+        HOW,
         "## Regenerate\n",
         "```bash\n" + "\n".join(COMMANDS.values()) + "\n```\n",
     ]

@@ -34,18 +34,14 @@ import tyro
 # Sleeping, not spinning, OpenMP workers (see training/train.py); before torch loads.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from swarm_patrol.experiments import (
-    PatrolArgs,
-    StaticArgs,
-    SwarmArgs,
-    run_patrol,
-    run_static,
-    run_swarm,
-)
+from swarm_patrol.eval.args import PatrolArgs, StaticArgs, SwarmArgs
+from swarm_patrol.eval.patrol import run_patrol
+from swarm_patrol.eval.static import run_static
+from swarm_patrol.eval.swarm import run_swarm
 from swarm_patrol.render import record_policy_gif
 from swarm_patrol.reporting import markdown_table, prepare_out, write_text_atomic
 from swarm_patrol.seeds import map_seeds
-from swarm_patrol.training import TrainConfig, plot_learning_curve, train
+from swarm_patrol.train import from_flags, plot_learning_curve, train
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The shipped policies under ``models/``, by setting.
@@ -179,6 +175,70 @@ def _dynamic_sections(out: Path, paths: dict[str, Path], args: Args) -> list[str
     ]
 
 
+def _trained_sections(
+    out: Path, args: Args, started: float, test_seed: int
+) -> tuple[list[str], list[str]]:
+    """Train a static N = 1 policy, then its static section and learning curve; and the
+    picture lines of its GIF."""
+    quick_eval = dict(eval_every=max(1_000, args.total_steps // 6), eval_maps=4, eval_starts=2)
+    config = from_flags(
+        total_steps=args.total_steps,
+        seed=args.seed,
+        out=out,
+        run_name="train",
+        checkpoint_every=max(1_000, args.total_steps // 6),
+        **quick_eval,
+    )
+    run_dir = train(config)
+    best = run_dir / "checkpoints" / "best.pt"
+    train_minutes = (time.perf_counter() - started) / 60
+    plot_learning_curve(run_dir, out / "learning_curve.png", title="quick run, N = 1, static")
+    label = (
+        f"The CPU Double-DQN drone trained here (N = 1, static random training maps, "
+        f"{args.total_steps:,} environment steps, seed {args.seed}, "
+        f"{train_minutes:.1f} min), its best checkpoint by validation"
+    )
+    text = _static_section(out, best, args, label)
+    curve = [[s, f] for s, f in _validation_points(_read_csv(run_dir / "metrics.csv"))]
+    text += [
+        "## Learning curve\n",
+        "![validation CTOR over the optimum](learning_curve.png)\n",
+        markdown_table(["env steps", "validation CTOR / optimum K=8"], curve),
+        "\nTraining run (config, metrics, TensorBoard, checkpoints): [train/](train/).\n",
+    ]
+    static_gif = record_policy_gif(
+        best, out / "policy_static.gif", seed=args.seed, map_seed=test_seed
+    )
+    pictures = [f"- [{static_gif.name}]({static_gif.name}): the trained drone, test map "
+                f"{test_seed}."]  # fmt: skip
+    return text, pictures
+
+
+def _shipped_sections(
+    out: Path, paths: dict[str, Path], args: Args, test_seed: int
+) -> tuple[list[str], list[str]]:
+    """The three suites' sections with the shipped policies, and the picture lines of
+    their GIFs."""
+    shown = paths["static"]
+    if shown.is_relative_to(ROOT):
+        shown = shown.relative_to(ROOT)
+    text = _static_section(out, paths["static"], args, f"Shipped policy `{shown}`")
+    text += _dynamic_sections(out, paths, args)
+    static_gif = record_policy_gif(
+        paths["static"], out / "policy_static.gif", seed=args.seed, map_seed=test_seed
+    )
+    swarm_gif = record_policy_gif(
+        paths["shared"], out / "swarm_shared_patrol.gif", seed=args.seed,
+        map_seed=test_seed, max_cycles=150 if args.quick else 400,
+    )  # fmt: skip
+    pictures = [
+        f"- [{static_gif.name}]({static_gif.name}): the static policy, test map {test_seed}.",
+        f"- [{swarm_gif.name}]({swarm_gif.name}): four drones with the shared-weights "
+        "policy patrolling the same map in dynamic mode.",
+    ]
+    return text, pictures
+
+
 def main(args: Args) -> Path:
     if args.quick:
         changes = {"maps": 2, "runs": 5}
@@ -190,65 +250,17 @@ def main(args: Args) -> Path:
     started = time.perf_counter()
     test_seed = map_seeds("test", 1)[0]
     title = "quick train and evaluate" if args.train else "quick reproduction"
-    text = [f"# swarm_patrol: {title}\n"]
-
-    if args.train:
-        quick_eval = dict(eval_every=max(1_000, args.total_steps // 6), eval_maps=4, eval_starts=2)
-        config = TrainConfig(
-            total_steps=args.total_steps,
-            seed=args.seed,
-            out=out,
-            run_name="train",
-            checkpoint_every=max(1_000, args.total_steps // 6),
-            **quick_eval,
-        )
-        run_dir = train(config)
-        best = run_dir / "checkpoints" / "best.pt"
-        train_minutes = (time.perf_counter() - started) / 60
-        plot_learning_curve(run_dir, out / "learning_curve.png", title="quick run, N = 1, static")
-        label = (
-            f"The CPU Double-DQN drone trained here (N = 1, static random training maps, "
-            f"{args.total_steps:,} environment steps, seed {args.seed}, "
-            f"{train_minutes:.1f} min), its best checkpoint by validation"
-        )
-        text += _static_section(out, best, args, label)
-        curve = [[s, f] for s, f in _validation_points(_read_csv(run_dir / "metrics.csv"))]
-        text += [
-            "## Learning curve\n",
-            "![validation CTOR over the optimum](learning_curve.png)\n",
-            markdown_table(["env steps", "validation CTOR / optimum K=8"], curve),
-            "\nTraining run (config, metrics, TensorBoard, checkpoints): [train/](train/).\n",
-        ]
-        static_gif = record_policy_gif(
-            best, out / "policy_static.gif", seed=args.seed, map_seed=test_seed
-        )
-        pictures = [f"- [{static_gif.name}]({static_gif.name}): the trained drone, test map "
-                    f"{test_seed}."]  # fmt: skip
+    if paths is None:
+        sections, pictures = _trained_sections(out, args, started, test_seed)
     else:
-        assert paths is not None
-        shown = paths["static"]
-        if shown.is_relative_to(ROOT):
-            shown = shown.relative_to(ROOT)
-        text += _static_section(out, paths["static"], args, f"Shipped policy `{shown}`")
-        text += _dynamic_sections(out, paths, args)
-        static_gif = record_policy_gif(
-            paths["static"], out / "policy_static.gif", seed=args.seed, map_seed=test_seed
-        )
-        swarm_gif = record_policy_gif(
-            paths["shared"], out / "swarm_shared_patrol.gif", seed=args.seed,
-            map_seed=test_seed, max_cycles=150 if args.quick else 400,
-        )  # fmt: skip
-        pictures = [
-            f"- [{static_gif.name}]({static_gif.name}): the static policy, test map {test_seed}.",
-            f"- [{swarm_gif.name}]({swarm_gif.name}): four drones with the shared-weights "
-            "policy patrolling the same map in dynamic mode.",
-        ]
-    text.insert(
-        1,
+        sections, pictures = _shipped_sections(out, paths, args, test_seed)
+    text = [
+        f"# swarm_patrol: {title}\n",
         f"{args.maps} held-out test maps per suite, seed {args.seed}; total time "
         f"{(time.perf_counter() - started) / 60:.1f} min. Policies act greedily on their own "
         "observations (argmax of the Q-network).\n",
-    )
+        *sections,
+    ]
     text += ["## Pictures\n", *pictures, "- [static/solutions.png](static/solutions.png): "
              "solutions on the first map.\n"]  # fmt: skip
     write_text_atomic(out / "report.md", "\n".join(text))

@@ -12,7 +12,9 @@ import sys
 # Sleeping, not spinning, OpenMP workers (see training/train.py); before torch loads.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from swarm_patrol.experiments import PatrolArgs, cli_main, run_patrol
+from swarm_patrol.eval.args import PatrolArgs
+from swarm_patrol.eval.patrol import run_patrol
+from swarm_patrol.eval.runner import cli_main
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,7 +12,9 @@ import sys
 # Sleeping, not spinning, OpenMP workers (see training/train.py); before torch loads.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from swarm_patrol.experiments import StaticArgs, cli_main, run_static
+from swarm_patrol.eval.args import StaticArgs
+from swarm_patrol.eval.runner import cli_main
+from swarm_patrol.eval.static import run_static
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,4 +1,4 @@
-"""Non-learned baselines with the learned policy's interface (paper sec. 4, DESIGN section 9).
+"""Non-learned baselines with the learned policy's interface (docs/design.md section 9).
 
 Every baseline is a callable ``policy(observations, infos) -> actions``, each a dict keyed
 by the live agents, like the policies of :func:`swarm_patrol.agents.load_policy`, with a

@@ -1,4 +1,4 @@
-"""Validated, frozen configuration of the patrol world (DESIGN sections 2-7 and 10).
+"""Validated, frozen configuration of the patrol world (docs/design.md sections 2-7 and 10).
 
 One flat dataclass, :class:`EnvConfig`, holds every option of the environment: the
 world and map, the drone's ranges and lattice, the camera, the penalty function k, the
@@ -72,7 +72,7 @@ def _choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """Every option of the swarm patrol environment, with the defaults of DESIGN section 10.
+    """Every option of the swarm patrol environment, with the defaults of docs/design.md section 10.
 
     Lengths are in metres, the focal length and sensor size in millimetres (only their
     ratio matters), angles in degrees. Tuples are given as tuples or lists.

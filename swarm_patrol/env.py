@@ -7,7 +7,6 @@ episode end, arguments).
 from __future__ import annotations
 
 import functools
-import os
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -26,88 +25,13 @@ from swarm_patrol.core.kinematics import (
     Lattice,
     action_masks,
     enforce_separation,
-    positions,
     propose,
 )
-from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
+from swarm_patrol.core.maps import load_relevance_map
 from swarm_patrol.core.observation import camera_values, crop_indices, crop_offsets, gather
 from swarm_patrol.core.temporal import coverage_score, temporal_update
+from swarm_patrol.episodes import MapLike, episode_map, episode_states, read_only
 from swarm_patrol.fast import resolve_backend
-
-MapLike = np.ndarray | str | os.PathLike
-
-#: Attempts at drawing initial states that respect ``min_separation`` before giving up.
-SEPARATION_ATTEMPTS = 1000
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    view = array.view()
-    view.flags.writeable = False
-    return view
-
-
-def episode_map(
-    config: EnvConfig,
-    fixed_map: np.ndarray | None,
-    rng: np.random.Generator,
-    options: Mapping[str, Any],
-) -> np.ndarray:
-    """The relevance map of a new episode: from ``options``, the fixed map, or drawn.
-
-    ``options["relevance_map"]`` wins over ``options["map_seed"]``, which wins over the
-    env's fixed map; without any of them a random map is drawn from ``rng``.
-    """
-    shape = config.map_shape
-    if options.get("relevance_map") is not None:
-        relevance = load_relevance_map(options["relevance_map"])
-    elif options.get("map_seed") is not None:
-        seed = options["map_seed"]
-        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
-            raise TypeError(f"options['map_seed'] must be an int, got {seed!r}")
-        relevance = random_relevance_map(shape, int(seed))
-    elif fixed_map is not None:
-        relevance = fixed_map
-    else:
-        relevance = random_relevance_map(shape, rng)
-    if relevance.shape != shape:
-        raise ValueError(
-            f"relevance map shape {relevance.shape} differs from this env's map_shape "
-            f"{shape} (the observation and state spaces depend on it)"
-        )
-    return relevance
-
-
-def episode_states(
-    config: EnvConfig, lattice: Lattice, rng: np.random.Generator, states: Any = None
-) -> DroneStates:
-    """Initial drone states: ``states`` (validated ``(N, 6)``) or uniform lattice states
-    that respect ``min_separation``, drawn from ``rng``."""
-    if states is not None:
-        result = DroneStates.from_array(states, lattice, config)
-        if len(result.xy) != config.n_drones:
-            raise ValueError(
-                f"options['states'] must hold {config.n_drones} states, got {len(result.xy)}"
-            )
-        return result
-    n, separation = config.n_drones, config.min_separation
-    result = DroneStates.random(n, lattice, rng)
-    if separation <= 0:
-        return result
-    for _ in range(SEPARATION_ATTEMPTS):
-        pos = positions(result, lattice)
-        dist = np.linalg.norm(pos[:, None] - pos[None, :], axis=-1)
-        np.fill_diagonal(dist, np.inf)
-        close = (dist < separation).any(axis=1)
-        if not close.any():
-            return result
-        # Redraw the later drone of every close pair.
-        redraw = np.flatnonzero(np.triu(dist < separation).any(axis=0))
-        fresh = DroneStates.random(len(redraw), lattice, rng)
-        result.xy[redraw], result.index[redraw] = fresh.xy, fresh.index
-    raise ValueError(
-        f"could not place n_drones={n} at least min_separation={separation} m apart in "
-        f"{SEPARATION_ATTEMPTS} attempts: use fewer drones or a smaller separation"
-    )
 
 
 class SwarmPatrolEnv(ParallelEnv):
@@ -249,19 +173,19 @@ class SwarmPatrolEnv(ParallelEnv):
     def relevance_map(self) -> np.ndarray:
         """The normalised static map R, shape (m, n), read-only (after ``reset``)."""
         self._require_reset()
-        return _read_only(self._relevance)
+        return read_only(self._relevance)
 
     @property
     def temporal_mask(self) -> np.ndarray:
         """The temporal mask S, shape (m, n), read-only (all 1 in static mode)."""
         self._require_reset()
-        return _read_only(self._mask)
+        return read_only(self._mask)
 
     @property
     def dynamic_map(self) -> np.ndarray:
         """The current map M_t = R * S, shape (m, n)."""
         self._require_reset()
-        return _read_only(self._relevance * self._mask)
+        return read_only(self._relevance * self._mask)
 
     @property
     def drone_states(self) -> np.ndarray:
@@ -408,24 +332,11 @@ class SwarmPatrolEnv(ParallelEnv):
         states = world.states[0].copy()
         corners = world.corners[0].copy()
         self._state_array, self._footprints = states, corners
-        score = float(world.score[0])
+        scalars = [v[:4] for v in values]
         masks = world.action_mask[0].copy()
-        infos = {
-            agent: {
-                "state": states[i],
-                "footprint": corners[i],
-                "footprint_area": v[0],
-                "k": v[1],
-                "observed_relevance": v[2],
-                "ctor": v[3],
-                "blocked": blocked,
-                "action_mask": masks[i],
-                "coverage_score": score,
-            }
-            for i, (agent, v, blocked) in enumerate(
-                zip(self.possible_agents, values, world.blocked[0].tolist(), strict=True)
-            )
-        }
+        blocked = world.blocked[0].tolist()
+        score = float(world.score[0])
+        infos = self._agent_infos(states, corners, scalars, blocked, masks, score)
         obs = obs[0]
         return {agent: obs[i] for i, agent in enumerate(self.agents)}, infos
 
@@ -520,22 +431,37 @@ class SwarmPatrolEnv(ParallelEnv):
     def _infos(
         self, rho: np.ndarray, ctor: np.ndarray, blocked: np.ndarray, score: float
     ) -> dict[str, dict[str, Any]]:
-        infos = {}
+        """The numpy backend's infos of the current states."""
         masks = action_masks(self._states.xy, self._states.index, self.lattice, self.config)
-        for agent in self.possible_agents:
-            i = self._agent_index[agent]
-            infos[agent] = {
-                "state": self._state_array[i].copy(),
-                "footprint": self._footprints[i].copy(),
-                "footprint_area": float(self._areas[i]),
-                "k": float(self._k[i]),
-                "observed_relevance": float(rho[i]),
-                "ctor": float(ctor[i]),
-                "blocked": bool(blocked[i]),
+        scalars = np.stack([self._areas, self._k, rho, ctor], axis=1).tolist()
+        return self._agent_infos(
+            self._state_array.copy(), self._footprints.copy(), scalars,
+            np.asarray(blocked, dtype=bool).tolist(), masks, float(score),
+        )  # fmt: skip
+
+    def _agent_infos(
+        self,
+        states: np.ndarray,
+        corners: np.ndarray,
+        scalars: list[list[float]],
+        blocked: list[bool],
+        masks: np.ndarray,
+        score: float,
+    ) -> dict[str, dict[str, Any]]:
+        """``infos[agent]`` of every drone (both backends): row i of ``states``, ``corners``
+        and ``masks``, ``scalars[i]`` = (footprint area, k, observed relevance, CTOR)."""
+        names = ("footprint_area", "k", "observed_relevance", "ctor")
+        return {
+            agent: {
+                "state": states[i],
+                "footprint": corners[i],
+                **dict(zip(names, scalars[i], strict=True)),
+                "blocked": blocked[i],
                 "action_mask": masks[i],
-                "coverage_score": float(score),
+                "coverage_score": score,
             }
-        return infos
+            for i, agent in enumerate(self.possible_agents)
+        }
 
     def state(self) -> np.ndarray:
         """Global view for centralised critics: ``(1 + N, m, n)`` float32.

@@ -8,7 +8,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from swarm_patrol.env import MapLike, SwarmPatrolEnv
+from swarm_patrol.env import SwarmPatrolEnv
+from swarm_patrol.episodes import MapLike
 
 
 class SwarmPatrolGymEnv(gymnasium.Env):

@@ -1,13 +1,13 @@
 """Evaluation metrics: coverage score, CTOR and relevance-weighted idleness (paper sec. 4).
 
-* Coverage score ``S_t = sum(M_t) / sum(R)`` (paper sec. 4; DESIGN section 6): 1 when
+* Coverage score ``S_t = sum(M_t) / sum(R)`` (paper sec. 4; docs/design.md section 6): 1 when
   nothing is covered, lower is better.
 * CTOR ``k(area(T(s))) rho(s; M)`` (eq. 18-19), by the core's functions.
 * Idleness of a cell: steps since it was last observed (the episode start counts as an
   observation at step 0, so a never-seen cell's idleness is t). Its relevance-weighted
   mean ``sum(R * I) / sum(R)`` and its worst case (the largest idleness of a cell with
   relevance above a threshold) summarise a patrol. A cell counts as observed when its
-  centre is inside a footprint (DESIGN section 2) whose penalty k exceeds ``min_k``; with
+  centre is inside a footprint (docs/design.md section 2) whose penalty k exceeds ``min_k``; with
   the ``"resolution"`` temporal update (the default) the evaluation uses ``min_k = 0``,
   i.e. a footprint too coarse to be of use (k = 0) observes nothing, as in the mask update.
 """

@@ -1,4 +1,4 @@
-"""Map seeds of the training, validation and test splits (DESIGN section 9).
+"""Map seeds of the training, validation and test splits (docs/design.md section 9).
 
 Every random relevance map is ``random_relevance_map(shape, seed)`` (or an env reset
 with ``options={"map_seed": seed}``) for one integer seed; the three splits below never

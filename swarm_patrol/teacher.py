@@ -3,10 +3,9 @@
 Training only. The teacher reads the whole map and its exact optimum
 (:func:`swarm_patrol.optimal.exact_optimum` on a coarse lattice, K = 8 by default:
 about 6 ms per map), so it is a planner, never a policy to report in place of the
-learned one. :mod:`swarm_patrol.training` uses its actions in two ways when
-``--teacher optimum`` is on: as labels of a large-margin loss on the stored
-transitions (DQfD, Hester et al. 2018) and, with a probability, as the behaviour
-action (a DAgger-style roll-in, so the replay holds states near good views).
+learned one. With ``--teacher optimum`` the training loop (:mod:`swarm_patrol.train`)
+takes its action, with a probability, as the behaviour action (a DAgger-style roll-in,
+so the replay holds states near good views).
 
 The rule, per drone, on the environment's own lattice:
 
@@ -68,7 +67,7 @@ class GreedyTeacher:
     """The greedy one-step lookahead as a teacher: the action with the largest next CTOR
     on each copy's map (ties to the lowest id; :class:`swarm_patrol.baselines.GreedyPolicy`
     breaks them at random). What it needs is in the drone's view (the map around it and
-    its footprint), so a network can imitate it.
+    its footprint).
 
     Args:
         config: the training environment's config.

@@ -1,4 +1,4 @@
-"""E copies of the patrol env stepping together, for training (DESIGN section 8).
+"""E copies of the patrol env stepping together, for training (docs/design.md section 8).
 
 :class:`BatchedSwarmPatrol` is the PettingZoo-style vector form: arrays with a leading
 env axis ``E`` and a drone axis ``N`` instead of dicts keyed by agent. With the
@@ -23,7 +23,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.kinematics import N_ACTIONS, Lattice
 from swarm_patrol.core.maps import load_relevance_map
-from swarm_patrol.env import MapLike, SwarmPatrolEnv, _read_only, episode_map, episode_states
+from swarm_patrol.env import SwarmPatrolEnv
+from swarm_patrol.episodes import MapLike, episode_map, episode_states, read_only
 from swarm_patrol.fast import resolve_backend
 
 #: Keys of the batched infos, each an array with leading axes (E, N) (``coverage_score``:
@@ -163,16 +164,16 @@ class BatchedSwarmPatrol:
         """``(E, m, n)`` the copies' normalised maps R, read-only (auto-resets change it)."""
         self._require_reset()
         if self._world is not None:
-            return _read_only(self._world.relevance)
-        return _read_only(np.stack([env.relevance_map for env in self._envs]))
+            return read_only(self._world.relevance)
+        return read_only(np.stack([env.relevance_map for env in self._envs]))
 
     @property
     def temporal_masks(self) -> np.ndarray:
         """``(E, m, n)`` the copies' temporal masks S, read-only, valid until the next step."""
         self._require_reset()
         if self._world is not None:
-            return _read_only(self._world.mask)
-        return _read_only(np.stack([env.temporal_mask for env in self._envs]))
+            return read_only(self._world.mask)
+        return read_only(np.stack([env.temporal_mask for env in self._envs]))
 
     @property
     def drone_states(self) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""The benchmark runs as a user runs it and prints every figure with its ratio."""
+"""The benchmark runs as a user runs it and prints every figure, with its ratio to the
+reference where it has one."""
 
 from __future__ import annotations
 
@@ -23,4 +24,11 @@ def test_benchmark_prints_every_figure() -> None:
     for figure in figures:
         assert figure in out, out
     ratios = re.findall(r"\d[\d,]*(?:\.\d+)?x(?=\s|$)", out, re.MULTILINE)
-    assert len(ratios) >= 7, "every throughput figure has its ratio"
+    # Env API N=1 and N=2, batched with 2 threads and 1, the exact optimum.
+    assert len(ratios) >= 5, "every figure with a reference has its ratio"
+    # The training loop has one form: no reference column, a rate in the other.
+    for unit in ("env steps/s", "updates/s"):
+        line = next(
+            x for x in out.splitlines() if x.startswith("training, CPU network") and unit in x
+        )
+        assert re.fullmatch(rf"training, CPU network\s+{unit}\s+-\s+[\d,]+\.\d", line.strip()), line

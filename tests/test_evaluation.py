@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from evaluation import patrol, static, swarm
-from swarm_patrol.experiments import read_optima
+from swarm_patrol.eval.static import read_optima
 from swarm_patrol.reporting import markdown_table, prepare_out, write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,7 +98,7 @@ def test_patrol_flies_one_drone_with_a_policy_trained_for_four(tmp_path: Path) -
     from swarm_patrol.agents import DDQNConfig, MultiDroneDDQN, save_checkpoint
     from swarm_patrol.config import EnvConfig
     from swarm_patrol.core.maps import random_relevance_map
-    from swarm_patrol.experiments import run_episodes, start_states
+    from swarm_patrol.eval.rollout import run_episodes, start_states
 
     learner = MultiDroneDDQN(4, 2, DDQNConfig(), seed=5)
     saved = EnvConfig(n_drones=4, mode="dynamic").to_dict()
@@ -133,16 +133,25 @@ def test_unknown_policy_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureF
     assert not (tmp_path / "x").exists()
 
 
-def test_entry_point_runs_as_a_module() -> None:
+ENTRY_POINTS = ("static", "patrol", "swarm", "main", "compare", "benchmark")
+
+
+@pytest.mark.parametrize("how", ["module", "path"])
+@pytest.mark.parametrize("name", ENTRY_POINTS)
+def test_entry_point_runs_as_a_module_and_by_path(name: str, how: str) -> None:
+    """``python -m evaluation.X`` and ``python evaluation/X.py`` both parse their options."""
+    target = ["-m", f"evaluation.{name}"] if how == "module" else [f"evaluation/{name}.py"]
     result = subprocess.run(
-        [sys.executable, "-m", "evaluation.patrol", "--help"],
+        [sys.executable, *target, "--help"],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=120,
     )
-    assert result.returncode == 0
-    assert "--policy" in result.stdout and "--workers" in result.stdout
+    assert result.returncode == 0, result.stderr
+    assert "usage:" in result.stdout and "--help" in result.stdout
+    if name in ("static", "patrol", "swarm"):
+        assert "--policy" in result.stdout and "--workers" in result.stdout
 
 
 def test_report_helpers(tmp_path: Path) -> None:
@@ -158,9 +167,9 @@ def test_report_helpers(tmp_path: Path) -> None:
 
 
 def test_ratio_spread_by_hand() -> None:
-    from swarm_patrol.experiments import _ratio_spread
+    from swarm_patrol.eval.static import ratio_spread
 
-    spread = _ratio_spread([1.0, 0.96, 0.92, 0.85, 0.5, float("nan")])  # NaN: optimum 0
+    spread = ratio_spread([1.0, 0.96, 0.92, 0.85, 0.5, float("nan")])  # NaN: optimum 0
     assert spread["ratios"].size == 5
     assert spread["at_least_0.95"] == pytest.approx(2 / 5)
     assert spread["at_least_0.9"] == pytest.approx(3 / 5)
@@ -168,7 +177,7 @@ def test_ratio_spread_by_hand() -> None:
     assert spread["median"] == pytest.approx(0.92)
     assert spread["p25"] == pytest.approx(0.85)  # numpy's linear rule: position 1 of 0..4
     assert spread["p10"] == pytest.approx(0.5 + 0.4 * (0.85 - 0.5))  # position 0.4
-    empty = _ratio_spread([float("nan")])
+    empty = ratio_spread([float("nan")])
     assert empty["ratios"].size == 0 and np.isnan(empty["median"])
 
 
@@ -176,17 +185,17 @@ def test_view_distance_and_distance_bins_by_hand() -> None:
     """At nadir the footprint is centred under the drone: the distance between two views is
     that of the drones; a run lands in the bin of its distance."""
     from swarm_patrol.config import EnvConfig
-    from swarm_patrol.experiments import _by_distance, _view_centre
+    from swarm_patrol.eval.static import by_distance, view_centre
 
     cfg = EnvConfig()
     nadir = np.pi / 2
     a = np.array([10.0, 20.0, 30.0, 0.3, nadir, 6.0])
     b = np.array([40.0, 60.0, 15.0, 2.0, nadir, 9.0])
-    assert np.hypot(*(_view_centre(b, cfg) - _view_centre(a, cfg))) == pytest.approx(50.0)
+    assert np.hypot(*(view_centre(b, cfg) - view_centre(a, cfg))) == pytest.approx(50.0)
     rows = [
         {"optimum_distance": 5.0, "r": 1.0},
         {"optimum_distance": 15.0, "r": 0.6},
         {"optimum_distance": 50.0, "r": 0.9},
         {"optimum_distance": 200.0, "r": float("nan")},  # optimum 0: left out
     ]
-    assert _by_distance(rows, "r") == ["2: 0.8000, 0.500", "-", "1: 0.9000, 0.000", "-", "-"]
+    assert by_distance(rows, "r") == ["2: 0.8000, 0.500", "-", "1: 0.9000, 0.000", "-", "-"]

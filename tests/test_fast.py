@@ -1,5 +1,5 @@
 """The numba backend against the numpy reference core: masks, footprints, CTOR, temporal
-masks, observations and whole episodes (DESIGN sections 2-7).
+masks, observations and whole episodes (docs/design.md sections 2-7).
 
 Masks, corners, states, temporal masks and observations must be equal bit for bit; sums
 (observed relevance, CTOR, rewards, coverage score) to 1e-12.

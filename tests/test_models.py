@@ -11,7 +11,7 @@ import pytest
 from swarm_patrol.agents import load_policy
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
-from swarm_patrol.experiments import run_episodes, start_states
+from swarm_patrol.eval.rollout import run_episodes, start_states
 from swarm_patrol.seeds import map_seeds
 
 ROOT = Path(__file__).resolve().parents[1]

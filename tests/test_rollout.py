@@ -1,6 +1,6 @@
 """The batched evaluation runner records exactly what the one-episode runner records.
 
-``swarm_patrol.experiments.run_episodes`` steps E episodes in one batched env, with one
+``swarm_patrol.eval.rollout.run_episodes`` steps E episodes in one batched env, with one
 forward pass for a checkpoint policy and one lookahead call for greedy on a shared static
 map; ``run_episode`` (one ``SwarmPatrolEnv``, one policy call per step) is its reference.
 """
@@ -16,7 +16,8 @@ from swarm_patrol.agents import DDQNConfig, MultiDroneDDQN, save_checkpoint
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
 from swarm_patrol.env import SwarmPatrolEnv
-from swarm_patrol.experiments import make_policy, run_episode, run_episodes, start_states
+from swarm_patrol.eval.policies import make_policy, observed_as
+from swarm_patrol.eval.rollout import run_episode, run_episodes, start_states
 
 FIELDS = ("states", "ctor", "score", "actions", "blocked", "rewards")
 
@@ -91,9 +92,83 @@ def test_a_checkpoint_policy_sees_its_own_view_in_the_suites_task(tmp_path: Path
 
 
 def test_an_older_checkpoint_without_the_view_fields_gets_the_default_view() -> None:
-    from swarm_patrol.experiments import observed_as
-
     wide = EnvConfig(observe_camera=True, obs_pixel=2.0)
     old = {k: v for k, v in EnvConfig().to_dict().items() if k not in ("observe_camera",)}
     assert observed_as(wide, old) == EnvConfig()
     assert observed_as(EnvConfig(), wide.to_dict()) == wide
+    # A policy that records no env config (one built from a learner) keeps the task's view.
+    assert observed_as(wide, {}) == wide and observed_as(wide, None) == wide
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("action_mask", [True, False])
+def test_a_policy_instance_flies_as_its_checkpoint_path(action_mask: bool) -> None:
+    """A loaded Policy given as is (its saved view applied) records the same episodes as
+    the spec of the file it came from."""
+    from swarm_patrol.agents import load_policy
+
+    path = ROOT / "models" / "static_n1" / "policy.pt"
+    policy = load_policy(path)
+    task = EnvConfig(mode="static", max_cycles=20)  # the default view: not the policy's
+    assert observed_as(task, policy.env_config) != task
+    maps = [random_relevance_map(task.map_shape, s) for s in (2_000_000, 2_000_001)]
+    starts = [start_states(0, s, 0, task) for s in (2_000_000, 2_000_001)]
+    want = run_episodes(task, str(path), maps, starts, [0, 1], action_mask=action_mask)
+    got = run_episodes(task, policy, maps, starts, [0, 1], action_mask=action_mask)
+    for a, b in zip(got, want, strict=True):
+        for field in FIELDS:
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert not np.array_equal(want[0].states, want[1].states)
+    assert len(want[0].actions) == 20 and np.any(want[0].actions != want[0].actions[0])
+
+
+def test_a_learner_snapshot_flies_in_the_tasks_own_view(tmp_path: Path) -> None:
+    """Policy.from_learner records no env config: it flies the task as given (here with
+    the camera channels, which the default view lacks), as the learner's checkpoint
+    saved with that task's config does."""
+    from swarm_patrol.agents import Policy
+
+    task = EnvConfig(mode="dynamic", n_drones=2, max_cycles=15, observe_camera=True)
+    learner = MultiDroneDDQN(2, task.n_channels, DDQNConfig(), seed=13)
+    assert task.n_channels != EnvConfig().n_channels
+    spec = str(save_checkpoint(tmp_path / "l.pt", learner, env_config=task.to_dict()))
+    maps = [random_relevance_map(task.map_shape, s) for s in (2_000_000, 2_000_001)]
+    starts = [start_states(0, s, 0, task) for s in (2_000_000, 2_000_001)]
+    want = run_episodes(task, spec, maps, starts, [0, 1])
+    got = run_episodes(task, Policy.from_learner(learner), maps, starts, [0, 1])
+    for a, b in zip(got, want, strict=True):
+        for field in FIELDS:
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+def test_on_step_sees_what_the_policy_saw_and_chose(tmp_path: Path) -> None:
+    """The hook gets every step's batched observations, infos and chosen actions: the
+    policy's own greedy choice of those observations, the actions the episode records."""
+    from swarm_patrol.agents import load_policy
+
+    spec = _checkpoint(tmp_path, 2, "independent")
+    policy = load_policy(spec)
+    config = EnvConfig(mode="dynamic", n_drones=2, max_cycles=12)
+    maps = [random_relevance_map(config.map_shape, s) for s in (2_000_000, 2_000_001)]
+    starts = [start_states(0, s, 0, config) for s in (2_000_000, 2_000_001)]
+    seen: list[tuple[int, np.ndarray]] = []
+
+    def hook(t: int, obs: np.ndarray, infos: dict, actions: np.ndarray) -> None:
+        assert obs.shape[:2] == (2, 2) and infos["action_mask"].shape == (2, 2, 12)
+        assert np.array_equal(actions, policy.act_batch(obs, infos["action_mask"]))
+        seen.append((t, actions.copy()))
+
+    episodes = run_episodes(config, spec, maps, starts, [0, 1], on_step=hook)
+    assert [t for t, _ in seen] == list(range(12))
+    recorded = np.stack([ep.actions for ep in episodes], axis=1)  # (T, E, N)
+    assert np.array_equal(np.stack([a for _, a in seen]), recorded)
+
+
+def test_a_policy_must_be_a_spec_or_a_policy() -> None:
+    config = EnvConfig(mode="static", max_cycles=5)
+    relevance = random_relevance_map(config.map_shape, 0)
+    start = start_states(0, 0, 0, config)
+    with pytest.raises(TypeError, match=r"spec string or a swarm_patrol\.agents\.Policy"):
+        run_episodes(config, object(), [relevance], [start], [0])  # type: ignore[arg-type]

@@ -1,4 +1,4 @@
-"""The training entry point: determinism, outputs, resume, errors (swarm_patrol.training).
+"""The training entry point: determinism, outputs, resume, errors (swarm_patrol.train).
 
 Runs are tiny (a few hundred environment steps, a handful of validation runs) so the
 file stays well under a minute and a half on two cores; the end-to-end tests run
@@ -23,12 +23,12 @@ import torch
 from swarm_patrol import seeds
 from swarm_patrol.agents import CheckpointError, load_checkpoint, load_policy
 from swarm_patrol.agents.learner import MultiDroneDDQN
-from swarm_patrol.config import EnvConfig
 from swarm_patrol.env import parallel_env
-from swarm_patrol.training import (
+from swarm_patrol.train import (
     METRIC_FIELDS,
     TrainConfig,
     Validator,
+    from_flags,
     train,
     validation_map_seeds,
 )
@@ -61,7 +61,11 @@ TINY_ARGS += ["--no-eval-greedy", "--no-progress"]
 
 
 def tiny(tmp_path: Path, name: str, **changes: object) -> TrainConfig:
-    return TrainConfig(**{**TINY, "out": tmp_path, "run_name": name, **changes})  # type: ignore[arg-type]
+    return from_flags(**{**TINY, "out": tmp_path, "run_name": name, **changes})
+
+
+def resumed(run: Path, **changes: object) -> TrainConfig:
+    return from_flags(resume=run, progress=False, **changes)
 
 
 def rows(path: Path) -> list[dict[str, str]]:
@@ -125,24 +129,15 @@ def test_resume_with_saved_replay_is_bit_identical_to_an_uninterrupted_run(
 ) -> None:
     whole = train(tiny(tmp_path, "whole", seed=5, total_steps=400, save_replay=True))
     part = train(tiny(tmp_path, "part", seed=5, total_steps=200, save_replay=True))
-    train(TrainConfig(resume=part, total_steps=400, progress=False))
+    train(resumed(part, total_steps=400))
     assert (part / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
 
 
-def test_overlapped_env_thread_keeps_the_schedule_and_is_deterministic(tmp_path: Path) -> None:
-    over = [train(tiny(tmp_path, f"over{i}", seed=6, total_steps=300)) for i in range(2)]
-    seq = train(tiny(tmp_path, "seq", seed=6, total_steps=300, overlap=False))
-    # Threads or not, the same seed writes the same file.
-    assert (over[0] / "metrics.csv").read_bytes() == (over[1] / "metrics.csv").read_bytes()
-    a, b = rows(over[0] / "metrics.csv"), rows(seq / "metrics.csv")
-    # The epoch schedule is the same: every round ends with the same counters (no update
-    # is left pending across a round, where checkpoints fall).
-    for key in ("env_steps", "episodes", "updates", "epsilon"):
-        assert [r[key] for r in a] == [r[key] for r in b], key
-    # The actions lag the weights by one epoch, so learning differs from the first update.
-    assert [r["loss"] for r in a] != [r["loss"] for r in b]
-    speed = rows(over[0] / "speed.csv")
-    for row in speed[1:]:
+def test_env_thread_keeps_fractions_of_the_round(tmp_path: Path) -> None:
+    """The copies step in a second thread while the updates run: the shares of the round
+    the speed log reports are fractions."""
+    run = train(tiny(tmp_path, "speed", seed=6, total_steps=200))
+    for row in rows(run / "speed.csv")[1:]:
         for key in ("update_fraction", "env_fraction", "wait_fraction"):
             assert 0.0 <= float(row[key]) <= 1.0, (key, row)
 
@@ -159,7 +154,7 @@ def test_cli_writes_every_output_and_best_checkpoint_drives_parallel_env(cli_run
     assert list(run.glob("events.out.tfevents.*"))
     config = json.loads((run / "config.json").read_text())
     assert config["train"]["total_steps"] == 200 and config["env"]["max_cycles"] == 25
-    assert config["ddqn"]["batch_size"] == 16 and config["run_name"] == "cli"
+    assert config["train"]["ddqn"]["batch_size"] == 16 and config["run_name"] == "cli"
     speed = rows(run / "speed.csv")
     assert float(speed[-1]["env_steps_per_s"]) > 0 and float(speed[-1]["updates_per_s"]) > 0
     validation = json.loads((run / "validation.json").read_text())
@@ -213,7 +208,7 @@ def test_corrupt_latest_checkpoint_gives_a_clear_error(
     latest = run / "checkpoints" / "latest.pt"
     latest.write_bytes(latest.read_bytes()[:1000])
     with pytest.raises(CheckpointError, match="corrupt"):
-        train(TrainConfig(resume=run, total_steps=200, progress=False))
+        train(resumed(run, total_steps=200))
     assert main(["--resume", str(run), "--total-steps", "200"]) == 2
     assert "corrupt" in capsys.readouterr().err
     latest.unlink()
@@ -277,21 +272,28 @@ def test_bad_options_give_clear_errors(
 def test_config_validation_and_json_round_trip() -> None:
     with pytest.raises(ValueError, match=r"TrainConfig\.num_envs"):
         TrainConfig(num_envs=0)
-    with pytest.raises(ValueError, match="eval_burn_in"):
-        TrainConfig(mode="dynamic", eval_steps=50, eval_burn_in=50)
-    config = TrainConfig(map_file=Path("m.npy"), total_steps=10, grad_clip=None)
+    with pytest.raises(ValueError, match="burn_in"):
+        from_flags(mode="dynamic", eval_steps=50, eval_burn_in=50)
+    config = from_flags(map_file=Path("m.npy"), total_steps=10, grad_clip=None, eval_every=7)
+    assert config.ddqn.grad_clip is None and config.eval.every == 7
     assert TrainConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
-    assert config.ddqn_config().actions_per_epoch == 8
-    clipped = TrainConfig(target="clipped")
-    assert clipped.ddqn_config().target == "clipped"
-    assert TrainConfig.from_dict(json.loads(json.dumps(clipped.to_dict()))) == clipped
-    with pytest.raises(ValueError, match="target"):
-        TrainConfig(target="triple").ddqn_config()
-    gaps = TrainConfig(advantage_alpha=0.9, value_ceiling=1.1, best_reward=True, teacher="optimum")
-    assert gaps.ddqn_config().advantage_alpha == 0.9
+    assert config.ddqn.actions_per_epoch == 8 and config.ddqn.loss == "huber"
+    gaps = from_flags(advantage_alpha=0.9, best_reward=True, teacher="optimum")
+    assert gaps.ddqn.advantage_alpha == 0.9 and gaps.teacher.kind == "optimum"
     assert TrainConfig.from_dict(json.loads(json.dumps(gaps.to_dict()))) == gaps
     with pytest.raises(ValueError, match="advantage_alpha must be < 1"):
-        TrainConfig(advantage_alpha=1.0).ddqn_config()
+        from_flags(advantage_alpha=1.0)
+    # Each sub-config names its own bad field; unknown fields are refused by name.
+    with pytest.raises(ValueError, match=r"EvalConfig\.every"):
+        from_flags(eval_every=0)
+    with pytest.raises(ValueError, match=r"RunConfig\.threads"):
+        from_flags(threads=0)
+    with pytest.raises(ValueError, match=r"TrainConfig has no options \['n_step'\]"):
+        from_flags(n_step=3)
+    with pytest.raises(ValueError, match=r"EvalConfig has no fields \['every_n'\]"):
+        TrainConfig.from_dict({"eval": {"every_n": 3}})
+    with pytest.raises(ValueError, match=r"DDQNConfig has no fields \['target'\]"):
+        TrainConfig.from_dict({"ddqn": {"target": "double"}})
 
 
 def test_validation_maps_never_overlap_training_maps() -> None:
@@ -343,10 +345,10 @@ def test_time_limit_stops_after_one_round_and_resume_goes_on(
     small_run: Path, tmp_path: Path
 ) -> None:
     run = copy_run(small_run, tmp_path)
-    train(TrainConfig(resume=run, total_steps=400, time_limit=1e-6, progress=False))
+    train(resumed(run, total_steps=400, time_limit=1e-6))
     assert [int(r["env_steps"]) for r in rows(run / "metrics.csv")] == [0, 100, 200]
     assert rows(run / "metrics.csv")[-1]["val_ctor_frac"] != ""  # validated on stopping
-    train(TrainConfig(resume=run, total_steps=300, progress=False))
+    train(resumed(run, total_steps=300))
     assert load_checkpoint(run / "checkpoints" / "latest.pt")["extra"]["run"]["resumes"] == 2
 
 
@@ -363,9 +365,7 @@ def test_export_ships_a_small_policy_with_the_command_that_trained_it(
 ) -> None:
     import shlex
 
-    import tyro
-
-    from swarm_patrol.training import train_command
+    from swarm_patrol.train import train_command
     from training.export import main as export_main
 
     out = tmp_path / "models" / "tiny"
@@ -388,11 +388,12 @@ def test_export_ships_a_small_policy_with_the_command_that_trained_it(
         TrainConfig.from_dict(json.loads((out / "config.json").read_text())["train"])
     )
     assert f"```\n{command}\n```" in (out / "README.md").read_text()
-    parsed = tyro.cli(TrainConfig, args=shlex.split(command)[3:])
+    from training.train import parse
+
+    parsed = parse(shlex.split(command)[3:])
     saved = TrainConfig.from_dict(json.loads((small_run / "config.json").read_text())["train"])
-    assert (
-        dataclasses.replace(parsed, out=saved.out, run_name=saved.run_name, progress=False) == saved
-    )
+    where = {"out": saved.run.out, "run_name": saved.run.run_name, "progress": False}
+    assert dataclasses.replace(parsed, run=dataclasses.replace(parsed.run, **where)) == saved
     assert load_policy(out / "policy.pt").extra["train_command"] == command
     # A folder that is not a run is refused by name.
     assert export_main([str(tmp_path), "--out", str(tmp_path / "x")]) == 2
@@ -411,18 +412,15 @@ def latest_acts_on_its_env(run: Path, channels: int) -> np.ndarray:
     return obs["drone_0"]
 
 
-def test_camera_channels_and_n_step_returns_train_end_to_end(tmp_path: Path) -> None:
-    run = train(
-        tiny(tmp_path, "cam", total_steps=200, observe_camera=True, n_step=3, save_replay=True)
-    )
+def test_camera_channels_train_end_to_end(tmp_path: Path) -> None:
+    run = train(tiny(tmp_path, "cam", total_steps=200, observe_camera=True, save_replay=True))
     saved = json.loads((run / "config.json").read_text())
     assert saved["env"]["observe_camera"] is True
-    assert saved["ddqn"]["n_step"] == 3 and saved["ddqn"]["replay_constant_channels"] == [2, 3, 4]
     latest_acts_on_its_env(run, 5)
-    # Each 25-step episode of the 4 copies loses its last n - 1 = 2 steps' transitions.
+    # One-step returns: every transition of the 2 rounds x 4 copies x 25 steps is stored.
     state = load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]
     assert state["counters"]["env_steps"] == 200
-    assert state["replays"][0]["size"] == 2 * 4 * (25 - 2)
+    assert state["replays"][0]["size"] == 2 * 4 * 25
 
 
 def test_best_reward_trains_end_to_end(tmp_path: Path) -> None:
@@ -434,7 +432,7 @@ def test_best_reward_trains_end_to_end(tmp_path: Path) -> None:
     config = tiny(tmp_path, "best", total_steps=200, observe_camera=True, best_reward=True)
     env_config = config.make_env_config()
     assert env_config.reward == "best" and env_config.observe_best is True
-    assert config.ddqn_config().replay_constant_channels == (2, 3, 4, 5)
+    assert env_config.constant_channels == (2, 3, 4, 5)
     run = train(config)
     saved = json.loads((run / "config.json").read_text())
     assert saved["env"]["reward"] == "best" and saved["env"]["observe_best"] is True
@@ -450,8 +448,8 @@ def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None
         tmp_path, "base", total_steps=200, mode="dynamic", eval_burn_in=10,
         observe_base=True, observe_camera=True,
     )  # fmt: skip
-    ddqn = config.ddqn_config()
-    assert ddqn.replay_binary_channels == (1,) and ddqn.replay_constant_channels == (3, 4, 5)
+    env = config.make_env_config()
+    assert env.binary_channels == (1,) and env.constant_channels == (3, 4, 5)
     run = train(config)
     saved = json.loads((run / "config.json").read_text())
     assert saved["env"]["observe_base"] is True and saved["train"]["observe_base"] is True
@@ -459,11 +457,11 @@ def test_base_map_channel_trains_end_to_end_stored_dense(tmp_path: Path) -> None
     np.testing.assert_array_equal(obs[2], obs[0])  # S = 1 at reset
     assert 0.0 < obs[2].max() <= 1.0
     # Without the option the footprints are still the bits, channels 1 (and 2).
-    others = TrainConfig(observe_camera=True, observe_others=True).ddqn_config()
-    assert others.replay_binary_channels == (1, 2)
-    assert others.replay_constant_channels == (3, 4, 5)
-    # training.select scores a dynamic run with the patrol suite (mean S, one drone).
-    from training.select import main as select_main
+    others = TrainConfig(observe_camera=True, observe_others=True).make_env_config()
+    assert others.binary_channels == (1, 2)
+    assert others.constant_channels == (3, 4, 5)
+    # training.select_top scores a dynamic run with the patrol suite (mean S, one drone).
+    from training.select_top import main as select_main
 
     assert select_main([str(run), "--maps", "1"]) == 0
     (row,) = rows(run / "selection.csv")
@@ -475,10 +473,10 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
 ) -> None:
     """keep_top=2 over five validations: checkpoints/top holds the two best scores'
     networks (policy-only, loadable), the run state lists them, a resume that redoes
-    later validations drops files written after its checkpoint, and training.select
+    later validations drops files written after its checkpoint, and training.select_top
     scores best.pt and both on validation maps and writes selection.csv."""
-    from swarm_patrol.training import export_run
-    from training.select import main as select_main
+    from swarm_patrol.train import export_run
+    from training.select_top import main as select_main
 
     config = tiny(tmp_path, "top", total_steps=400, keep_top=2)
     run = train(config)
@@ -502,7 +500,7 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     # An orphan (a file from after the resumed checkpoint) is removed on resume.
     orphan = run / "checkpoints" / "top" / "step_000000999.pt"
     orphan.write_bytes(b"")
-    train(dataclasses.replace(config, resume=run, total_steps=500, run_name=None))
+    train(resumed(run, total_steps=500))
     assert not orphan.exists()
     assert len(list((run / "checkpoints" / "top").iterdir())) == 2
     assert select_main([str(run), "--maps", "1", "--runs", "2"]) == 0
@@ -527,7 +525,8 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     assert select_main([str(run), "--maps", "1", "--average", "3"]) == 2  # only 2 to average
     # training.ensemble: the two kept networks as one policy; it exports and is scored
     # by the static suite like any other.
-    from swarm_patrol.experiments import StaticArgs, run_static
+    from swarm_patrol.eval.args import StaticArgs
+    from swarm_patrol.eval.static import run_static
     from training.ensemble import main as ensemble_main
 
     tops = [str(run / "checkpoints" / r["checkpoint"]) for r in ranked[:2]]
@@ -557,102 +556,52 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     assert select_main([str(run), "--best", "0"]) == 2
     assert select_main([str(tmp_path / "nothing")]) == 2
     with pytest.raises(ValueError, match="keep_top"):
-        TrainConfig(keep_top=-1)
-
-
-def test_lr_end_decays_over_the_planned_steps() -> None:
-    config = TrainConfig(lr=3e-4, lr_end=3e-5, total_steps=600_000)
-    ddqn = config.ddqn_config()
-    assert (ddqn.lr, ddqn.lr_end, ddqn.lr_decay_steps) == (3e-4, 3e-5, 600_000)
-    assert ddqn.learning_rate(300_000) == pytest.approx(1.65e-4)
-    assert TrainConfig().ddqn_config().lr_end is None
-    with pytest.raises(ValueError, match="lr_end"):
-        TrainConfig(lr_end=-1.0)
+        from_flags(keep_top=-1)
 
 
 def test_a_checkpoint_recorded_before_observe_base_still_resumes() -> None:
     """The env record of an older checkpoint lacks observe_base: it had the default."""
     from swarm_patrol.agents import CheckpointError
-    from swarm_patrol.training import _check_recorded
+    from swarm_patrol.train.checkpoints import check_recorded
 
     config = TrainConfig(mode="dynamic")
     env = config.make_env_config()
     old = {k: v for k, v in env.to_dict().items() if k != "observe_base"}
-    checkpoint = {"env_config": old, "learner": {"config": config.ddqn_config().to_dict()}}
-    _check_recorded(checkpoint, Path("x.pt"), env, config.ddqn_config())
+    checkpoint = {"env_config": old, "learner": {"config": config.ddqn.to_dict()}}
+    check_recorded(checkpoint, Path("x.pt"), env, config.ddqn)
     with pytest.raises(CheckpointError, match="observe_base"):
-        _check_recorded(
-            checkpoint, Path("x.pt"), env.replace(observe_base=True), config.ddqn_config()
-        )
+        check_recorded(checkpoint, Path("x.pt"), env.replace(observe_base=True), config.ddqn)
 
 
-def test_the_optimum_teacher_labels_transitions_leads_the_behaviour_and_resumes_exactly(
-    tmp_path: Path,
-) -> None:
-    options = {"teacher": "optimum", "teacher_prob": 0.5, "teacher_weight": 1.0}
-    options |= {"save_replay": True, "seed": 8}
+def test_the_optimum_teacher_leads_the_behaviour_and_resumes_exactly(tmp_path: Path) -> None:
+    options = {"teacher": "optimum", "teacher_prob": 0.5, "save_replay": True, "seed": 8}
     whole = train(tiny(tmp_path, "whole", total_steps=200, **options))
     part = train(tiny(tmp_path, "part", total_steps=100, **options))
-    train(TrainConfig(resume=part, total_steps=200, progress=False))
+    train(resumed(part, total_steps=200))
     # The teacher's generator is saved with the run: the resumed run is the same run.
     assert (part / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
-    saved = json.loads((whole / "config.json").read_text())
-    assert saved["ddqn"]["teacher_weight"] == 1.0 and saved["ddqn"]["teacher_margin"] == 0.8
-    arrays = load_checkpoint(whole / "checkpoints" / "latest.pt")["learner"]["replays"][0]
-    teacher = arrays["arrays"]["teacher"].numpy()
-    actions = arrays["arrays"]["actions"].numpy()
-    assert len(teacher) == 200 and teacher.min() >= 0  # every transition is labelled
-    # Half the actions are the teacher's by the coin, and some of the rest agree by chance.
-    assert 0.5 <= (teacher == actions).mean() <= 0.8
-    # Without the teacher the margin loss is off.
-    assert tiny(tmp_path, "plain").ddqn_config().teacher_weight == 0.0
-
-
-def test_value_ceilings_bound_what_each_flight_still_gains(tmp_path: Path) -> None:
-    """On an 8-lattice with the teacher's K = 8 optimum c*, the ceiling of s' is S (c* -
-    B(s')): at least every reward still to come in the episode, and it falls by exactly
-    each reward paid (the best-so-far reward's rewards are S x the rises of B)."""
-    env_file = tmp_path / "k8.json"
-    env_file.write_text(EnvConfig(lattice_size=8).to_json())
-    options = {"best_reward": True, "teacher": "optimum", "value_ceiling": 1.0}
-    run = train(tiny(tmp_path, "capped", total_steps=200, save_replay=True,
-                     env_config=env_file, **options))  # fmt: skip
-    saved = load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]["replays"][0]
-    # 2 rounds x 25 steps x 4 copies, stored step by step in copy order.
-    rewards = saved["arrays"]["rewards"].numpy().astype(np.float64).reshape(2, 25, 4)
-    ceilings = saved["arrays"]["ceilings"].numpy().astype(np.float64).reshape(2, 25, 4)
-    assert np.isfinite(ceilings).all() and ceilings.min() >= 0.0
-    assert rewards.sum() > 0  # some flights improved their best view
-    paid = np.cumsum(rewards, axis=1)
-    # ceiling + rewards paid so far = S (c* - B(s_0)): the same all episode long.
-    total = ceilings + paid
-    np.testing.assert_allclose(total, np.broadcast_to(total[:, :1], total.shape), rtol=1e-5)
-    to_come = paid[:, -1:] - paid
-    assert (ceilings >= to_come - 1e-3).all()
-    # The default stores no bound.
-    plain = train(tiny(tmp_path, "plain", total_steps=100, save_replay=True, best_reward=True))
-    saved = load_checkpoint(plain / "checkpoints" / "latest.pt")["learner"]["replays"][0]
-    assert np.isinf(saved["arrays"]["ceilings"].numpy()).all()
+    saved = json.loads((whole / "config.json").read_text())["train"]
+    assert saved["teacher"] == {"kind": "optimum", "prob": 0.5, "lattice": 8}
+    # Half the drones' actions are the teacher's: it flies towards the optimum, so the
+    # runs' best views beat those of the same run without it.
+    plain = train(tiny(tmp_path, "plain", total_steps=200, seed=8, save_replay=True))
+    best = [float(r["episode_ctor_best"]) for r in rows(whole / "metrics.csv")[1:]]
+    alone = [float(r["episode_ctor_best"]) for r in rows(plain / "metrics.csv")[1:]]
+    assert np.mean(best) > np.mean(alone)
 
 
 @pytest.mark.parametrize(
     ("changes", "match"),
     [
-        ({"teacher": "oracle"}, r"TrainConfig\.teacher must be one of"),
+        ({"teacher": "oracle"}, r"TeacherConfig\.kind must be one of"),
         ({"teacher": "optimum", "mode": "dynamic"}, r"needs mode='static'"),
-        ({"teacher": "optimum", "teacher_prob": 1.5}, r"teacher_prob must be a number in \[0, 1\]"),
-        ({"teacher": "optimum", "teacher_margin": 0.0}, r"teacher_margin"),
-        ({"teacher_lattice": 1}, r"teacher_lattice"),
-        ({"value_ceiling": 0.9}, r"value_ceiling must be None or a finite number >= 1"),
-        ({"value_ceiling": float("nan")}, r"value_ceiling must be None or a finite"),
-        ({"value_ceiling": True}, r"value_ceiling must be None or a finite"),
-        ({"value_ceiling": 1.0, "teacher": "optimum"}, r"value_ceiling needs best_reward"),
-        ({"value_ceiling": 1.0, "best_reward": True}, r"teacher='optimum'"),
+        ({"teacher": "optimum", "teacher_prob": 1.5}, r"TeacherConfig\.prob must be a number in"),
+        ({"teacher_lattice": 1}, r"TeacherConfig\.lattice"),
     ],
 )
 def test_bad_teacher_options_are_refused(changes: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        TrainConfig(**changes)
+        from_flags(**changes)
 
 
 def test_init_from_starts_every_independent_network_from_a_shared_policy(
@@ -679,7 +628,8 @@ def test_init_from_starts_every_independent_network_from_a_shared_policy(
         for part in ("online", "target"):
             assert all(torch.equal(learner[part][key][g], value[0]) for g in range(2)), key
     # A fresh start differs, so the equality above is the warm start's doing.
-    cold = train(dataclasses.replace(config, run_name="cold", init_from=None))
+    cold_run = dataclasses.replace(config.run, run_name="cold")
+    cold = train(dataclasses.replace(config, run=cold_run, init_from=None))
     cold_online = load_checkpoint(cold / "checkpoints" / "latest.pt")["learner"]["online"]
     assert not all(torch.equal(cold_online[k][0], v[0]) for k, v in want.items())
     # Weights for another observation (5 channels with the camera) are refused by name,
@@ -709,42 +659,21 @@ def test_validation_can_fly_another_number_of_drones_with_shared_weights(
     run = train(config)
     assert json.loads((run / "validation.json").read_text())["drones"] == 1
     last = float(rows(run / "metrics.csv")[-1]["val_coverage"])
-    one = dataclasses.replace(config, n_drones=1, eval_drones=None)
+    every_drone = dataclasses.replace(config.eval, drones=None)
+    one = dataclasses.replace(config, n_drones=1, eval=every_drone)
     env_config = one.make_env_config()
-    learner = MultiDroneDDQN(1, env_config.n_channels, one.ddqn_config(), seed=0)
+    learner = MultiDroneDDQN(1, env_config.n_channels, one.ddqn, seed=0)
     learner.init_weights(load_checkpoint(run / "checkpoints" / "latest.pt")["learner"])
-    validator = Validator(one, env_config, None)
-    try:
-        assert validator(learner)["val_coverage"] == pytest.approx(last, rel=1e-6)
-    finally:
-        validator.close()
+    assert Validator(one, env_config, None)(learner)["val_coverage"] == pytest.approx(
+        last, rel=1e-6
+    )
     # Flown with all four drones, the same network scores otherwise (fewer cells unseen).
-    four = Validator(dataclasses.replace(config, eval_drones=None), config.make_env_config(), None)
-    try:
-        assert four(learner)["val_coverage"] < last - 1e-3
-    finally:
-        four.close()
-    with pytest.raises(ValueError, match="eval_drones=1 differs"):
-        TrainConfig(n_drones=2, weights="independent", eval_drones=1)
-    with pytest.raises(ValueError, match="eval_drones"):
-        TrainConfig(eval_drones=0)
-
-
-def test_runs_saved_before_the_camera_fold_read_as_not_folding() -> None:
-    from swarm_patrol.training import train_command
-
-    config = TrainConfig(observe_camera=True)
-    assert config.fold_camera and config.ddqn_config().fold_constant_channels
-    assert config.ddqn_config().replay_constant_channels == (2, 3, 4)
-    legacy = config.to_dict()
-    del legacy["fold_camera"], legacy["overlap"]
-    old = TrainConfig.from_dict(legacy)
-    assert not old.fold_camera and not old.ddqn_config().fold_constant_channels
-    assert not old.overlap  # also saved before it existed: the env stepped in turn
-    assert "--no-fold-camera" in train_command(old).split()
-    assert "fold-camera" not in train_command(config)
-    with pytest.raises(ValueError, match="fold_camera"):
-        TrainConfig(fold_camera=1)  # type: ignore[arg-type]
+    four = Validator(dataclasses.replace(config, eval=every_drone), config.make_env_config(), None)
+    assert four(learner)["val_coverage"] < last - 1e-3
+    with pytest.raises(ValueError, match="drones=1 differs"):
+        from_flags(n_drones=2, weights="independent", eval_drones=1)
+    with pytest.raises(ValueError, match=r"EvalConfig\.drones"):
+        from_flags(eval_drones=0)
 
 
 def test_the_coverage_reward_config_trains_a_patrol_run(tmp_path: Path) -> None:

@@ -11,8 +11,9 @@ from test_training import tiny
 from swarm_patrol.agents import load_policy
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
-from swarm_patrol.experiments import run_episodes, saved_env_config, start_states
-from swarm_patrol.training import train, validation_map_seeds
+from swarm_patrol.eval.policies import saved_env_config
+from swarm_patrol.eval.rollout import run_episodes, start_states
+from swarm_patrol.train import train, validation_map_seeds
 from training.values import NEAR_TIE, Values, discounted_returns, fly, main, summary
 
 

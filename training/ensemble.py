@@ -5,7 +5,7 @@ The ensemble's Q-values are the mean of its members' (``swarm_patrol.agents.
 ensemble_policies``), and it acts greedily on them like any policy: the suites,
 ``training.values`` and ``training.export`` take the file as they take one network.
 It suits networks of separate runs (other seeds, the same recipe), whose weights cannot
-be averaged into one network as ``training.select --average`` does for networks of one
+be averaged into one network as ``training.select_top --average`` does for networks of one
 run. Every member must have the same structure and environment config. Each costs one
 forward pass, so an ensemble of K networks acts K times slower.
 

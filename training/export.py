@@ -15,7 +15,7 @@ from pathlib import Path
 
 import tyro
 
-from swarm_patrol.training import export_run
+from swarm_patrol.train import export_run
 
 
 @dataclasses.dataclass

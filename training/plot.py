@@ -11,7 +11,7 @@ from pathlib import Path
 
 import tyro
 
-from swarm_patrol.training import plot_learning_curve
+from swarm_patrol.train import plot_learning_curve
 
 
 @dataclasses.dataclass

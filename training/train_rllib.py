@@ -9,7 +9,7 @@ Cluster: ``--address auto`` (or ``ray://host:10001``) with ``--num-env-runners N
 ``metrics.csv``, the algorithm checkpoint and ``evaluation.json``: mean reward per
 drone-step and mean coverage score S on test-split maps (:mod:`swarm_patrol.seeds`), the
 RLlib policy next to the greedy and random baselines, through
-:func:`swarm_patrol.experiments.run_episode`.
+:func:`swarm_patrol.eval.rollout.run_episode`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from swarm_patrol.baselines import make_baseline
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
 from swarm_patrol.env import SwarmPatrolEnv
-from swarm_patrol.experiments import run_episode, start_states
+from swarm_patrol.eval.rollout import run_episode, start_states
 from swarm_patrol.integrations.rllib import RLlibPolicy, register
 from swarm_patrol.seeds import map_seeds
 

@@ -6,21 +6,24 @@ scale and episode length), and sets the Q-value of each state it visits, max_a Q
 beside the discounted return that followed, G_t = r_t + gamma r_{t+1} + ... up to the
 episode's end (gamma: the run's). A network that learned its own returns has values near
 them; values well above them are overestimation, which a max over noisy estimates feeds
-back through gamma (docs/training.md, round twelve). The tail past the episode's end is
-not bootstrapped, so G_t falls short of the infinite-horizon value near the end; the
-table compares the start states and the first half of each episode. It also gives the
-action gap over that first half, the best action's value less the second best's: where
-it is a small fraction of the values (a near-tie), the greedy choice turns on the
-network's errors (docs/training.md, rounds thirteen and fourteen). Like the suites, the
-flights choose among the actions the drone's action mask allows, and the values and gaps
-are over those actions (``--no-action-mask``: over all 12).
+back through gamma (docs/training.md). The tail past the episode's end is not
+bootstrapped, so G_t falls short of the infinite-horizon value near the end; the table
+compares the start states and the first half of each episode. It also gives the action
+gap over that first half, the best action's value less the second best's: where it is a
+small fraction of the values (a near-tie), the greedy choice turns on the network's
+errors (docs/training.md). The flights are the evaluation suites' rollout
+(:func:`swarm_patrol.eval.rollout.run_episodes`): like the suites they choose among the
+actions the drone's action mask allows, and the values and gaps are over those actions
+(``--no-action-mask``: over all 12).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -28,9 +31,9 @@ import tyro
 
 from swarm_patrol.agents import load_policy, masked_q
 from swarm_patrol.core.maps import random_relevance_map
-from swarm_patrol.experiments import saved_env_config, start_states
-from swarm_patrol.training import validation_map_seeds
-from swarm_patrol.vector import BatchedSwarmPatrol
+from swarm_patrol.eval.policies import saved_env_config
+from swarm_patrol.eval.rollout import run_episodes, start_states
+from swarm_patrol.train import validation_map_seeds
 
 
 @dataclasses.dataclass
@@ -94,25 +97,25 @@ def fly(
     config = saved_env_config(policy.env_config or {})
     maps = [random_relevance_map(config.map_shape, m) for m in map_seeds]
     starts = [start_states(seed, m, 0, config) for m in map_seeds]
-    batch = BatchedSwarmPatrol(len(maps), config=config, threads=1)
-    obs, infos = batch.reset(
-        seed=list(range(len(maps))), options={"relevance_map": maps, "states": starts}
-    )
-    q_seen, gaps, rewards = [], [], []
-    for _ in range(config.episode_length):
+    best, gaps = [], []
+
+    def record(t: int, obs: np.ndarray, infos: Mapping[str, Any], actions: np.ndarray) -> None:
+        """The best and second-best values of the observations the policy acted on."""
         with torch.no_grad():
             q = policy.network.forward_drones(torch.as_tensor(np.asarray(obs, np.float32)))
         q = q.cpu().numpy().astype(np.float64)
         if action_mask:  # rotations are always legal: at least two finite values
             q = masked_q(q, infos["action_mask"])
         top2 = -np.sort(-q, axis=-1)[..., :2]
-        q_seen.append(top2[..., 0])
+        best.append(top2[..., 0])
         gaps.append(top2[..., 0] - top2[..., 1])
-        obs, reward, _, _, infos = batch.step(q.argmax(axis=-1).astype(np.int64))
-        rewards.append(np.asarray(reward, dtype=np.float64))
-    batch.close()
-    r = np.stack(rewards)
-    return Values(np.stack(q_seen), discounted_returns(r, gamma), r, gamma, np.stack(gaps))
+
+    episodes = run_episodes(
+        config, policy, maps, starts, list(range(len(maps))), action_mask=action_mask,
+        on_step=record,
+    )  # fmt: skip
+    r = np.stack([episode.rewards for episode in episodes], axis=1)  # (T, E, N)
+    return Values(np.stack(best), discounted_returns(r, gamma), r, gamma, np.stack(gaps))
 
 
 def summary(values: Values) -> dict[str, float]:

@@ -1,4 +1,4 @@
-"""Double-DQN agents for swarm_patrol (paper sec. 2.1, 3.4; DESIGN section 8).
+"""Double-DQN agents for swarm_patrol (paper sec. 2.1, 3.4; docs/design.md section 8).
 
 Only numpy and torch are needed: evaluation code can load a trained policy
 (:func:`load_policy`) without the training scripts or the environment.
@@ -9,11 +9,8 @@ from __future__ import annotations
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
     advantage_correction,
-    cap_values,
-    clipped_double_target,
     double_dqn_target,
     epsilon_at,
-    max_target,
     soft_update_,
     td_loss,
 )
@@ -54,8 +51,6 @@ __all__ = [
     "ReplaySample",
     "advantage_correction",
     "average_policies",
-    "cap_values",
-    "clipped_double_target",
     "count_parameters",
     "double_dqn_target",
     "ensemble_policies",
@@ -65,7 +60,6 @@ __all__ = [
     "load_policy",
     "make_q_network",
     "masked_q",
-    "max_target",
     "save_checkpoint",
     "soft_update_",
     "td_loss",

@@ -11,7 +11,6 @@ compare against; the CLI uses 2.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
@@ -53,9 +52,11 @@ def _random_learner(
         batch_size=batch_size,
         replay_capacity=max(1024, 2 * batch_size),
         learning_starts=0,
-        replay_constant_channels=tuple(range(binary_end, in_channels)),
     )
-    learner = MultiDroneDDQN(n_drones, in_channels, config, weights=weights, seed=seed)
+    constant = tuple(range(binary_end, in_channels))
+    learner = MultiDroneDDQN(
+        n_drones, in_channels, config, weights=weights, seed=seed, constant_channels=constant
+    )
     rng = np.random.default_rng(seed)
     shape = (n_drones, in_channels, OBS_SIZE, OBS_SIZE)
     for _ in range(max(1, 2 * batch_size // n_drones)):
@@ -67,6 +68,7 @@ def _random_learner(
             rng.random(n_drones, dtype=np.float32),
             next_obs,
             rng.random(n_drones) < 0.05,
+            np.zeros(n_drones, dtype=bool),
         )
     return learner
 
@@ -129,12 +131,12 @@ def benchmark_constant_fold(
     batch = learner.replays[0].sample(batch_size)
     online, target = learner.online.networks[0], learner.target.networks[0]
     optimizer = learner.optimizers[0]
-    rates = []
-    for cfg in (dataclasses.replace(config, fold_constant_channels=False), config):
-        rates.append(
-            _rate(lambda c=cfg: gradient_step(online, target, optimizer, batch, c), seconds, 3)
-        )
-    return rates[0], rates[1]
+
+    def step(constant: tuple[int, ...]) -> None:
+        gradient_step(online, target, optimizer, batch, config, constant)
+
+    planes = _rate(lambda: step(()), seconds, 3)
+    return planes, _rate(lambda: step(learner.constant_channels), seconds, 3)
 
 
 def _numpy_decode(memory: ReplayMemory, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,6 +1,6 @@
-"""Independent Double-DQN learners for N drones (paper sec. 2.1 and 3.4, DESIGN section 8).
+"""Independent Double-DQN learners for N drones (paper sec. 2.1 and 3.4, docs/design.md section 8).
 
-Each drone is an independent learner on its own reward (DESIGN section 6). Two ways of
+Each drone is an independent learner on its own reward (docs/design.md section 6). Two ways of
 sharing parameters:
 
 - ``weights="shared"``: one Q-network, one target network, one optimiser and one replay
@@ -22,9 +22,8 @@ transitions to updates.
 
 from __future__ import annotations
 
-import collections
 import copy
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -33,15 +32,16 @@ from torch import nn
 
 from swarm_patrol.agents.ddqn import DDQNConfig, gradient_step, make_adam, soft_update_
 from swarm_patrol.agents.networks import N_ACTIONS, OBS_SIZE, QNetworkStack
-from swarm_patrol.agents.replay import ALL_ACTIONS, ReplayMemory, mask_bits
+from swarm_patrol.agents.replay import ReplayMemory, Transitions, check_transitions, mask_bits
 
 WEIGHTS = ("shared", "independent")
-STATE_VERSION = 1
+#: Version of :meth:`MultiDroneDDQN.state_dict`'s layout; 2 records the replay's channels.
+STATE_VERSION = 2
 
 
 #: Keys of a policy-only learner state (``state_dict(resumable=False)``).
 POLICY_KEYS = ("version", "n_drones", "in_channels", "n_actions", "weights", "seed", "config",
-               "online", "counters")  # fmt: skip
+               "constant_channels", "binary_channels", "online", "counters")  # fmt: skip
 
 
 def _seed_int(seq: np.random.SeedSequence) -> int:
@@ -83,7 +83,13 @@ class MultiDroneDDQN:
         device: Torch device of networks and mini-batches.
         seed: Seeds network initialisation, exploration and replay sampling. None draws
             fresh entropy (recorded in :attr:`seed`).
-        n_actions: Number of discrete actions (12, DESIGN section 3).
+        n_actions: Number of discrete actions (12, docs/design.md section 3).
+        constant_channels: Observation channels that are one value over the plane (the
+            camera and best-so-far channels, ``EnvConfig.constant_channels``): the replay
+            stores each as that value and the loss folds them into the first
+            convolution's bias (:func:`~swarm_patrol.agents.networks.q_forward`).
+        binary_channels: Observation channels stored as bits in the replay; None: every
+            channel but 0 (the map) and the constant ones.
     """
 
     def __init__(
@@ -95,6 +101,8 @@ class MultiDroneDDQN:
         device: torch.device | str = "cpu",
         seed: int | None = None,
         n_actions: int = N_ACTIONS,
+        constant_channels: Sequence[int] = (),
+        binary_channels: Sequence[int] | None = None,
     ) -> None:
         if isinstance(n_drones, bool) or not isinstance(n_drones, int) or n_drones < 1:
             raise ValueError(f"n_drones must be an int >= 1, got {n_drones!r}")
@@ -126,22 +134,24 @@ class MultiDroneDDQN:
         self.optimizers = [
             make_adam(net.parameters(), cfg.lr, cfg.fused_adam) for net in self.online.networks
         ]
-        binary = cfg.replay_binary_channels
         self.replays = [
             ReplayMemory(
                 cfg.replay_capacity,
                 (in_channels, OBS_SIZE, OBS_SIZE),
-                binary_channels=binary,
+                binary_channels=binary_channels,
                 seed=_seed_int(s),
-                constant_channels=cfg.replay_constant_channels,
+                constant_channels=constant_channels,
+                n_actions=n_actions,
             )
             for s in replay_seqs
         ]
+        #: The replay's layout (sorted, defaults resolved), recorded in the state.
+        self.constant_channels: tuple[int, ...] = self.replays[0].constant_channels
+        self.binary_channels: tuple[int, ...] = self.replays[0].binary_channels
         self.rng = np.random.default_rng(act_seq)
         self.env_steps = 0
         self.n_updates = 0
         self._epochs_seen = 0
-        self._window: collections.deque[tuple[np.ndarray, ...]] = collections.deque()
 
     # ----------------------------------------------------------------- structure
 
@@ -254,146 +264,72 @@ class MultiDroneDDQN:
         actions: np.ndarray,
         rewards: np.ndarray,
         next_obs: np.ndarray,
-        dones: np.ndarray,
-        truncations: np.ndarray | None = None,
-        teacher_actions: np.ndarray | None = None,
-        ceilings: np.ndarray | None = None,
-        masks: np.ndarray | None = None,
-        next_masks: np.ndarray | None = None,
+        terminations: np.ndarray,
+        truncations: np.ndarray,
+        action_mask: np.ndarray | None = None,
+        next_action_mask: np.ndarray | None = None,
     ) -> None:
         """Store one joint step of every drone (and of every environment copy).
 
         Arrays are over drones, ``(N, ...)``, or over copies and drones, ``(E, N, ...)``.
-        ``dones`` are terminations (no bootstrap), not time-limit truncations; at a
-        final step pass the real last observation as ``next_obs``. Adds E to
-        :attr:`env_steps`.
+        ``terminations`` stop the bootstrap; ``truncations`` (time limits) do not: a
+        truncated transition still bootstraps from ``next_obs``, so they are checked
+        for shape and not stored. At a final step pass the real last observation as
+        ``next_obs``. Adds E to :attr:`env_steps`.
 
-        With ``config.n_step`` = n > 1 the steps wait in a window of the last n: each
-        stored transition is ``(s_t, a_t, r_t + gamma r_{t+1} + ... + gamma^(n-1)
-        r_{t+n-1}, s_{t+n}, done)``, its sum cut after a termination (then ``done``).
-        Pass ``truncations`` (episodes ended by a time limit, every copy on the same
-        step): the window then empties, dropping the last n - 1 steps' transitions,
-        which have no n steps left in their episode. Checkpoints taken between episodes
-        lose nothing; the window is not saved.
+        ``action_mask`` and ``next_action_mask`` (shape of ``actions`` plus ``(A,)``,
+        0/1; the env's ``infos["action_mask"]`` before and after the step) are the
+        actions legal in ``obs`` and ``next_obs``; the target then bootstraps over the
+        legal actions of s' only. None: every action.
 
-        ``teacher_actions`` (same shape as ``actions``, -1 for none) are a teacher's
-        actions in ``obs``, stored for the margin loss (``config.teacher_weight``).
-        ``ceilings`` (same shape, ``inf`` for none) bound the value of ``next_obs``: the
-        target caps its bootstrap there (:func:`~swarm_patrol.agents.ddqn.cap_values`);
-        with n > 1 a stored transition takes the ceiling of its s_{t+n}.
-        ``masks`` and ``next_masks`` (shape of ``actions`` plus ``(A,)``, 0/1; the env's
-        ``infos["action_mask"]`` before and after the step) are the actions legal in
-        ``obs`` and ``next_obs``; the target then bootstraps over the legal actions of s'
-        only. None: every action (with n > 1: of s_t and s_{t+n}).
+        Raises:
+            ValueError: Naming the array whose shape, type or values are wrong.
         """
-        tail = self._obs_tail()
-        o = self._as_env_drone(obs, "obs", tail)
-        o2 = self._as_env_drone(next_obs, "next_obs", tail)
-        a = self._as_env_drone(actions, "actions", ())
-        r = self._as_env_drone(rewards, "rewards", ())
-        d = self._as_env_drone(dones, "dones", ())
-        if teacher_actions is None:
-            teach = np.full(a.shape, -1, dtype=np.int64)
-        else:
-            teach = self._as_env_drone(teacher_actions, "teacher_actions", ())
-            if (
-                not np.issubdtype(teach.dtype, np.integer)
-                or teach.min() < -1
-                or teach.max() >= self.n_actions
-            ):
-                raise ValueError(f"teacher_actions must be integers in [-1, {self.n_actions})")
-        if ceilings is None:
-            cap = np.full(a.shape, np.inf, dtype=np.float32)
-        else:  # the replay refuses NaN
-            cap = self._as_env_drone(ceilings, "ceilings", ())
-        fields = []
-        for name, given in (("masks", masks), ("next_masks", next_masks)):
-            if given is None:
-                fields.append(np.full(a.shape, ALL_ACTIONS, dtype=np.uint16))
-                continue
-            given = self._as_env_drone(given, name, (self.n_actions,))
-            fields.append(mask_bits(given))
-        legal, next_legal = fields
-        e = o.shape[0]
-        for name, arr in (
-            ("next_obs", o2),
-            ("actions", a),
-            ("rewards", r),
-            ("dones", d),
-            ("teacher_actions", teach),
-            ("ceilings", cap),
-            ("masks", legal),
-            ("next_masks", next_legal),
-        ):
-            if arr.shape[0] != e:
-                raise ValueError(f"{name} has {arr.shape[0]} environment copies, obs has {e}")
-        if not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= self.n_actions:
-            raise ValueError(f"actions must be integers in [0, {self.n_actions})")
-        ended = False
-        if truncations is not None:
-            t = self._as_env_drone(truncations, "truncations", ()).astype(bool)
-            if t.any() and not t.all() and self.config.n_step > 1:
-                raise ValueError(
-                    "with n_step > 1 every copy must reach its time limit on the same step "
-                    "(truncations all true or all false)"
-                )
-            ended = bool(t.any())
-        self.env_steps += e
-        n_step = self.config.n_step
-        if n_step == 1:
-            self._store(o, a, r, o2, d, teach, cap, legal, next_legal)
-            return
-        # callers reuse buffers: copy
-        self._window.append((o.copy(), a.copy(), r.copy(), d.copy(), teach.copy(), legal))
-        if len(self._window) == n_step:
-            first_obs, first_actions, _, _, first_teach, first_legal = self._window[0]
-            returns = np.zeros(r.shape, dtype=np.float64)
-            alive = np.ones(r.shape, dtype=bool)
-            for k, (_, _, rk, dk, _, _) in enumerate(self._window):
-                returns += np.where(alive, self.config.gamma**k * rk, 0.0)
-                alive &= ~dk.astype(bool)
-            self._store(
-                first_obs, first_actions, returns, o2, ~alive, first_teach, cap, first_legal,
-                next_legal,
-            )  # fmt: skip
-            self._window.popleft()
-        if ended:
-            self._window.clear()
-
-    def _store(
-        self,
-        o: np.ndarray,
-        a: np.ndarray,
-        r: np.ndarray,
-        o2: np.ndarray,
-        d: np.ndarray,
-        teach: np.ndarray,
-        cap: np.ndarray,
-        legal: np.ndarray,
-        next_legal: np.ndarray,
-    ) -> None:
-        """Add ``(E, N, ...)`` transitions to the replay memories."""
-        tail = self._obs_tail()
-        e = o.shape[0]
+        batch = self._transitions(
+            obs, actions, rewards, next_obs, terminations, truncations, action_mask,
+            next_action_mask,
+        )  # fmt: skip
+        self.env_steps += batch.actions.shape[0]
         if self.weights == "shared":
-            n = e * self.n_drones
-            self.replays[0].add(
-                o.reshape(n, *tail),
-                a.reshape(n),
-                r.reshape(n),
-                o2.reshape(n, *tail),
-                d.reshape(n),
-                teach.reshape(n),
-                cap.reshape(n),
-                legal.reshape(n),
-                next_legal.reshape(n),
-            )
+            self.replays[0].add_checked(batch.map(lambda a: a.reshape(-1, *a.shape[2:])))
         else:
             for g, memory in enumerate(self.replays):
-                memory.add(
-                    o[:, g], a[:, g], r[:, g], o2[:, g], d[:, g], teach[:, g], cap[:, g],
-                    legal[:, g], next_legal[:, g],
-                )  # fmt: skip
+                memory.add_checked(batch.map(lambda a, g=g: a[:, g]))
+
+    def _transitions(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        terminations: np.ndarray,
+        truncations: np.ndarray,
+        action_mask: np.ndarray | None,
+        next_action_mask: np.ndarray | None,
+    ) -> Transitions:
+        """:meth:`observe`'s arguments as ``(E, N, ...)`` transitions, checked."""
+        tail = self._obs_tail()
+        limits = self._as_env_drone(truncations, "truncations", ())
+        bits = [
+            None if mask is None else mask_bits(self._as_env_drone(mask, name, (self.n_actions,)))
+            for name, mask in (("action_mask", action_mask), ("next_action_mask", next_action_mask))
+        ]
+        batch = check_transitions(
+            self._as_env_drone(obs, "obs", tail),
+            self._as_env_drone(actions, "actions", ()),
+            self._as_env_drone(rewards, "rewards", ()),
+            self._as_env_drone(next_obs, "next_obs", tail),
+            self._as_env_drone(terminations, "terminations", ()),
+            *bits,
+            obs_shape=tail,
+            n_actions=self.n_actions,
+        )
+        if limits.shape != batch.actions.shape:
+            raise ValueError(
+                f"truncations must have shape {batch.actions.shape} like actions, got "
+                f"{limits.shape}"
+            )
+        return batch
 
     def update(self) -> dict[str, float]:
         """One Double-DQN gradient step of every network, then the soft update (eq. 13).
@@ -410,11 +346,6 @@ class MultiDroneDDQN:
         for g, memory in enumerate(self.replays):
             if len(memory) == 0:
                 raise RuntimeError(f"replay memory of network {g} is empty; observe() first")
-        if cfg.lr_end is not None:
-            lr = cfg.learning_rate(self.env_steps)
-            for optimizer in self.optimizers:
-                for group in optimizer.param_groups:
-                    group["lr"] = lr
         infos = [
             gradient_step(
                 self.online.networks[g],
@@ -422,6 +353,7 @@ class MultiDroneDDQN:
                 self.optimizers[g],
                 self.replays[g].sample(cfg.batch_size, self.device),
                 cfg,
+                self.constant_channels,
             )
             for g in range(self.n_networks)
         ]
@@ -465,6 +397,8 @@ class MultiDroneDDQN:
             "weights": self.weights,
             "seed": self.seed,
             "config": self.config.to_dict(),
+            "constant_channels": list(self.constant_channels),
+            "binary_channels": list(self.binary_channels),
         }
 
     def state_dict(self, include_replay: bool = False, resumable: bool = True) -> dict[str, Any]:
@@ -527,24 +461,12 @@ class MultiDroneDDQN:
 
         Raises:
             ValueError: If the state was made by a learner of another structure
-                (drones, channels, actions, weights mode or network), or holds only
-                policy weights (``resumable=False``).
+                (drones, channels, actions, weights mode, network or replay channels)
+                or state version, or holds only policy weights (``resumable=False``).
         """
         if not state.get("resumable", True):
             raise ValueError("state holds only policy weights (saved with resumable=False)")
-        mine = (self.n_drones, self.in_channels, self.n_actions, self.weights, self.config.network)
-        theirs = (
-            state["n_drones"],
-            state["in_channels"],
-            state["n_actions"],
-            state["weights"],
-            state["config"]["network"],
-        )
-        if mine != theirs:
-            raise ValueError(
-                "state is for (n_drones, in_channels, n_actions, weights, network) = "
-                f"{theirs}, this learner is {mine}"
-            )
+        self._check_fits(state)
         self.online.load_stacked_state(state["online"])
         self.target.load_stacked_state(state["target"])
         for opt, opt_state in zip(self.optimizers, state["optimizers"], strict=True):
@@ -561,6 +483,34 @@ class MultiDroneDDQN:
             memory.rng.bit_generator.state = rng_state
         if restore_torch_rng:
             torch.set_rng_state(state["rng"]["torch"])
+
+    def _check_fits(self, state: Mapping[str, Any]) -> None:
+        """Raise ValueError unless ``state`` has this code's version and was made by a
+        learner of this structure and replay layout."""
+        if state.get("version") != STATE_VERSION:
+            raise ValueError(
+                f"state has learner version {state.get('version')!r}; this code reads "
+                f"version {STATE_VERSION}"
+            )
+        mine = (self.n_drones, self.in_channels, self.n_actions, self.weights, self.config.network)
+        theirs = (
+            state["n_drones"],
+            state["in_channels"],
+            state["n_actions"],
+            state["weights"],
+            state["config"]["network"],
+        )
+        if mine != theirs:
+            raise ValueError(
+                "state is for (n_drones, in_channels, n_actions, weights, network) = "
+                f"{theirs}, this learner is {mine}"
+            )
+        layout = (tuple(state["constant_channels"]), tuple(state["binary_channels"]))
+        if layout != (self.constant_channels, self.binary_channels):
+            raise ValueError(
+                f"state's replay channels (constant, binary) = {layout}, this learner's are "
+                f"{(self.constant_channels, self.binary_channels)}"
+            )
 
     @torch.no_grad()
     def init_weights(self, state: Mapping[str, Any]) -> None:
@@ -619,6 +569,8 @@ class MultiDroneDDQN:
             device=device,
             seed=int(state["seed"]),
             n_actions=int(state["n_actions"]),
+            constant_channels=state["constant_channels"],
+            binary_channels=state["binary_channels"],
         )
         learner.load_state_dict(state)
         return learner

@@ -1,9 +1,9 @@
 """Q-networks (paper sec. 3.4, Fig. 4) and a stack of G copies evaluated in one call.
 
 Every network maps a float32 observation batch ``(B, C, 64, 64)`` with values in
-``[0, 1]`` to Q-values ``(B, n_actions)``, one per action of DESIGN section 3.
+``[0, 1]`` to Q-values ``(B, n_actions)``, one per action of docs/design.md section 3.
 
-- :class:`PaperQNetwork` is the paper's topology (DESIGN section 8): one 8x8 stride-2
+- :class:`PaperQNetwork` is the paper's topology (docs/design.md section 8): one 8x8 stride-2
   convolution with 16 filters, two fully connected layers of 1024 and a linear output.
   For C = 2 it has 14,843,932 parameters, 93% of them in the first fully connected
   layer.
@@ -35,7 +35,7 @@ OBS_SIZE = 64
 """Height and width of an observation (paper sec. 3.4: 64 x 64 crops)."""
 
 N_ACTIONS = 12
-"""Number of discrete actions (DESIGN section 3)."""
+"""Number of discrete actions (docs/design.md section 3)."""
 
 
 class PaperQNetwork(nn.Module):

@@ -104,6 +104,33 @@ def _digest(payload: Mapping[str, Any]) -> str:
     return hasher.hexdigest()
 
 
+def _write(
+    path: str | os.PathLike[str],
+    learner: Mapping[str, Any],
+    env_config: Mapping[str, Any] | None,
+    extra: Mapping[str, Any] | None,
+) -> Path:
+    """Atomically write a checkpoint of ``learner`` (a learner state) with its checksum:
+    version :data:`ENSEMBLE_VERSION` if it holds an ensemble, else
+    :data:`CHECKPOINT_VERSION`.
+
+    Raises:
+        TypeError: If ``env_config`` or ``extra`` is not JSON-compatible.
+    """
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": ENSEMBLE_VERSION if "ensemble" in learner else CHECKPOINT_VERSION,
+        "learner": dict(learner),
+        "env_config": _json_compatible(env_config, "env_config"),
+        "extra": _json_compatible(extra, "extra"),
+    }
+    payload["sha256"] = _digest(payload)
+    path = Path(path)
+    with atomic_write(path) as handle:
+        torch.save(payload, handle)
+    return path
+
+
 def save_checkpoint(
     path: str | os.PathLike[str],
     learner: MultiDroneDDQN,
@@ -129,18 +156,8 @@ def save_checkpoint(
     Raises:
         TypeError: If ``env_config`` or ``extra`` is not JSON-compatible.
     """
-    path = Path(path)
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "learner": learner.state_dict(include_replay=include_replay, resumable=resumable),
-        "env_config": _json_compatible(env_config, "env_config"),
-        "extra": _json_compatible(extra, "extra"),
-    }
-    payload["sha256"] = _digest(payload)
-    with atomic_write(path) as handle:
-        torch.save(payload, handle)
-    return path
+    state = learner.state_dict(include_replay=include_replay, resumable=resumable)
+    return _write(path, state, env_config, extra)
 
 
 def load_checkpoint(path: str | os.PathLike[str], device: torch.device | str = "cpu") -> dict:
@@ -222,18 +239,7 @@ def export_policy(
     learner = MultiDroneDDQN.policy_state(data["learner"])
     if "ensemble" in data["learner"]:
         learner["ensemble"] = data["learner"]["ensemble"]
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": ENSEMBLE_VERSION if "ensemble" in learner else CHECKPOINT_VERSION,
-        "learner": learner,
-        "env_config": _json_compatible(data["env_config"], "env_config"),
-        "extra": _json_compatible({**data["extra"], **(extra or {})}, "extra"),
-    }
-    payload["sha256"] = _digest(payload)
-    destination = Path(destination)
-    with atomic_write(destination) as handle:
-        torch.save(payload, handle)
-    return destination
+    return _write(destination, learner, data["env_config"], {**data["extra"], **(extra or {})})
 
 
 _STRUCTURE = ("n_drones", "in_channels", "n_actions", "weights")
@@ -322,20 +328,8 @@ def average_policies(
     newest = max(loaded, key=lambda item: _env_steps(item[1]))[1]
     learner = MultiDroneDDQN.policy_state(newest["learner"]) | {"online": mean}
     record = [{"file": str(path), "env_steps": _env_steps(data)} for path, data in loaded]
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "learner": learner,
-        "env_config": _json_compatible(first["env_config"], "env_config"),
-        "extra": _json_compatible(
-            {**newest["extra"], "averaged_from": record, **(extra or {})}, "extra"
-        ),
-    }
-    payload["sha256"] = _digest(payload)
-    destination = Path(destination)
-    with atomic_write(destination) as handle:
-        torch.save(payload, handle)
-    return destination
+    own = {**newest["extra"], "averaged_from": record, **(extra or {})}
+    return _write(destination, learner, first["env_config"], own)
 
 
 def ensemble_policies(
@@ -384,18 +378,26 @@ def ensemble_policies(
             member["averaged_from"] = data["extra"]["averaged_from"]
         record.append(member)
     own = {k: v for k, v in first["extra"].items() if k != "averaged_from"}
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": ENSEMBLE_VERSION,
-        "learner": learner,
-        "env_config": _json_compatible(first["env_config"], "env_config"),
-        "extra": _json_compatible({**own, "ensemble_of": record, **(extra or {})}, "extra"),
-    }
-    payload["sha256"] = _digest(payload)
-    destination = Path(destination)
-    with atomic_write(destination) as handle:
-        torch.save(payload, handle)
-    return destination
+    return _write(
+        destination, learner, first["env_config"], {**own, "ensemble_of": record, **(extra or {})}
+    )
+
+
+def _frozen_stack(
+    network: str,
+    in_channels: int,
+    n_actions: int,
+    n_copies: int,
+    weights: Mapping[str, torch.Tensor],
+    device: torch.device | str,
+) -> QNetworkStack:
+    """A gradient-free stack holding a copy of stacked ``weights``; its initialisation
+    does not draw from the caller's torch generator."""
+    with torch.random.fork_rng(devices=[]):
+        stack = QNetworkStack(network, in_channels, n_actions, n_copies, device)
+    stack.load_stacked_state(dict(weights))
+    stack.requires_grad_(False)
+    return stack
 
 
 class Policy:
@@ -452,28 +454,38 @@ class Policy:
         config = DDQNConfig.from_dict(learner_state["config"])
         weights = str(learner_state["weights"])
         n_drones = int(learner_state["n_drones"])
-        n_copies = 1 if weights == "shared" else n_drones
+        shape = (
+            config.network,
+            int(learner_state["in_channels"]),
+            int(learner_state["n_actions"]),
+            1 if weights == "shared" else n_drones,
+        )
         members = learner_state.get("ensemble") or [learner_state["online"]]
-        stacks = []
-        for member in members:
-            with torch.random.fork_rng(devices=[]):  # don't consume the caller's RNG
-                stack = QNetworkStack(
-                    config.network,
-                    int(learner_state["in_channels"]),
-                    int(learner_state["n_actions"]),
-                    n_copies,
-                    device,
-                )
-            stack.load_stacked_state(member)
-            stack.requires_grad_(False)
-            stacks.append(stack)
+        stacks = [_frozen_stack(*shape, member, device) for member in members]
         network = stacks[0] if len(stacks) == 1 else QEnsemble(stacks)
         return cls(network, weights, n_drones, config, env_config, extra)
 
     @classmethod
-    def from_learner(cls, learner: MultiDroneDDQN, device: torch.device | str = "cpu") -> Policy:
-        """A greedy snapshot of ``learner``'s current online networks."""
-        return cls.from_state(learner.state_dict(), device=device)
+    def from_learner(
+        cls, learner: MultiDroneDDQN, device: torch.device | str | None = None
+    ) -> Policy:
+        """A greedy snapshot of ``learner``'s current online networks (their weights
+        alone: no optimiser, generator or replay state is read or copied); its Q-values
+        are those of :meth:`MultiDroneDDQN.q_values`, bit for bit, on the same device.
+
+        Args:
+            learner: The learner.
+            device: Where the snapshot lives; None: the learner's device.
+        """
+        network = _frozen_stack(
+            learner.config.network,
+            learner.in_channels,
+            learner.n_actions,
+            learner.n_networks,
+            learner.online.stacked,
+            learner.device if device is None else device,
+        )
+        return cls(network, learner.weights, learner.n_drones, learner.config)
 
     @property
     def members(self) -> int:

@@ -4,7 +4,7 @@ The paper samples DQN mini-batches "from the replay memory with a uniform
 distribution"; so does :meth:`ReplayMemory.sample` (with replacement, from its own
 seeded ``numpy.random.Generator``).
 
-Storage. An observation is ``(C, 64, 64)`` float32 (DESIGN section 7): channel 0 the
+Storage. An observation is ``(C, 64, 64)`` float32 (docs/design.md section 7): channel 0 the
 relevance map scaled into ``[0, 1]``, the other channels binary footprint masks. Stored
 as float32, 100,000 transitions with both observations would take 6.6 GB. Here:
 
@@ -26,7 +26,7 @@ about 8.7 kB per observation, 1.74 GB for 100,000 transitions at C = 2.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -42,14 +42,9 @@ class ReplaySample(NamedTuple):
         rewards: float32 ``(B,)``.
         next_obs: float32 ``(B, C, H, W)``.
         dones: float32 ``(B,)``, 1.0 where s' is terminal (no bootstrap).
-        teacher_actions: int64 ``(B,)``, a teacher's action in s, -1 where none was
-            given (:mod:`swarm_patrol.teacher`); None for memories built by hand.
-        ceilings: float32 ``(B,)``, an upper bound on the value of s' that the target
-            caps its bootstrap at (``inf`` where none was given); None for memories built
-            by hand.
         masks, next_masks: int64 ``(B,)`` bit fields of the actions legal in s and in s'
             (bit a set: action a is allowed; :data:`ALL_ACTIONS` where none was given);
-            None for memories built by hand.
+            None for batches built by hand.
     """
 
     obs: torch.Tensor
@@ -57,12 +52,12 @@ class ReplaySample(NamedTuple):
     rewards: torch.Tensor
     next_obs: torch.Tensor
     dones: torch.Tensor
-    teacher_actions: torch.Tensor | None = None
-    ceilings: torch.Tensor | None = None
     masks: torch.Tensor | None = None
     next_masks: torch.Tensor | None = None
 
 
+#: The most actions a bit field describes.
+MAX_ACTIONS = 16
 #: The bit field of a state where every action is legal (up to 16 actions).
 ALL_ACTIONS = 0xFFFF
 
@@ -71,8 +66,8 @@ def mask_bits(masks: np.ndarray) -> np.ndarray:
     """``(..., A)`` 0/1 action masks (A <= 16) as uint16 bit fields ``(...)``, bit a for
     action a."""
     masks = np.asarray(masks)
-    if masks.shape[-1] > 16:
-        raise ValueError(f"action masks hold at most 16 actions, got {masks.shape[-1]}")
+    if masks.shape[-1] > MAX_ACTIONS:
+        raise ValueError(f"action masks hold at most {MAX_ACTIONS} actions, got {masks.shape[-1]}")
     weights = (1 << np.arange(masks.shape[-1])).astype(np.uint16)
     return (masks.astype(bool).astype(np.uint16) * weights).sum(axis=-1).astype(np.uint16)
 
@@ -81,6 +76,122 @@ def allowed_actions(bits: torch.Tensor, n_actions: int) -> torch.Tensor:
     """``(B, n_actions)`` bool: which actions bit fields ``bits (B,)`` allow."""
     shifts = torch.arange(n_actions, device=bits.device)
     return ((bits.unsqueeze(1) >> shifts) & 1).bool()
+
+
+class Transitions(NamedTuple):
+    """Checked transitions as numpy arrays over leading axes L (what
+    :func:`check_transitions` returns and :meth:`ReplayMemory.add_checked` stores).
+
+    Attributes:
+        obs, next_obs: ``(*L, C, H, W)`` observations s and s'.
+        actions: ``(*L,)`` integer actions a.
+        rewards: float32 ``(*L,)`` finite rewards r.
+        dones: ``(*L,)`` true where s' is terminal.
+        masks, next_masks: ``(*L,)`` bit fields of the actions legal in s and s'.
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_obs: np.ndarray
+    dones: np.ndarray
+    masks: np.ndarray
+    next_masks: np.ndarray
+
+    def map(self, fn: Callable[[np.ndarray], np.ndarray]) -> Transitions:
+        """``fn`` applied to every array (to index or reshape the leading axes)."""
+        return Transitions(*(fn(arr) for arr in self))
+
+
+def check_transitions(
+    obs: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    next_obs: np.ndarray,
+    dones: np.ndarray,
+    masks: np.ndarray | None,
+    next_masks: np.ndarray | None,
+    obs_shape: tuple[int, int, int],
+    n_actions: int = MAX_ACTIONS,
+) -> Transitions:
+    """Check transitions whose leading axes L are those of ``obs (*L, *obs_shape)``.
+
+    Args:
+        obs, next_obs: ``(*L, C, H, W)``.
+        actions: ``(*L,)`` integers in ``[0, n_actions)``.
+        rewards: ``(*L,)`` finite as float32.
+        dones: ``(*L,)``.
+        masks, next_masks: ``(*L,)`` bit fields (:func:`mask_bits`), each allowing at
+            least one action; None: every action.
+        obs_shape: ``(C, H, W)`` of one observation.
+        n_actions: Number of actions.
+
+    Raises:
+        ValueError: Naming the array whose shape, type or values are wrong.
+    """
+    obs = np.asarray(obs)
+    if obs.ndim < 4 or obs.shape[-3:] != tuple(obs_shape):
+        raise ValueError(f"obs must have shape (M, *{tuple(obs_shape)}), got {obs.shape}")
+    lead = obs.shape[:-3]
+    bits = [
+        np.full(lead, ALL_ACTIONS, dtype=np.uint16) if given is None else np.asarray(given)
+        for given in (masks, next_masks)
+    ]
+    out = Transitions(
+        obs=obs,
+        actions=np.asarray(actions),
+        rewards=np.asarray(rewards, dtype=np.float32),
+        next_obs=np.asarray(next_obs),
+        dones=np.asarray(dones),
+        masks=bits[0],
+        next_masks=bits[1],
+    )
+    for name, arr in zip(Transitions._fields[1:], out[1:], strict=True):
+        shape = (*lead, *obs_shape) if name == "next_obs" else lead
+        if arr.shape != shape:
+            raise ValueError(
+                f"{name} must have shape {shape} (the leading axes of obs {obs.shape}), "
+                f"got {arr.shape}"
+            )
+    _check_values(out, n_actions)
+    return out
+
+
+def _check_values(batch: Transitions, n_actions: int) -> None:
+    """The value checks of :func:`check_transitions` (shapes already checked)."""
+    actions = batch.actions
+    if not np.issubdtype(actions.dtype, np.integer):
+        raise ValueError(f"actions must be integers in [0, {n_actions}), got {actions.dtype}")
+    if actions.size and (actions.min() < 0 or actions.max() >= n_actions):
+        raise ValueError(
+            f"actions must be integers in [0, {n_actions}), got values in "
+            f"[{actions.min()}, {actions.max()}]"
+        )
+    if not np.isfinite(batch.rewards).all():
+        raise ValueError("rewards must be finite (as float32)")
+    for name, state, field in (("masks", "s", batch.masks), ("next_masks", "s'", batch.next_masks)):
+        if field.size and (
+            not np.issubdtype(field.dtype, np.integer)
+            or field.min() < 1
+            or field.max() > ALL_ACTIONS
+        ):
+            raise ValueError(
+                f"{name} (the actions legal in {state}) must be bit fields in "
+                f"[1, {ALL_ACTIONS}]: at least one legal action each"
+            )
+
+
+def _channels(name: str, channels: Sequence[int], n_channels: int) -> list[int]:
+    """``channels`` sorted without repeats, checked to be ints in ``[0, n_channels)``."""
+    values = list(channels) if isinstance(channels, (Sequence, np.ndarray)) else None
+    if (
+        values is None
+        or isinstance(channels, str)
+        or not all(isinstance(c, (int, np.integer)) and not isinstance(c, bool) for c in values)
+        or any(not 0 <= c < n_channels for c in values)
+    ):
+        raise ValueError(f"{name} must be ints in [0, {n_channels}), got {channels!r}")
+    return sorted({int(c) for c in values})
 
 
 class ReplayMemory:
@@ -93,6 +204,8 @@ class ReplayMemory:
             1). ``None`` means every channel except channel 0 and the constant ones.
         seed: Seed of the sampling generator.
         constant_channels: Channels whose plane is one value, stored as that value.
+        n_actions: Number of actions, at most :data:`MAX_ACTIONS`; :meth:`add` refuses
+            actions outside ``[0, n_actions)``.
     """
 
     def __init__(
@@ -102,6 +215,7 @@ class ReplayMemory:
         binary_channels: Sequence[int] | None = None,
         seed: int | None = None,
         constant_channels: Sequence[int] = (),
+        n_actions: int = MAX_ACTIONS,
     ) -> None:
         if not isinstance(capacity, (int, np.integer)) or capacity < 1:
             raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
@@ -109,23 +223,20 @@ class ReplayMemory:
         if len(obs_shape) != 3 or min(obs_shape) < 1:
             raise ValueError(f"obs_shape must be (C, H, W) with sizes >= 1, got {obs_shape}")
         n_channels, height, width = obs_shape
-        constant = sorted({int(c) for c in constant_channels})
-        if any(not 0 <= c < n_channels for c in constant):
-            raise ValueError(
-                f"constant_channels must lie in [0, {n_channels}), got {list(constant_channels)}"
-            )
+        if isinstance(n_actions, bool) or not isinstance(n_actions, int):
+            raise ValueError(f"n_actions must be an int in [1, {MAX_ACTIONS}], got {n_actions!r}")
+        if not 1 <= n_actions <= MAX_ACTIONS:
+            raise ValueError(f"n_actions must be an int in [1, {MAX_ACTIONS}], got {n_actions!r}")
+        constant = _channels("constant_channels", constant_channels, n_channels)
         if binary_channels is None:
             binary_channels = [c for c in range(1, n_channels) if c not in constant]
-        binary = sorted({int(c) for c in binary_channels})
-        if any(not 0 <= c < n_channels for c in binary):
-            raise ValueError(
-                f"binary_channels must lie in [0, {n_channels}), got {list(binary_channels)}"
-            )
+        binary = _channels("binary_channels", binary_channels, n_channels)
         if set(binary) & set(constant):
             raise ValueError(
                 f"channels {sorted(set(binary) & set(constant))} cannot be both binary and constant"
             )
         self.capacity = int(capacity)
+        self.n_actions = n_actions
         self.obs_shape: tuple[int, int, int] = obs_shape
         self.binary_channels: tuple[int, ...] = tuple(binary)
         self.constant_channels: tuple[int, ...] = tuple(constant)
@@ -144,8 +255,6 @@ class ReplayMemory:
         self._actions = np.zeros(cap, dtype=np.int64)
         self._rewards = np.zeros(cap, dtype=np.float32)
         self._dones = np.zeros(cap, dtype=np.uint8)
-        self._teacher = np.full(cap, -1, dtype=np.int8)
-        self._ceilings = np.full(cap, np.inf, dtype=np.float32)
         self._masks = np.full(cap, ALL_ACTIONS, dtype=np.uint16)
         self._next_masks = np.full(cap, ALL_ACTIONS, dtype=np.uint16)
         self._pos = 0
@@ -171,8 +280,6 @@ class ReplayMemory:
             "actions": self._actions,
             "rewards": self._rewards,
             "dones": self._dones,
-            "teacher": self._teacher,
-            "ceilings": self._ceilings,
             "masks": self._masks,
             "next_masks": self._next_masks,
         }
@@ -206,8 +313,6 @@ class ReplayMemory:
         rewards: np.ndarray,
         next_obs: np.ndarray,
         dones: np.ndarray,
-        teacher_actions: np.ndarray | None = None,
-        ceilings: np.ndarray | None = None,
         masks: np.ndarray | None = None,
         next_masks: np.ndarray | None = None,
     ) -> None:
@@ -215,83 +320,44 @@ class ReplayMemory:
 
         Args:
             obs: ``(M, C, H, W)`` observations s.
-            actions: ``(M,)`` integer actions a.
+            actions: ``(M,)`` integer actions a in ``[0, n_actions)``.
             rewards: ``(M,)`` rewards r.
             next_obs: ``(M, C, H, W)`` next observations s' (for a final step, the
                 real last observation, not the reset one).
             dones: ``(M,)`` true where s' is terminal. Pass terminations, not time-limit
                 truncations: a truncated episode still bootstraps from s'.
-            teacher_actions: ``(M,)`` a teacher's action in s, -1 for none; None: none.
-            ceilings: ``(M,)`` upper bounds on the value of s' (not NaN; ``inf`` for
-                none); None: none.
             masks, next_masks: ``(M,)`` bit fields (:func:`mask_bits`) of the actions
                 legal in s and in s', each allowing at least one; None: every action.
+
+        Raises:
+            ValueError: Naming the array that is wrong (:func:`check_transitions`).
         """
-        obs = np.asarray(obs)
-        next_obs = np.asarray(next_obs)
-        actions = np.asarray(actions)
-        rewards = np.asarray(rewards, dtype=np.float32)
-        dones = np.asarray(dones)
-        m = obs.shape[0] if obs.ndim == 4 else -1
-        teacher = np.full(max(m, 0), -1) if teacher_actions is None else np.asarray(teacher_actions)
-        if ceilings is None:
-            ceiling = np.full(max(m, 0), np.inf, dtype=np.float32)
-        else:
-            ceiling = np.asarray(ceilings, dtype=np.float32)
-        bit_fields = []
-        for name, given in (("masks", masks), ("next_masks", next_masks)):
-            field = np.full(max(m, 0), ALL_ACTIONS) if given is None else np.asarray(given)
-            if field.size and (
-                not np.issubdtype(field.dtype, np.integer)
-                or field.min() < 1
-                or field.max() > ALL_ACTIONS
-            ):
-                raise ValueError(
-                    f"{name} must be bit fields in [1, {ALL_ACTIONS}] (at least one legal "
-                    "action each)"
-                )
-            bit_fields.append(field)
-        legal, next_legal = bit_fields
-        for arr_name, arr, shape in (
-            ("obs", obs, (m, *self.obs_shape)),
-            ("next_obs", next_obs, (m, *self.obs_shape)),
-            ("actions", actions, (m,)),
-            ("rewards", rewards, (m,)),
-            ("dones", dones, (m,)),
-            ("teacher_actions", teacher, (m,)),
-            ("ceilings", ceiling, (m,)),
-            ("masks", legal, (m,)),
-            ("next_masks", next_legal, (m,)),
-        ):
-            if m < 0 or arr.shape != shape:
-                raise ValueError(
-                    f"{arr_name} must have shape (M, ...) = {(m, *shape[1:])} with "
-                    f"obs_shape {self.obs_shape}, got {arr.shape}"
-                )
-        if not np.issubdtype(actions.dtype, np.integer):
-            raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
-        if teacher.size and (
-            not np.issubdtype(teacher.dtype, np.integer)
-            or teacher.min() < -1
-            or teacher.max() > 127
-        ):
-            raise ValueError("teacher_actions must be integers in [-1, 127] (-1: none)")
-        if not np.isfinite(rewards).all():
-            raise ValueError("rewards must be finite")
-        if np.isnan(ceiling).any():
-            raise ValueError("ceilings must not be NaN (inf: no bound)")
+        shape, n_actions = self.obs_shape, self.n_actions
+        checked = check_transitions(
+            obs, actions, rewards, next_obs, dones, masks, next_masks, shape, n_actions
+        )
+        self.add_checked(checked)
+
+    def add_checked(self, transitions: Transitions) -> None:
+        """Store what :func:`check_transitions` returned for this memory's observation
+        shape, with one leading axis M.
+
+        Raises:
+            ValueError: If there is not exactly one leading axis, or an observation's
+                binary, constant or dense channels hold values they cannot be stored as.
+        """
+        if transitions.actions.ndim != 1:
+            raise ValueError(
+                f"transitions must have one leading axis (M, ...), got {transitions.actions.shape}"
+            )
+        m = transitions.actions.shape[0]
         if m == 0:
             return
         if m > self.capacity:  # only the newest `capacity` survive anyway
-            obs, next_obs, actions, rewards, dones, teacher, ceiling, legal, next_legal = (
-                a[-self.capacity :]
-                for a in (
-                    obs, next_obs, actions, rewards, dones, teacher, ceiling, legal, next_legal
-                )
-            )  # fmt: skip
+            transitions = transitions.map(lambda arr: arr[-self.capacity :])
             m = self.capacity
-        obs_dense, obs_bits, obs_const = self._encode(obs, "obs")
-        next_dense, next_bits, next_const = self._encode(next_obs, "next_obs")
+        obs_dense, obs_bits, obs_const = self._encode(transitions.obs, "obs")
+        next_dense, next_bits, next_const = self._encode(transitions.next_obs, "next_obs")
         idx = (self._pos + np.arange(m)) % self.capacity
         self._obs_dense[idx] = obs_dense
         self._next_dense[idx] = next_dense
@@ -299,13 +365,11 @@ class ReplayMemory:
         self._next_bits[idx] = next_bits
         self._obs_const[idx] = obs_const
         self._next_const[idx] = next_const
-        self._actions[idx] = actions
-        self._rewards[idx] = rewards
-        self._dones[idx] = dones.astype(bool)
-        self._teacher[idx] = teacher
-        self._ceilings[idx] = ceiling
-        self._masks[idx] = legal
-        self._next_masks[idx] = next_legal
+        self._actions[idx] = transitions.actions
+        self._rewards[idx] = transitions.rewards
+        self._dones[idx] = transitions.dones.astype(bool)
+        self._masks[idx] = transitions.masks
+        self._next_masks[idx] = transitions.next_masks
         self._pos = int((self._pos + m) % self.capacity)
         self._size = min(self._size + m, self.capacity)
 
@@ -341,8 +405,6 @@ class ReplayMemory:
             rewards=torch.from_numpy(self._rewards[idx]).to(device),
             next_obs=next_obs.to(device),
             dones=torch.from_numpy(self._dones[idx].astype(np.float32)).to(device),
-            teacher_actions=torch.from_numpy(self._teacher[idx].astype(np.int64)).to(device),
-            ceilings=torch.from_numpy(self._ceilings[idx]).to(device),
             masks=torch.from_numpy(self._masks[idx].astype(np.int64)).to(device),
             next_masks=torch.from_numpy(self._next_masks[idx].astype(np.int64)).to(device),
         )
@@ -393,14 +455,10 @@ class ReplayMemory:
             )
         n = int(state["size"])
         for k, a in self._arrays().items():
-            if k in state["arrays"]:  # older memories lack constant channels, teacher, ...
+            if k in state["arrays"]:
                 a[:n] = state["arrays"][k].numpy()
-            elif k in ("masks", "next_masks"):
+            elif k in ("masks", "next_masks"):  # saved before the masks were stored
                 a[:n] = ALL_ACTIONS
-            elif k == "teacher":
-                a[:n] = -1
-            elif k == "ceilings":
-                a[:n] = np.inf
         self._size = n
         self._pos = int(state["pos"])
         self.rng.bit_generator.state = state["rng"]

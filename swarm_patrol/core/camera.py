@@ -1,10 +1,10 @@
-"""Camera model and ground footprint (paper eq. 15-17, DESIGN section 4).
+"""Camera model and ground footprint (paper eq. 15-17, docs/design.md section 4).
 
 A pinhole camera with sensor ``s_w x s_h`` and focal length ``f`` sees the image corners
 ``v = (+/- s_w/2, f, +/- s_h/2)`` in its own frame, optical axis on +y. The tilt
 ``R_t(phi)`` of eq. 15 turns the axis down by ``phi`` (``phi = pi/2`` is nadir); the pan
 is ``R_p(psi - pi/2)`` rather than the paper's ``R_p(psi)``, so that the camera looks where
-eq. 14 flies the drone forward (DESIGN section 4). Each corner is projected to the ground
+eq. 14 flies the drone forward (docs/design.md section 4). Each corner is projected to the ground
 by ``p0 = C + d v_pt`` with ``d = -z / v_pt_z`` (eq. 17).
 
 Everything is vectorised over leading axes of a state array ``(..., 6)`` ordered

@@ -1,6 +1,6 @@
 """Which cells a footprint observes, the penalty k and CTOR (paper eq. 18-20).
 
-The one observation rule (DESIGN section 2): a cell is observed when its centre lies
+The one observation rule (docs/design.md section 2): a cell is observed when its centre lies
 inside the closed footprint polygon. Footprint edges often pass exactly through cell
 centres at lattice states, where two algebraically equal formulas can land on either
 side by one ulp. The tie rule, fixed here and nowhere else: a centre is inside when its

@@ -1,9 +1,9 @@
-"""Drone state, the action lattice and the 12 actions (paper sec. 3.2, eq. 14; DESIGN 3).
+"""Drone state, the action lattice and the 12 actions (eq. 14; docs/design.md section 3).
 
 A state is ``s = (x, y, z, psi, phi, f)``. Altitude, yaw, tilt and focal length only ever
 take lattice values, so they are kept as integer indices (``z``, ``psi``, ``phi``, ``f``
 columns of :attr:`DroneStates.index`); ``(x, y)`` is continuous, since moves along a
-heading leave the lattice (DESIGN section 3). Ranges are enforced exactly at their edges:
+heading leave the lattice (docs/design.md section 3). Ranges are enforced exactly at their edges:
 an action that would push any parameter out of its range does nothing and reports it.
 """
 
@@ -19,7 +19,7 @@ from swarm_patrol.config import EnvConfig
 
 
 class Action(IntEnum):
-    """The 12 actions, in the fixed order of DESIGN section 3."""
+    """The 12 actions, in the fixed order of docs/design.md section 3."""
 
     MOVE_FORWARD = 0
     MOVE_BACKWARD = 1
@@ -55,7 +55,7 @@ EDGE_TOLERANCE = 1e-9
 
 @dataclasses.dataclass(frozen=True)
 class Lattice:
-    """The K values per parameter that set the step sizes (DESIGN section 3).
+    """The K values per parameter that set the step sizes (docs/design.md section 3).
 
     ``x, y`` in linspace(0, W, K) and linspace(0, H, K); ``z, phi, f`` in linspace over
     their ranges (``phi`` ends at nadir, pi/2); ``psi`` takes ``k 2 pi / K``. The move step
@@ -127,7 +127,7 @@ class DroneStates:
 
     @classmethod
     def random(cls, n: int, lattice: Lattice, rng: np.random.Generator) -> DroneStates:
-        """Uniform lattice states (DESIGN section 3)."""
+        """Uniform lattice states (docs/design.md section 3)."""
         k = lattice.size
         cells = rng.integers(0, k, size=(n, 6))
         xy = np.column_stack([lattice.x[cells[:, 0]], lattice.y[cells[:, 1]]])

@@ -1,4 +1,4 @@
-"""Relevance maps (paper sec. 3.1, DESIGN section 2).
+"""Relevance maps (paper sec. 3.1, docs/design.md section 2).
 
 A relevance map is a finite, non-negative 2-D array ``R[m, n]``, not all zero, whose cell
 (row r, column c) covers x in [c W/n, (c+1) W/n], y in [r H/m, (r+1) H/m]; row 0 is the

@@ -1,4 +1,4 @@
-"""Drone-centred, heading-aligned observation crops (paper sec. 3.4, DESIGN section 7).
+"""Drone-centred, heading-aligned observation crops (paper sec. 3.4, docs/design.md section 7).
 
 Each drone sees a ``size x size`` grid centred on its position and rotated so that its
 heading points to row 0 ("up"); columns increase to the drone's right. Pixel ``(i, j)``

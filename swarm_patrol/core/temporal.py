@@ -1,4 +1,4 @@
-"""The temporal mask of dynamic patrolling (paper eq. 21, DESIGN section 6).
+"""The temporal mask of dynamic patrolling (paper eq. 21, docs/design.md section 6).
 
 The dynamic map is ``M_t = R * S_t``. After each step the mask ``S`` is updated from the
 joint observation of all drones' new footprints, by one of two rules:

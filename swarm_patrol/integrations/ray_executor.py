@@ -1,5 +1,5 @@
 """Fan evaluation tasks out over a Ray cluster: a drop-in for
-:func:`swarm_patrol.experiments.run_tasks` (which runs them in local processes).
+:func:`swarm_patrol.eval.runner.run_tasks` (which runs them in local processes).
 
 ``run_tasks_ray(function, tasks, desc, address)`` returns ``[function(t) for t in tasks]``
 in order, one Ray task per item at one CPU each. ``function`` must be a module-level

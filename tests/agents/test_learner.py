@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import ast
 import io
-import math
 from pathlib import Path
 
 import numpy as np
@@ -35,8 +34,9 @@ def _fill(learner: MultiDroneDDQN, steps: int, seed: int, reward_sign: np.ndarra
     for _ in range(steps):
         obs = _random_obs(rng, n)
         learner.observe(
-            obs, rng.integers(0, 12, n), sign * rng.random(n), _random_obs(rng, n), np.zeros(n)
-        )
+            obs, rng.integers(0, 12, n), sign * rng.random(n), _random_obs(rng, n), np.zeros(n),
+            np.zeros(n),
+        )  # fmt: skip
 
 
 def test_shared_weights_are_one_parameter_set_and_one_replay() -> None:
@@ -158,6 +158,7 @@ def test_observe_keeps_each_drones_transitions_together() -> None:
                 t * 100.0 + copies_drones,
                 _frame(t + 1, e, n),
                 np.zeros((e, n)),
+                np.zeros((e, n)),
             )
         for g, memory in enumerate(learner.replays):
             batch = memory.sample(64)
@@ -188,28 +189,6 @@ def test_update_schedule_every_actions_per_epoch() -> None:
     assert learner.n_updates == 4
 
 
-def test_each_update_runs_at_the_scheduled_learning_rate() -> None:
-    """With lr_end, every optimiser's rate is config.learning_rate(env_steps) when the
-    step runs, here checked against Adam's own first step: |delta w| = lr per weight."""
-    config = _config(lr=4e-4, lr_end=1e-4, lr_decay_steps=100, actions_per_epoch=25)
-    learner = MultiDroneDDQN(2, 2, config, weights="independent", seed=0)
-    seen = []
-    for step in range(1, 101):
-        _fill(learner, 1, seed=step)
-        if learner.maybe_update() is not None:
-            seen.append([g["lr"] for o in learner.optimizers for g in o.param_groups])
-    assert len(seen) == 4
-    for (a, b), step in zip(seen, [25, 50, 75, 100], strict=True):
-        assert a == b == pytest.approx(4e-4 - 3e-4 * step / 100)
-    # Adam's first step moves a weight with a non-zero gradient by lr (bias-corrected).
-    fresh = MultiDroneDDQN(1, 2, _config(lr=4e-4, lr_end=1e-4, lr_decay_steps=40), seed=1)
-    _fill(fresh, 20, seed=3)
-    before = fresh.online.networks[0].layers[-1].bias.detach().clone()
-    fresh.update()
-    moved = (fresh.online.networks[0].layers[-1].bias.detach() - before).abs()
-    assert moved.max().item() == pytest.approx(4e-4 - 3e-4 * 20 / 40, rel=1e-3)
-
-
 def test_soft_update_after_each_update() -> None:
     learner = MultiDroneDDQN(2, 2, _config(tau=0.25), weights="independent", seed=0)
     _fill(learner, 20, seed=0)
@@ -228,7 +207,8 @@ def _train(learner: MultiDroneDDQN, steps: int, seed: int) -> list[np.ndarray]:
         a = learner.act(obs)
         actions.append(a)
         next_obs = _random_obs(rng, learner.n_drones)
-        learner.observe(obs, a, rng.random(learner.n_drones), next_obs, rng.random(2) < 0.1)
+        ended = rng.random(2) < 0.1
+        learner.observe(obs, a, rng.random(learner.n_drones), next_obs, ended, np.zeros(2))
         learner.maybe_update()
         obs = next_obs
     return actions
@@ -321,7 +301,8 @@ def test_identity_task_is_solved(weights: str) -> None:
             obs = _band_obs(k)
             actions = learner.act(obs)
             rewards = (actions == (k + shift) % 12).astype(np.float32)
-            learner.observe(obs, actions, rewards, np.zeros_like(obs), np.ones((copies, n)))
+            ended = np.ones((copies, n))
+            learner.observe(obs, actions, rewards, np.zeros_like(obs), ended, np.zeros_like(ended))
             if learner.maybe_update() is not None and learner.n_updates % 10 == 0:
                 best = accuracy()
     finally:
@@ -356,108 +337,6 @@ def _scalar_obs(value: float) -> np.ndarray:
     obs = np.zeros((1, 1, 2, 64, 64), dtype=np.float32)
     obs[..., 0, 0, 0] = value
     return obs
-
-
-def test_n_step_returns_by_hand() -> None:
-    """n = 3, gamma = 0.5: the stored return of step t is r_t + r_{t+1}/2 + r_{t+2}/4 with
-    s_{t+3}; a termination cuts the sum and sets done; a time limit empties the window."""
-    learner = MultiDroneDDQN(1, 2, _config(n_step=3, gamma=0.5), seed=0)
-    rewards = [1.0, 2.0, 4.0, 8.0, 16.0]
-    dones = [0, 0, 0, 1, 0]
-    for t, (r, d) in enumerate(zip(rewards, dones, strict=True)):
-        learner.observe(
-            _scalar_obs(t / 10), np.array([[t]]), np.array([[r]]), _scalar_obs((t + 1) / 10),
-            np.array([[d]]),
-        )  # fmt: skip
-    memory = learner.replays[0]
-    assert learner.env_steps == 5 and len(memory) == 3  # steps 0, 1, 2 have 3 steps ahead
-    got = memory.get(np.arange(3))
-    assert got.obs[:, 0, 0, 0].tolist() == pytest.approx([0.0, 0.1, 0.2], abs=1e-3)
-    assert got.actions.tolist() == [0, 1, 2]
-    assert got.rewards.tolist() == [1 + 2 / 2 + 4 / 4, 2 + 4 / 2 + 8 / 4, 4 + 8 / 2]
-    assert got.next_obs[:, 0, 0, 0].tolist() == pytest.approx([0.3, 0.4, 0.5], abs=1e-3)
-    assert got.dones.tolist() == [0.0, 1.0, 1.0]  # step 3 terminates
-    # A time limit on the next step: its transition is not yet 3 steps long; all dropped.
-    learner.observe(_scalar_obs(0.5), np.array([[5]]), np.array([[32.0]]), _scalar_obs(0.6),
-                    np.array([[0]]), truncations=np.array([[True]]))  # fmt: skip
-    assert len(memory) == 4  # step 3 ends its episode (done): its return is its own 8
-    assert memory.get(np.array([3])).rewards.tolist() == [8.0]
-    learner.observe(_scalar_obs(0.0), np.array([[0]]), np.array([[1.0]]), _scalar_obs(0.1),
-                    np.array([[0]]))  # fmt: skip
-    assert len(memory) == 4 and len(learner._window) == 1  # a fresh window
-    with pytest.raises(ValueError, match="same step"):
-        two = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
-        obs = np.zeros((2, 1, 2, 64, 64), dtype=np.float32)
-        two.observe(obs, np.zeros((2, 1), int), np.zeros((2, 1)), obs, np.zeros((2, 1)),
-                    truncations=np.array([[True], [False]]))  # fmt: skip
-
-
-def test_teacher_actions_reach_the_replay_with_their_own_step() -> None:
-    """Shared weights: rows in copy-major, drone-minor order; independent: per drone.
-    With n-step returns a transition keeps the teacher action of its first step."""
-    shared = MultiDroneDDQN(2, 2, _config(), seed=0)
-    obs = np.zeros((3, 2, 2, 64, 64), dtype=np.float32)
-    taught = np.array([[0, 1], [2, -1], [4, 5]])
-    shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
-                   teacher_actions=taught)  # fmt: skip
-    assert shared.replays[0].get(np.arange(6)).teacher_actions.tolist() == [0, 1, 2, -1, 4, 5]
-    independent = MultiDroneDDQN(2, 2, _config(), weights="independent", seed=0)
-    independent.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
-                        teacher_actions=taught)  # fmt: skip
-    assert independent.replays[1].get(np.arange(3)).teacher_actions.tolist() == [1, -1, 5]
-    windowed = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
-    for t in range(3):
-        windowed.observe(_scalar_obs(t / 10), np.array([[t]]), np.array([[1.0]]),
-                         _scalar_obs((t + 1) / 10), np.array([[0]]),
-                         teacher_actions=np.array([[10 - t]]))  # fmt: skip
-    assert windowed.replays[0].get(np.arange(2)).teacher_actions.tolist() == [10, 9]
-    with pytest.raises(ValueError, match="teacher_actions must be integers in"):
-        shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
-                       teacher_actions=np.full((3, 2), 12))  # fmt: skip
-
-
-def test_ceilings_reach_the_replay_with_their_next_state() -> None:
-    """A transition stores the ceiling given with its s': with n-step returns that of
-    s_{t+n}, the last of its n steps; none given is no bound."""
-    shared = MultiDroneDDQN(2, 2, _config(), seed=0)
-    obs = np.zeros((3, 2, 2, 64, 64), dtype=np.float32)
-    caps = np.array([[0.0, 1.0], [2.0, np.inf], [4.0, 5.0]])
-    shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
-                   ceilings=caps)  # fmt: skip
-    shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)))
-    got = shared.replays[0].get(np.arange(12)).ceilings.tolist()
-    assert got == [0.0, 1.0, 2.0, math.inf, 4.0, 5.0] + [math.inf] * 6
-    windowed = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
-    for t in range(3):
-        windowed.observe(_scalar_obs(t / 10), np.array([[t]]), np.array([[1.0]]),
-                         _scalar_obs((t + 1) / 10), np.array([[0]]),
-                         ceilings=np.array([[10.0 - t]]))  # fmt: skip
-    assert windowed.replays[0].get(np.arange(2)).ceilings.tolist() == [9.0, 8.0]
-    with pytest.raises(ValueError, match="ceilings must not be NaN"):
-        shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
-                       ceilings=np.full((3, 2), np.nan))  # fmt: skip
-    with pytest.raises(ValueError, match="ceilings must have shape"):
-        shared.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
-                       ceilings=np.zeros(3))  # fmt: skip
-
-
-def test_n_step_target_bootstraps_with_gamma_to_the_n() -> None:
-    from swarm_patrol.agents.ddqn import ddqn_loss
-    from swarm_patrol.agents.replay import ReplaySample
-
-    class Constant(torch.nn.Module):
-        def __init__(self, value: float) -> None:
-            super().__init__()
-            self.value = torch.nn.Parameter(torch.tensor(value))
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            return self.value * torch.ones(x.shape[0], 12)
-
-    obs = torch.zeros(1, 2, 64, 64)
-    batch = ReplaySample(obs, torch.tensor([0]), torch.tensor([1.0]), obs, torch.tensor([0.0]))
-    for n in (1, 3):
-        loss, _ = ddqn_loss(Constant(0.0), Constant(4.0), batch, _config(gamma=0.5, n_step=n))
-        assert loss.item() == pytest.approx((1.0 + 0.5**n * 4.0) ** 2)  # MSE against y
 
 
 def test_a_warm_start_copies_one_shared_network_into_every_independent_one() -> None:
@@ -518,18 +397,141 @@ def test_masked_acting_keeps_to_the_legal_actions() -> None:
 
 
 def test_masks_reach_the_replay_with_their_states() -> None:
-    """A transition stores the mask of its s and of its s': with n-step returns those of
-    s_t and s_{t+n}; none given is every action."""
-    windowed = MultiDroneDDQN(1, 2, _config(n_step=2), seed=0)
-    for t in range(3):
-        now, after = np.zeros((1, 12), int), np.zeros((1, 12), int)
-        now[0, t], after[0, t + 1] = 1, 1
-        windowed.observe(_scalar_obs(t / 10), np.array([[t]]), np.array([[1.0]]),
-                         _scalar_obs((t + 1) / 10), np.array([[0]]), masks=now,
-                         next_masks=after)  # fmt: skip
-    got = windowed.replays[0].get(np.arange(2))
-    assert got.masks.tolist() == [1 << 0, 1 << 1] and got.next_masks.tolist() == [1 << 2, 1 << 3]
+    """A transition stores the masks of its s and of its s' as bit fields, each drone's
+    with its own transition; none given is every action."""
+    learner = MultiDroneDDQN(2, 2, _config(), weights="independent", seed=0)
+    now, after = np.zeros((3, 2, 12), int), np.zeros((3, 2, 12), int)
+    for e in range(3):
+        now[e, 0, e], now[e, 1, e + 3] = 1, 1
+        after[e, :, 11 - e] = 1
+    obs = np.zeros((3, 2, 2, 64, 64), dtype=np.float32)
+    learner.observe(obs, np.zeros((3, 2), int), np.zeros((3, 2)), obs, np.zeros((3, 2)),
+                    np.zeros((3, 2)), now, after)  # fmt: skip
+    first, second = (memory.get(np.arange(3)) for memory in learner.replays)
+    assert first.masks.tolist() == [1 << 0, 1 << 1, 1 << 2]
+    assert second.masks.tolist() == [1 << 3, 1 << 4, 1 << 5]
+    assert first.next_masks.tolist() == second.next_masks.tolist() == [1 << 11, 1 << 10, 1 << 9]
     plain = MultiDroneDDQN(1, 2, _config(), seed=0)
     plain.observe(_scalar_obs(0.0), np.array([[0]]), np.array([[1.0]]), _scalar_obs(0.1),
-                  np.array([[0]]))  # fmt: skip
+                  np.array([[0]]), np.array([[0]]))  # fmt: skip
     assert plain.replays[0].get(np.arange(1)).next_masks.tolist() == [0xFFFF]
+
+
+def _step(n: int = 2, e: int = 3) -> dict[str, np.ndarray]:
+    """A valid joint step of E copies and N drones, as observe's keyword arguments."""
+    obs = np.zeros((e, n, 2, 64, 64), dtype=np.float32)
+    zeros = np.zeros((e, n))
+    return {
+        "obs": obs, "actions": np.zeros((e, n), int), "rewards": zeros, "next_obs": obs.copy(),
+        "terminations": zeros, "truncations": zeros, "action_mask": np.ones((e, n, 12)),
+        "next_action_mask": np.ones((e, n, 12)),
+    }  # fmt: skip
+
+
+def _drone_1_forbids_all() -> np.ndarray:
+    mask = np.ones((3, 2, 12))
+    mask[:, 1] = 0
+    return mask
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("obs", np.zeros((3, 2, 3, 64, 64)), r"obs must have shape \(N, ...\) or \(E, N, ...\)"),
+        ("next_obs", np.zeros((2, 2, 2, 64, 64)), r"next_obs must have shape \(3, 2, 2, 64, 64\)"),
+        ("actions", np.zeros((2, 2), int), r"actions must have shape \(3, 2\)"),
+        ("actions", np.full((3, 2), 0.5), r"actions must be integers in \[0, 12\), got float64"),
+        ("actions", np.array([[0, 12]] * 3), r"actions must be integers in \[0, 12\), got values"),
+        ("actions", np.array([[0, -1]] * 3), r"actions must be integers in \[0, 12\)"),
+        ("rewards", np.array([[0.0, np.nan]] * 3), "rewards must be finite"),
+        ("rewards", np.zeros((3, 3)), r"rewards must have shape \(N, ...\)"),
+        ("terminations", np.zeros(4), r"terminations must have shape \(N, ...\)"),
+        ("truncations", np.zeros((1, 2)), r"truncations must have shape \(3, 2\) like actions"),
+        ("action_mask", np.ones((3, 2, 11)), r"action_mask must have shape .* \(12,\)"),
+        (
+            "action_mask",
+            _drone_1_forbids_all(),
+            r"^masks \(the actions legal in s\) must be",
+        ),
+        (
+            "next_action_mask",
+            _drone_1_forbids_all(),
+            r"^next_masks \(the actions legal in s'\)",
+        ),
+    ],
+)
+@pytest.mark.parametrize("weights", ["shared", "independent"])
+def test_observe_names_each_bad_array_and_stores_nothing(
+    weights: str, field: str, value: np.ndarray, match: str
+) -> None:
+    """Every array is checked before anything is stored, so a bad one (where it can, only
+    drone 1's) leaves every replay as it was, with independent weights too."""
+    learner = MultiDroneDDQN(2, 2, _config(), weights=weights, seed=0)
+    with pytest.raises(ValueError, match=match):
+        learner.observe(**{**_step(), field: value})
+    assert all(len(memory) == 0 for memory in learner.replays) and learner.env_steps == 0
+    learner.observe(**_step())
+    assert sum(len(memory) for memory in learner.replays) == 6 and learner.env_steps == 3
+
+
+def test_replay_add_gives_the_same_errors_for_the_same_arrays() -> None:
+    """ReplayMemory.add and observe share one check: the same bad array, the same error."""
+    memory = MultiDroneDDQN(1, 2, _config(), seed=0).replays[0]
+    obs = np.zeros((3, 2, 64, 64), dtype=np.float32)
+    good = (obs, np.zeros(3, int), np.zeros(3), obs, np.zeros(3))
+    for index, value, match in (
+        (1, np.full(3, 12), r"actions must be integers in \[0, 12\)"),
+        (2, np.array([0.0, np.inf, 0.0]), "rewards must be finite"),
+        (4, np.zeros(2), r"dones must have shape \(3,\)"),
+    ):
+        args = list(good)
+        args[index] = value
+        with pytest.raises(ValueError, match=match):
+            memory.add(*args)
+    with pytest.raises(ValueError, match=r"^masks \(the actions legal in s\) must be"):
+        memory.add(*good, masks=np.array([1, 0, 1]))
+    assert len(memory) == 0
+
+
+def test_update_folds_the_learners_constant_channels(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The loss folds the channels the learner was built with (its replay's layout)."""
+    import swarm_patrol.agents.learner as learner_module
+
+    seen = []
+    real = learner_module.gradient_step
+
+    def spy(*args, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(args[5:])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(learner_module, "gradient_step", spy)
+    learner = MultiDroneDDQN(1, 5, _config(), seed=0, constant_channels=(4, 2, 3))
+    assert learner.constant_channels == (2, 3, 4) and learner.binary_channels == (1,)
+    obs = np.zeros((16, 1, 5, 64, 64), dtype=np.float32)
+    obs[..., 2:, :, :] = 0.25
+    zeros = np.zeros((16, 1))
+    learner.observe(obs, zeros.astype(int), zeros, obs, zeros, zeros)
+    learner.update()
+    assert seen == [((2, 3, 4),)]
+
+
+def test_the_replay_channels_are_recorded_and_checked_on_load() -> None:
+    learner = MultiDroneDDQN(1, 6, _config(), seed=0, constant_channels=(3, 4, 5),
+                             binary_channels=(1,))  # fmt: skip
+    assert learner.replays[0].dense_channels == (0, 2)
+    state = learner.state_dict()
+    assert state["constant_channels"] == [3, 4, 5] and state["binary_channels"] == [1]
+    assert learner.state_dict(resumable=False)["constant_channels"] == [3, 4, 5]
+    resumed = MultiDroneDDQN.from_state_dict(state)
+    assert (resumed.constant_channels, resumed.binary_channels) == ((3, 4, 5), (1,))
+    assert resumed.replays[0].dense_channels == (0, 2)
+    other = MultiDroneDDQN(1, 6, _config(), seed=0, constant_channels=(3, 4, 5))
+    assert other.binary_channels == (1, 2)  # the default: all but 0 and the constant ones
+    with pytest.raises(ValueError, match=r"replay channels \(constant, binary\)"):
+        other.load_state_dict(state)
+    with pytest.raises(ValueError, match="learner version 1"):
+        learner.load_state_dict({**state, "version": 1})
+    with pytest.raises(ValueError, match=r"constant_channels must be ints in \[0, 6\)"):
+        MultiDroneDDQN(1, 6, _config(), constant_channels=(6,))
+    with pytest.raises(ValueError, match="both binary and constant"):
+        MultiDroneDDQN(1, 6, _config(), constant_channels=(3,), binary_channels=(1, 3))

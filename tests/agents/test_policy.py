@@ -32,7 +32,8 @@ def _learner(weights: str, n: int = 2, seed: int = 0) -> MultiDroneDDQN:
     rng = np.random.default_rng(seed)
     for _ in range(4):
         obs = _obs(rng, n)
-        learner.observe(obs, rng.integers(0, 12, n), rng.random(n), _obs(rng, n), np.zeros(n))
+        actions, rewards, next_obs = rng.integers(0, 12, n), rng.random(n), _obs(rng, n)
+        learner.observe(obs, actions, rewards, next_obs, np.zeros(n), np.zeros(n))
     learner.update()
     return learner
 
@@ -144,6 +145,33 @@ def test_loading_a_policy_leaves_the_global_rng_alone(tmp_path: Path) -> None:
     assert torch.equal(torch.rand(3), expected)
 
 
+@pytest.mark.parametrize("weights", ["shared", "independent"])
+def test_from_learner_gives_the_learners_q_values_bit_for_bit(
+    weights: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The snapshot reads the online weights alone (no state_dict: no optimiser, target,
+    generator or replay copies) and answers exactly as the learner does."""
+    learner = _learner(weights, n=3)
+
+    def refuse(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("from_learner must not build the learner's whole state")
+
+    monkeypatch.setattr(learner, "state_dict", refuse)
+    policy = Policy.from_learner(learner)
+    assert policy.config == learner.config and policy.weights == weights
+    assert policy.network.device == learner.device
+    rng = np.random.default_rng(7)
+    batch = np.stack([_obs(rng, 3) for _ in range(4)])  # (E=4, N=3)
+    for e in range(4):  # the same batches as the learner's (float rounding follows them)
+        got, want = policy.q_values(_as_dict(batch[e])), learner.q_values(batch[e])
+        for i in range(3):
+            np.testing.assert_array_equal(got[f"drone_{i}"], want[i])
+    with torch.no_grad():
+        q = policy.network.forward_drones(torch.as_tensor(batch)).numpy()
+    np.testing.assert_array_equal(q, learner.q_values(batch))
+    np.testing.assert_array_equal(policy.act_batch(batch), learner.act(batch, 0.0))
+
+
 def test_from_learner_is_a_snapshot() -> None:
     learner = _learner("shared")
     policy = Policy.from_learner(learner)
@@ -152,6 +180,48 @@ def test_from_learner_is_a_snapshot() -> None:
     for _ in range(3):
         learner.update()
     np.testing.assert_array_equal(policy.q_values(_as_dict(obs))["drone_0"], q_before["drone_0"])
+
+
+def test_every_writer_goes_through_one_atomic_checksummed_writer(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """save_checkpoint, export_policy, average_policies and ensemble_policies each write
+    through the atomic writer a file that load_checkpoint reads and whose checksum is the
+    content's; a changed weight in any of them fails that checksum."""
+    import swarm_patrol.agents.policy as policy_module
+
+    written = []
+    real = policy_module.atomic_write
+
+    def spy(path, mode="wb"):  # type: ignore[no-untyped-def]
+        written.append(Path(path).name)
+        return real(path, mode)
+
+    monkeypatch.setattr(policy_module, "atomic_write", spy)
+    a = save_checkpoint(tmp_path / "a.pt", _learner("shared", seed=0), ENV_CONFIG, {"k": 1})
+    b = save_checkpoint(tmp_path / "b.pt", _learner("shared", seed=1), ENV_CONFIG)
+    outputs = {
+        "a.pt": (a, 2),
+        "exported.pt": (export_policy(a, tmp_path / "exported.pt", {"note": "x"}), 2),
+        "avg.pt": (average_policies([a, b], tmp_path / "avg.pt"), 2),
+        "ens.pt": (ensemble_policies([a, b], tmp_path / "ens.pt"), 3),
+    }
+    assert written == ["a.pt", "b.pt", "exported.pt", "avg.pt", "ens.pt"]
+    for name, (path, version) in outputs.items():
+        data = load_checkpoint(path)
+        assert data["version"] == version and data["sha256"] == _digest(data), name
+        assert data["env_config"] == ENV_CONFIG
+        load_policy(path)
+        online = data["learner"]["online"]
+        key = next(iter(online))
+        online[key] = online[key] + 1.0
+        torch.save(data, tmp_path / "changed.pt")
+        with pytest.raises(CheckpointError, match="fails its checksum"):
+            load_checkpoint(tmp_path / "changed.pt")
+    assert load_checkpoint(outputs["exported.pt"][0])["extra"] == {"k": 1, "note": "x"}
+    with pytest.raises(TypeError, match="extra must be JSON-compatible"):
+        export_policy(a, tmp_path / "bad.pt", {"x": np.zeros(2)})
+    assert not (tmp_path / "bad.pt").exists()
 
 
 def test_policy_only_checkpoint_is_smaller_and_not_resumable(tmp_path: Path) -> None:

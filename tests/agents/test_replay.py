@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import math
 
 import numpy as np
 import pytest
@@ -160,55 +159,6 @@ def test_interleaved_layout_decodes_every_channel_in_place() -> None:
         assert not np.array_equal(rounded[:, 0], rounded[:, 2])  # the planes differ
 
 
-def test_teacher_actions_are_stored_default_to_none_and_survive_a_round_trip() -> None:
-    rng = np.random.default_rng(4)
-    memory = ReplayMemory(10, seed=0)
-    obs = _obs(3, rng)
-    memory.add(obs, np.array([1, 2, 3]), np.zeros(3), obs, np.zeros(3))
-    memory.add(obs[:2], np.array([4, 5]), np.zeros(2), obs[:2], np.zeros(2), np.array([7, -1]))
-    got = memory.get(np.arange(5))
-    assert got.teacher_actions is not None
-    assert got.teacher_actions.tolist() == [-1, -1, -1, 7, -1]
-    assert got.teacher_actions.dtype == torch.int64
-    state = memory.state_dict()
-    clone = ReplayMemory(10, seed=0)
-    clone.load_state_dict(state)
-    assert clone.get(np.arange(5)).teacher_actions.tolist() == [-1, -1, -1, 7, -1]
-    # A memory saved before the column existed loads with no teacher actions.
-    del state["arrays"]["teacher"]
-    old = ReplayMemory(10, seed=0)
-    old.load_state_dict(state)
-    assert old.get(np.arange(5)).teacher_actions.tolist() == [-1] * 5
-    for bad in (np.array([0, -2]), np.array([0.5, 1.0]), np.array([0, 1, 2])):
-        with pytest.raises(ValueError, match="teacher_actions"):
-            memory.add(obs[:2], np.array([0, 0]), np.zeros(2), obs[:2], np.zeros(2), bad)
-
-
-def test_ceilings_are_stored_default_to_no_bound_and_survive_a_round_trip() -> None:
-    rng = np.random.default_rng(5)
-    memory = ReplayMemory(4, seed=0)
-    obs = _obs(3, rng)
-    memory.add(obs, np.array([1, 2, 3]), np.zeros(3), obs, np.zeros(3))
-    # The newest transitions overwrite the oldest: slots 3, 0 hold the second add.
-    memory.add(obs[:2], np.array([4, 5]), np.zeros(2), obs[:2], np.zeros(2), None,
-               np.array([2.5, 0.0]))  # fmt: skip
-    got = memory.get(np.arange(4)).ceilings
-    assert got is not None and got.dtype == torch.float32
-    assert got.tolist() == [0.0, math.inf, math.inf, 2.5]
-    state = memory.state_dict()
-    clone = ReplayMemory(4, seed=0)
-    clone.load_state_dict(state)
-    assert clone.get(np.arange(4)).ceilings.tolist() == [0.0, math.inf, math.inf, 2.5]
-    # A memory saved before the column existed loads with no bounds.
-    del state["arrays"]["ceilings"]
-    old = ReplayMemory(4, seed=0)
-    old.load_state_dict(state)
-    assert old.get(np.arange(4)).ceilings.tolist() == [math.inf] * 4
-    for bad, match in ((np.array([0.0, np.nan]), "NaN"), (np.array([1.0]), "ceilings")):
-        with pytest.raises(ValueError, match=match):
-            memory.add(obs[:2], np.array([0, 0]), np.zeros(2), obs[:2], np.zeros(2), None, bad)
-
-
 def test_action_masks_are_stored_default_to_every_action_and_survive_a_round_trip() -> None:
     rng = np.random.default_rng(6)
     memory = ReplayMemory(4, seed=0)
@@ -234,3 +184,23 @@ def test_action_masks_are_stored_default_to_every_action_and_survive_a_round_tri
         memory.add(obs[:1], np.array([0]), np.zeros(1), obs[:1], np.zeros(1), masks=np.array([0]))
     with pytest.raises(ValueError, match="at most 16 actions"):
         mask_bits(np.ones((1, 17)))
+
+
+def test_layout_and_action_count_errors_name_the_argument() -> None:
+    for kwargs, match in (
+        ({"constant_channels": (2,)}, r"constant_channels must be ints in \[0, 2\), got \(2,\)"),
+        ({"constant_channels": "1"}, r"constant_channels must be ints in \[0, 2\)"),
+        ({"binary_channels": (1.0,)}, r"binary_channels must be ints in \[0, 2\)"),
+        ({"binary_channels": (True,)}, r"binary_channels must be ints"),
+        ({"n_actions": 17}, r"n_actions must be an int in \[1, 16\], got 17"),
+        ({"n_actions": 0}, r"n_actions must be an int in \[1, 16\], got 0"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            ReplayMemory(4, **kwargs)
+    # Actions are checked against the memory's own action count.
+    memory = ReplayMemory(4, n_actions=3)
+    obs = np.zeros((2, 2, 64, 64), dtype=np.float32)
+    memory.add(obs, np.array([0, 2]), np.zeros(2), obs, np.zeros(2))
+    with pytest.raises(ValueError, match=r"actions must be integers in \[0, 3\), got values"):
+        memory.add(obs, np.array([0, 3]), np.zeros(2), obs, np.zeros(2))
+    assert len(memory) == 2

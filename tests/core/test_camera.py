@@ -1,4 +1,4 @@
-"""Camera footprint (paper eq. 15-17, DESIGN section 4) against hand geometry and shapely."""
+"""Camera footprint (eq. 15-17, docs/design.md section 4) against hand geometry and shapely."""
 
 from __future__ import annotations
 

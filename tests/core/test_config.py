@@ -1,4 +1,7 @@
-"""EnvConfig: defaults, validation messages, JSON round trip, immutability (DESIGN 3-7, 10)."""
+"""EnvConfig: defaults, validation messages, JSON round trip, immutability.
+
+The defaults are those of docs/design.md sections 3-7 and 10.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +16,7 @@ from swarm_patrol.config import EnvConfig
 
 
 def test_defaults_are_the_reference_preset() -> None:
-    """DESIGN section 10, value by value."""
+    """docs/design.md section 10, value by value."""
     c = EnvConfig()
     assert (c.width, c.height, c.map_shape) == (100.0, 100.0, (100, 100))
     assert (c.z_min, c.z_max) == (2.0, 30.0)

@@ -1,4 +1,4 @@
-"""Observed cells, the tie rule, penalty k and rho (DESIGN sections 2 and 5, eq. 18-19)."""
+"""Observed cells, the tie rule, penalty k and rho (docs/design.md sections 2 and 5, eq. 18-19)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Drone states, the lattice and the 12 actions (paper eq. 14, DESIGN section 3)."""
+"""Drone states, the lattice and the 12 actions (paper eq. 14, docs/design.md section 3)."""
 
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def world_direction(heading_quarters: int, action: Action) -> tuple[int, int]:
 
 
 def test_action_order_and_names() -> None:
-    """Discrete(12) in DESIGN section 3's fixed order."""
+    """Discrete(12) in docs/design.md section 3's fixed order."""
     assert N_ACTIONS == 12
     assert ACTION_NAMES == (
         "MOVE_FORWARD", "MOVE_BACKWARD", "MOVE_LEFT", "MOVE_RIGHT", "MOVE_UP", "MOVE_DOWN",
@@ -70,7 +70,7 @@ def test_action_order_and_names() -> None:
 
 
 def test_lattice_values_by_hand() -> None:
-    """K = 5 on an 80 x 40 area: the values of DESIGN section 3, written out."""
+    """K = 5 on an 80 x 40 area: the values of docs/design.md section 3, written out."""
     config = EnvConfig(
         width=80.0, height=40.0, z_min=2.0, z_max=10.0, phi_min_deg=40.0, f_min=4.0,
         f_max=8.0, lattice_size=5,

@@ -1,4 +1,4 @@
-"""Relevance maps: validation, normalisation, files and random maps (DESIGN section 2)."""
+"""Relevance maps: validation, normalisation, files and random maps (docs/design.md section 2)."""
 
 from __future__ import annotations
 

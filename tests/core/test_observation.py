@@ -1,4 +1,4 @@
-"""Drone-centred, heading-up observation crops (paper sec. 3.4, DESIGN section 7)."""
+"""Drone-centred, heading-up observation crops (paper sec. 3.4, docs/design.md section 7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Temporal mask (paper eq. 21, DESIGN section 6) and the coverage score."""
+"""Temporal mask (paper eq. 21, docs/design.md section 6) and the coverage score."""
 
 from __future__ import annotations
 

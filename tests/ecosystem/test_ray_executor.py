@@ -16,7 +16,8 @@ def test_ray_tasks_come_back_in_order() -> None:
 def test_patrol_suite_on_ray_equals_local_processes(tmp_path) -> None:
     """`--executor ray` fans the same tasks out: identical episode and curve tables."""
     require("ray")
-    from swarm_patrol.experiments import PatrolArgs, run_patrol
+    from swarm_patrol.eval.args import PatrolArgs
+    from swarm_patrol.eval.patrol import run_patrol
 
     common = dict(policy="greedy", quick=True, maps=2, compare=("zigzag",))
     local = run_patrol(PatrolArgs(out=tmp_path / "local", **common))

@@ -39,7 +39,8 @@ def test_one_rllib_iteration_checkpoints_and_evaluates(
     assert set(evaluation) == {"rllib", "greedy", "random"}
     assert all(math.isfinite(v) for row in evaluation.values() for v in row.values())
     # The evaluation suite takes the RLlib checkpoint as --policy, like one of ours.
-    from swarm_patrol.experiments import PatrolArgs, run_patrol
+    from swarm_patrol.eval.args import PatrolArgs
+    from swarm_patrol.eval.patrol import run_patrol
 
     env_config = tmp_path / "env.json"
     env_config.write_text(json.dumps({"n_drones": 2, "mode": "static", "max_cycles": 32}))

@@ -26,7 +26,7 @@ from swarm_patrol.agents import (
     save_checkpoint,
 )
 from swarm_patrol.reporting import prepare_out
-from swarm_patrol.training import TrainConfig, train
+from swarm_patrol.train import from_flags, train
 
 TINY = {
     "num_envs": 4,
@@ -48,7 +48,7 @@ TINY = {
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("runs")
-    return train(TrainConfig(**TINY, out=out, run_name="base", total_steps=100))
+    return train(from_flags(**TINY, out=out, run_name="base", total_steps=100))
 
 
 def _copy(run: Path, tmp_path: Path, name: str = "copy") -> Path:
@@ -106,7 +106,7 @@ def test_a_crafted_checkpoint_cannot_run_code(tmp_path: Path, assert_clear) -> N
 
 def _resume_with(run: Path, tmp_path: Path, name: str, **changes: object) -> Path:
     """A copy of ``run`` whose latest.pt comes from a run with other options."""
-    other = train(TrainConfig(**{**TINY, **changes}, out=tmp_path, run_name=name, total_steps=100))
+    other = train(from_flags(**{**TINY, **changes}, out=tmp_path, run_name=name, total_steps=100))
     target = _copy(run, tmp_path, f"{name}-target")
     shutil.copy(other / "checkpoints" / "latest.pt", target / "checkpoints" / "latest.pt")
     return target
@@ -115,7 +115,7 @@ def _resume_with(run: Path, tmp_path: Path, name: str, **changes: object) -> Pat
 def test_checkpoint_of_another_environment(run: Path, tmp_path: Path, assert_clear) -> None:
     target = _resume_with(run, tmp_path, "env", reward_scale=5.0)
     with pytest.raises(CheckpointError) as excinfo:
-        train(TrainConfig(resume=target, total_steps=200, progress=False))
+        train(from_flags(resume=target, total_steps=200, progress=False))
     assert_clear(excinfo, "another environment config", "reward_scale")
 
 
@@ -128,19 +128,19 @@ def test_checkpoint_of_another_network_or_swarm(run: Path, tmp_path: Path, asser
     learner = MultiDroneDDQN(1, 2, config, seed=0)
     save_checkpoint(latest, learner, data["env_config"], data["extra"])
     with pytest.raises(CheckpointError) as excinfo:
-        train(TrainConfig(resume=target, total_steps=200, progress=False))
+        train(from_flags(resume=target, total_steps=200, progress=False))
     assert_clear(excinfo, "network", "paper", "cpu")
     # And one of two drones where the run has one (env config differs: n_drones).
     target = _resume_with(run, tmp_path, "swarm", n_drones=2)
     with pytest.raises(CheckpointError) as excinfo:
-        train(TrainConfig(resume=target, total_steps=200, progress=False))
+        train(from_flags(resume=target, total_steps=200, progress=False))
     assert_clear(excinfo, "n_drones")
 
 
 def test_existing_results_are_never_overwritten(run: Path, tmp_path: Path, assert_clear) -> None:
     before = (run / "metrics.csv").read_bytes()
     with pytest.raises(FileExistsError) as excinfo:
-        train(TrainConfig(**TINY, out=run.parent, run_name=run.name, total_steps=100))
+        train(from_flags(**TINY, out=run.parent, run_name=run.name, total_steps=100))
     assert_clear(excinfo, "exists", "--resume")
     assert (run / "metrics.csv").read_bytes() == before
     out = tmp_path / "report"

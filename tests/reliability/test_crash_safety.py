@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from swarm_patrol.agents import load_checkpoint
-from swarm_patrol.training import TrainConfig, train
+from swarm_patrol.train import from_flags, train
 
 ROOT = Path(__file__).resolve().parents[2]
 CHILD = Path(__file__).with_name("_crash_child.py")
@@ -128,6 +128,6 @@ def test_sigkill_at_random_points_then_resume_reaches_the_plan(
     assert steps == list(range(0, total + 1, 100)), steps
 
     # save_replay makes every resume bit-exact: the same metrics as one unbroken run.
-    whole = train(TrainConfig(**TINY, total_steps=total, save_replay=True, eval_greedy=False,
+    whole = train(from_flags(**TINY, total_steps=total, save_replay=True, eval_greedy=False,
                               progress=False, out=tmp_path / "runs", run_name="whole"))  # fmt: skip
     assert (run / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()

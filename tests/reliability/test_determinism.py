@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from swarm_patrol.env import SwarmPatrolEnv
-from swarm_patrol.training import TrainConfig, train
+from swarm_patrol.train import from_flags, train
 
 ROOT = Path(__file__).resolve().parents[2]
 OPTIONS = {"n_drones": 3, "mode": "dynamic", "map_shape": (30, 40), "min_separation": 2.0}
@@ -77,7 +77,7 @@ def test_a_training_run_repeated_in_another_process_gives_identical_metrics(tmp_
         "eval_every": 100, "checkpoint_every": 100, "threads": 1, "seed": 9,
         "total_steps": 300,
     }  # fmt: skip
-    here = train(TrainConfig(**tiny, out=tmp_path, run_name="here", eval_greedy=False,
+    here = train(from_flags(**tiny, out=tmp_path, run_name="here", eval_greedy=False,
                              progress=False))  # fmt: skip
     args = [f"--{k.replace('_', '-')}={v}" for k, v in tiny.items()]
     child = subprocess.run(

@@ -1,4 +1,4 @@
-"""Choose a run's network on more validation maps: ``python -m training.select RUN``.
+"""Choose a run's network on more validation maps: ``python -m training.select_top RUN``.
 
 Training picks ``best.pt`` on its own few validation runs (``--eval-maps``, 16 by
 default), and the best of some forty checkpoints scored on 16 maps is partly luck. With
@@ -27,9 +27,11 @@ from pathlib import Path
 import tyro
 
 from swarm_patrol.agents import average_policies, load_checkpoint
-from swarm_patrol.experiments import PatrolArgs, StaticArgs, run_patrol, run_static
+from swarm_patrol.eval.args import PatrolArgs, StaticArgs
+from swarm_patrol.eval.patrol import run_patrol
+from swarm_patrol.eval.static import run_static
 from swarm_patrol.reporting import write_csv_atomic
-from swarm_patrol.training import TrainConfig, read_metrics, validation_column
+from swarm_patrol.train import TrainConfig, read_metrics, validation_column
 
 
 @dataclasses.dataclass

@@ -1,0 +1,96 @@
+"""How an episode starts: its relevance map and the drones' initial states.
+
+One rule for :class:`swarm_patrol.SwarmPatrolEnv` and every copy of
+:class:`swarm_patrol.vector.BatchedSwarmPatrol`: ``reset`` options first, then the env's
+fixed map, then draws from the episode's generator.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.kinematics import DroneStates, Lattice, positions
+from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
+
+#: What a relevance map may be given as: an array, or a ``.npy`` or image path.
+MapLike = np.ndarray | str | os.PathLike
+
+
+def read_only(array: np.ndarray) -> np.ndarray:
+    """A view of ``array`` that cannot be written (what the envs hand out of their state)."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
+
+
+#: Attempts at drawing initial states that respect ``min_separation`` before giving up.
+SEPARATION_ATTEMPTS = 1000
+
+
+def episode_map(
+    config: EnvConfig,
+    fixed_map: np.ndarray | None,
+    rng: np.random.Generator,
+    options: Mapping[str, Any],
+) -> np.ndarray:
+    """The relevance map of a new episode: from ``options``, the fixed map, or drawn.
+
+    ``options["relevance_map"]`` wins over ``options["map_seed"]``, which wins over the
+    env's fixed map; without any of them a random map is drawn from ``rng``.
+    """
+    shape = config.map_shape
+    if options.get("relevance_map") is not None:
+        relevance = load_relevance_map(options["relevance_map"])
+    elif options.get("map_seed") is not None:
+        seed = options["map_seed"]
+        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+            raise TypeError(f"options['map_seed'] must be an int, got {seed!r}")
+        relevance = random_relevance_map(shape, int(seed))
+    elif fixed_map is not None:
+        relevance = fixed_map
+    else:
+        relevance = random_relevance_map(shape, rng)
+    if relevance.shape != shape:
+        raise ValueError(
+            f"relevance map shape {relevance.shape} differs from this env's map_shape "
+            f"{shape} (the observation and state spaces depend on it)"
+        )
+    return relevance
+
+
+def episode_states(
+    config: EnvConfig, lattice: Lattice, rng: np.random.Generator, states: Any = None
+) -> DroneStates:
+    """Initial drone states: ``states`` (validated ``(N, 6)``) or uniform lattice states
+    that respect ``min_separation``, drawn from ``rng``."""
+    if states is not None:
+        result = DroneStates.from_array(states, lattice, config)
+        if len(result.xy) != config.n_drones:
+            raise ValueError(
+                f"options['states'] must hold {config.n_drones} states, got {len(result.xy)}"
+            )
+        return result
+    n, separation = config.n_drones, config.min_separation
+    result = DroneStates.random(n, lattice, rng)
+    if separation <= 0:
+        return result
+    for _ in range(SEPARATION_ATTEMPTS):
+        pos = positions(result, lattice)
+        dist = np.linalg.norm(pos[:, None] - pos[None, :], axis=-1)
+        np.fill_diagonal(dist, np.inf)
+        close = (dist < separation).any(axis=1)
+        if not close.any():
+            return result
+        # Redraw the later drone of every close pair.
+        redraw = np.flatnonzero(np.triu(dist < separation).any(axis=0))
+        fresh = DroneStates.random(len(redraw), lattice, rng)
+        result.xy[redraw], result.index[redraw] = fresh.xy, fresh.index
+    raise ValueError(
+        f"could not place n_drones={n} at least min_separation={separation} m apart in "
+        f"{SEPARATION_ATTEMPTS} attempts: use fewer drones or a smaller separation"
+    )

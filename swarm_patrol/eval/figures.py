@@ -1,0 +1,159 @@
+"""The suites' figures, each saved atomically as a PNG; matplotlib is imported only here,
+inside the functions that draw."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.eval.policies import policy_label
+from swarm_patrol.reporting import save_figure_atomic
+
+
+def _map_axes(ax: Any, relevance: np.ndarray, config: EnvConfig, title: str) -> None:
+    """The relevance map on ``ax`` in ground coordinates, without ticks."""
+    ax.imshow(
+        relevance,
+        origin="lower",
+        extent=(0, config.width, 0, config.height),
+        cmap="viridis",
+        interpolation="nearest",
+    )
+    ax.set_xlim(0, config.width)
+    ax.set_ylim(0, config.height)
+    ax.set_title(title, fontsize=9)
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _draw_drone(ax: Any, state: np.ndarray, config: EnvConfig, colour: str) -> None:
+    """A drone's footprint outline, its position and heading."""
+    from matplotlib.patches import Polygon
+
+    from swarm_patrol.core.camera import footprint
+
+    corners = footprint(state, config.sensor_width, config.sensor_height)
+    ax.add_patch(Polygon(corners, closed=True, fill=False, edgecolor=colour, linewidth=1.5))
+    x, y, psi = state[0], state[1], state[3]
+    ax.plot([x], [y], marker="o", color=colour, markersize=4)
+    ax.arrow(x, y, 4 * math.cos(psi), 4 * math.sin(psi), color=colour, width=0.4)
+
+
+def solutions_figure(
+    result: Mapping[str, Any], main: str, ks: tuple[int, ...], cfg: EnvConfig, path: Path
+) -> Path:
+    """Static suite: the exact optima and three of ``main``'s best states on one map (cf.
+    paper Fig. 6)."""
+    from matplotlib.figure import Figure
+
+    mine = [r for r in result["runs"] if r["policy"] == main][:3]
+    panels = [
+        (f"BF K={k}: CTOR {result['optima'][k]['ctor']:.4f}", result["optima"][k]["state"])
+        for k in ks
+    ]
+    panels += [
+        (f"{policy_label(main)} run {r['run']}: {r['best_ctor']:.4f}", r["best_state"])
+        for r in mine
+    ]
+    figure = Figure(figsize=(3 * len(panels), 3.2), dpi=100)
+    for i, (title, state) in enumerate(panels):
+        ax = figure.add_subplot(1, len(panels), i + 1)
+        _map_axes(ax, result["relevance"], cfg, title)
+        _draw_drone(ax, state, cfg, "red" if i < len(ks) else "white")
+    figure.suptitle(f"Solutions on map {result['map_seed']} (cf. paper Fig. 6)", fontsize=10)
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return path
+
+
+def spread_figure(spread: Mapping[str, Mapping[str, Any]], k: int, path: Path) -> Path:
+    """Static suite: histogram of each policy's run ratios (best CTOR / BF K=k), one
+    outline per policy."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(6.4, 3.6), dpi=100)
+    ax = figure.add_subplot(1, 1, 1)
+    top = max([1.05, *[float(s["ratios"].max()) for s in spread.values() if s["ratios"].size]])
+    bins = np.linspace(0.0, top, 43)
+    for spec, s in spread.items():
+        if s["ratios"].size:
+            weights = np.full(s["ratios"].size, 1.0 / s["ratios"].size)
+            ax.hist(
+                s["ratios"],
+                bins=bins,
+                weights=weights,
+                histtype="step",
+                linewidth=1.5,
+                label=f"{policy_label(spec)} (median {s['median']:.3f})",
+            )
+    ax.set_xlabel(f"run's best CTOR / exact optimum K={k}")
+    ax.set_ylabel("fraction of runs")
+    ax.legend(fontsize=8, loc="upper left")
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return path
+
+
+def coverage_figure(
+    curves: Mapping[str, np.ndarray],
+    policies: Sequence[str],
+    map_seed: int,
+    burn_in: int,
+    temporal_update: str,
+    path: Path,
+) -> Path:
+    """Patrol suite: S_t of every policy on the first map and averaged over episodes."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10, 3.6), dpi=100)
+    panels = (
+        (f"map {map_seed}", lambda c: c[0]),
+        (f"mean of {len(next(iter(curves.values())))} episodes", lambda c: c.mean(axis=0)),
+    )
+    for i, (title, pick) in enumerate(panels):
+        ax = figure.add_subplot(1, 2, i + 1)
+        for spec in policies:
+            ax.plot(pick(curves[spec]), label=policy_label(spec), linewidth=1)
+        ax.axvline(burn_in, color="grey", linestyle=":", linewidth=1)
+        ax.set_xlabel("step t")
+        ax.set_ylabel("coverage score S_t (lower is better)")
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=8)
+    figure.suptitle(f"Coverage score ({temporal_update} temporal update)", fontsize=10)
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return path
+
+
+def swarm_figure(
+    rows: Sequence[Mapping[str, Any]],
+    labels: Sequence[str],
+    sizes: Sequence[int],
+    temporal_update: str,
+    path: Path,
+) -> Path:
+    """Swarm suite: mean S and weighted idleness of every policy against the swarm size."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10, 3.6), dpi=100)
+    for i, (key, name) in enumerate(
+        (("mean_S", "mean coverage score S"), ("idleness_mean", "weighted idleness (steps)"))
+    ):
+        ax = figure.add_subplot(1, 2, i + 1)
+        for label in labels:
+            points = [(r["n_drones"], r[key]) for r in rows if r["policy"] == label]
+            ax.plot(*zip(*points, strict=True), marker="o", label=label)
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(list(sizes), [str(n) for n in sizes])
+        ax.set_xlabel("drones N")
+        ax.set_ylabel(name)
+        ax.legend(fontsize=8)
+    figure.suptitle(f"Swarm size ({temporal_update} temporal update; lower is better)", fontsize=10)
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return path

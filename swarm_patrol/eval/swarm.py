@@ -1,0 +1,105 @@
+"""N drones on one dynamic map: :func:`run_swarm`.
+
+N = 1, 2, 4, 8 drones; shared and independent weights (checkpoint policies), partitioned
+zig-zag, greedy and random; mean S, idleness, reward and CTOR per drone.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from swarm_patrol.eval import figures, texts
+from swarm_patrol.eval.args import SwarmArgs, apply_quick, check_burn_in
+from swarm_patrol.eval.patrol import dynamic_tasks, episode_summary, run_dynamic_tasks
+from swarm_patrol.eval.policies import base_config, check_policy_spec, is_baseline
+from swarm_patrol.reporting import markdown_table, prepare_out, write_csv_atomic, write_text_atomic
+from swarm_patrol.seeds import map_seeds
+
+#: The figures of each episode the suite averages, in the tables' order.
+_KEYS = ("mean_S", "idleness_mean", "idleness_worst", "reward_per_drone", "ctor_per_drone")
+_HEADERS = ("N", "policy", "mean S", "weighted idleness", "worst idleness",
+            "reward per drone", "CTOR per drone")  # fmt: skip
+
+
+def _entries(args: SwarmArgs) -> dict[str, str]:
+    """Report label -> policy spec: the policy ('shared' beside an independent one), the
+    independent-weights one, then the baselines."""
+    entries: dict[str, str] = {}
+    if is_baseline(args.policy):
+        entries[args.policy] = args.policy
+    else:
+        entries["shared" if args.independent else "policy"] = args.policy
+    if args.independent:
+        entries["independent"] = args.independent
+    for spec in args.compare:
+        entries.setdefault(spec, spec)
+    return entries
+
+
+def _episode_rows(results: list[dict], entries: dict[str, str], burn_in: int) -> list[dict]:
+    """episodes.csv rows: one per swarm size, map and policy."""
+    return [
+        {"n_drones": res["n_drones"], "map_seed": res["map_seed"], "policy": label}
+        | episode_summary(ep, burn_in)
+        for res in results
+        for label, spec in entries.items()
+        for ep in res["episodes"][spec]
+    ]
+
+
+def _summary_rows(rows: list[dict], sizes: tuple[int, ...], labels: list[str]) -> list[dict]:
+    """summary.csv rows: per swarm size and policy the means over its episodes."""
+    summary = []
+    for n in sizes:
+        for label in labels:
+            chosen = [r for r in rows if r["n_drones"] == n and r["policy"] == label]
+            means = {k: float(np.mean([r[k] for r in chosen])) for k in _KEYS}
+            summary.append({"n_drones": n, "policy": label} | means)
+    return summary
+
+
+def run_swarm(args: SwarmArgs) -> Path:
+    """N = 1, 2, 4, 8 drones: shared vs independent weights against the baselines."""
+    args = apply_quick(args)
+    entries = _entries(args)
+    for spec in entries.values():
+        check_policy_spec(spec)
+    check_burn_in(args)
+    out = prepare_out(args.out, args.overwrite)
+    started = time.perf_counter()
+    base = base_config(args).replace(
+        mode="dynamic", max_cycles=args.steps, temporal_update=args.temporal_update
+    )
+    seeds = map_seeds(args.split, args.maps)
+    specs = tuple(dict.fromkeys(entries.values()))
+    tasks = [
+        task
+        for n in args.n_drones
+        for task in dynamic_tasks(
+            seeds, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask
+        )
+    ]
+    results = run_dynamic_tasks(tasks, args, "swarm tasks")
+    seconds = time.perf_counter() - started
+    rows = _episode_rows(results, entries, args.burn_in)
+    write_csv_atomic(out / "episodes.csv", rows)
+    summary = _summary_rows(rows, args.n_drones, list(entries))
+    write_csv_atomic(out / "summary.csv", summary)
+    figure = figures.swarm_figure(
+        summary, list(entries), args.n_drones, args.temporal_update, out / "swarm.png"
+    )
+    t = texts.SWARM
+    intro = t["intro"].format(
+        sizes=list(args.n_drones), maps=len(seeds), steps=args.steps,
+        temporal_update=args.temporal_update, first=args.burn_in + 1, reward=base.reward,
+        reward_scale=base.reward_scale,
+    )  # fmt: skip
+    table = [[r["n_drones"], r["policy"], *[r[k] for k in _KEYS]] for r in summary]
+    blocks = [t["title"], intro, markdown_table(_HEADERS, table),
+              t["figure"].format(figure=figure.name),
+              texts.settings_block(args, base, seeds, seconds), t["files"]]  # fmt: skip
+    write_text_atomic(out / "report.md", texts.join(blocks))
+    return out

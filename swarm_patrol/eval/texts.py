@@ -1,0 +1,121 @@
+"""The prose of the suites' reports: one dict of named paragraphs per suite, each a
+``str.format`` template, and the settings block every report ends with.
+
+The suites put the paragraphs in order with their tables and figures, one block per
+element, joined by newlines (:func:`join`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from swarm_patrol.config import EnvConfig
+
+STATIC = {
+    "title": "# Static maps: best CTOR against the exact optimum (paper Table 1)\n",
+    "intro": (
+        "Policy: **{policy}**; {maps} maps, {runs} runs per map from uniform random lattice "
+        "states (K={lattice}), {steps} actions per run. A run's CTOR is the best CTOR along "
+        "its trajectory (including the start). BF = exact optimum over the K^6 lattice "
+        "(swarm_patrol.optimal.exact_optimum). Ratios are per-map means of the run's best "
+        "CTOR over BF.\n"
+    ),
+    "table1": "## Table 1\n",
+    "policies": "\n## All policies on the same starts\n",
+    "k0": (
+        "\n'start k=0': fraction of runs starting where k = 0 (CTOR 0); 'best k=0': fraction "
+        "that never reached CTOR > 0.\n"
+    ),
+    "spread": "\n## How the runs spread (best CTOR / BF K={k} of each run)\n",
+    "spread_note": (
+        "\nA policy that finds the best view from some starts and settles on a lesser local "
+        "best from others has a high median and a long lower tail; the fractions say how "
+        "often each happens.\n\n![run ratios]({figure})\n"
+    ),
+    "distance": (
+        "\nBy the ground distance from the start's footprint centre to that of the K={k} "
+        "optimum (metres): runs, mean ratio, fraction below 0.8.\n"
+    ),
+    "actions_title": "\n## How the actions ratio is computed\n",
+    "actions": (
+        "Actions taken = the step at which the run first reached its best CTOR. Minimum = "
+        "`swarm_patrol.optimal.min_actions` from the start state to that best state, whose "
+        "position is known exactly as the trajectory's net move counts per direction: "
+        "|Δz| + |Δφ| + |Δf| lattice steps, plus Σ_j |n_j| moves (for K a power of two the net "
+        "count n_j along each direction is the same for every move sequence that reaches "
+        "that exact point), plus the fewest yaw steps that pass a heading for every "
+        "direction used and end at the target heading. The area's edges are ignored (a lower "
+        "bound where they would bind). {exactness} Runs whose best state is the start "
+        "(0 actions) have no ratio and are left out.\n"
+    ),
+    "all_exact": "All minima were exact.",
+    "some_bounds": "Some minima are lower bounds (K not a power of two).",
+    "off_lattice": (
+        "\nThe runs move off the (x, y) lattice (moves along non-axis headings), so a run "
+        "can exceed the lattice optimum slightly.\n"
+    ),
+    "solutions": "\n![solutions]({figure})\n\n",
+    "files": (
+        "\nFiles: runs.csv (every run), maps.csv (optima with states and times), summary.csv.\n"
+    ),
+}
+
+PATROL = {
+    "title": "# Patrolling: coverage score over time (paper Fig. 7)\n",
+    "intro": (
+        "Policy: **{policy}** against {others}; {maps} maps × {runs} run(s), {steps} steps, "
+        "every policy from the same start states. Temporal update: **{temporal_update}** "
+        "(floor {floor}, recovery {recovery}/step). Means over steps {first}..{steps} (the "
+        "first {burn_in} steps cover the baselines' setup). S = sum(M_t)/sum(R), lower is "
+        "better. Improvement = 1 - mean(S_policy)/mean(S_zigzag). Idleness: steps since a "
+        "cell was last observed (by a footprint with k > 0 under the resolution rule), "
+        "relevance-weighted mean; worst = the largest idleness of any cell. Reward per "
+        "drone = the episode's summed reward, `reward={reward!r}` x {reward_scale:g} (the "
+        "policy's training reward; S does not depend on it).\n"
+    ),
+    "summary": "## Summary\n",
+    "per_map": "\n## Per map (mean S)\n",
+    "figure": "\n![coverage]({figure})\n\n",
+    "files": (
+        "\nFiles: episodes.csv (per episode), summary.csv (the summary above), curves.csv "
+        "(S_t: mean over all episodes, and the first map's).\n"
+    ),
+}
+
+SWARM = {
+    "title": "# Swarms: N drones on one dynamic map\n",
+    "intro": (
+        "N in {sizes}; {maps} maps, one episode each of {steps} steps from the same start "
+        "states for every policy; temporal update **{temporal_update}**. Means over steps "
+        "{first}..{steps}. zigzag = one strip per drone; greedy = independent one-step "
+        "lookahead; 'shared' / 'independent' = checkpoint policies with shared or per-drone "
+        "weights. Reward per drone = the episode's summed reward (`reward={reward!r}` x "
+        "{reward_scale:g}, the policy's training reward), averaged over drones; CTOR per "
+        "drone = mean CTOR of a drone's state on the current map.\n"
+    ),
+    "figure": "\n![swarm]({figure})\n\n",
+    "files": "\nFiles: episodes.csv (per episode), summary.csv.\n",
+}
+
+
+def settings_block(args: Any, config: EnvConfig, seeds: list[int], seconds: float) -> str:
+    """The report's last section: the command, its options, the maps, the environment and
+    the wall time."""
+    shown = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
+    return (
+        "## Settings\n\n"
+        f"- command: `{' '.join([Path(sys.argv[0]).name, *sys.argv[1:]])}`\n"
+        f"- options: `{json.dumps(shown, default=str)}`\n"
+        f"- maps: {len(seeds)} seeds of the {args.split} split, {seeds[0]} .. {seeds[-1]}\n"
+        f"- environment: `{config.to_json()}`\n"
+        f"- wall time: {seconds:.1f} s with {args.workers} worker(s)\n"
+    )
+
+
+def join(blocks: list[str]) -> str:
+    """A report's text from its blocks (paragraphs, tables, figure links) in order."""
+    return "\n".join(blocks)

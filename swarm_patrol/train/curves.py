@@ -1,0 +1,71 @@
+"""Learning curves: the validation score of one or more runs against environment steps."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from swarm_patrol.train.logs import read_metrics, validation_column
+from swarm_patrol.train.validation import OPTIMUM_K
+
+
+def plot_learning_curve(
+    run_dirs: str | os.PathLike[str] | list[str | os.PathLike[str]],
+    out: str | os.PathLike[str],
+    labels: list[str] | None = None,
+    title: str | None = None,
+) -> Path:
+    """A PNG of the validation score against environment steps for one or more runs.
+
+    Static runs plot the greedy policy's best CTOR over the K = 8 optimum, with the
+    greedy one-step baseline of the first run's ``validation.json`` as a reference line;
+    dynamic runs the mean coverage score. Returns the path written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from swarm_patrol.reporting import save_figure_atomic
+
+    dirs = (
+        [Path(run_dirs)] if isinstance(run_dirs, (str, os.PathLike)) else list(map(Path, run_dirs))
+    )
+    if not dirs:
+        raise ValueError("give at least one run folder to plot")
+    if labels is not None and len(labels) != len(dirs):
+        raise ValueError(f"got {len(labels)} labels for {len(dirs)} runs")
+    configs = [json.loads((d / "config.json").read_text())["train"] for d in dirs]
+    static = configs[0]["mode"] == "static"
+    if any((c["mode"] == "static") != static for c in configs):
+        raise ValueError("cannot plot static and dynamic runs on one axis")
+    key = validation_column(configs[0]["mode"])
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    for i, run_dir in enumerate(dirs):
+        rows = [r for r in read_metrics(run_dir / "metrics.csv") if r[key] is not None]
+        label = labels[i] if labels else run_dir.name
+        ax.plot(
+            [r["env_steps"] for r in rows], [r[key] for r in rows], marker="o", ms=3, label=label
+        )
+    reference = json.loads((dirs[0] / "validation.json").read_text())
+    if static and reference.get("greedy_ctor_frac") is not None:
+        greedy = reference["greedy_ctor_frac"]
+        ax.axhline(greedy, color="grey", ls="--", label=f"greedy one-step ({greedy:.3f})")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(
+        f"best CTOR / K={OPTIMUM_K} optimum" if static else "coverage score (lower is better)"
+    )
+    if static:
+        ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right" if static else "upper right", fontsize=8)
+    runs = reference.get("starts_per_map", 0) * len(reference.get("optima") or [1])
+    maps = configs[0]["eval"]["maps"]
+    ax.set_title(title or f"validation: {maps} held-out maps, {runs} runs", fontsize=10)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_figure_atomic(fig, out)
+    plt.close(fig)
+    return out

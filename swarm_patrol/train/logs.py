@@ -1,0 +1,119 @@
+"""A run's CSV logs: ``metrics.csv`` (a function of the config alone) and ``speed.csv``."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_patrol import atomic
+
+#: Columns of metrics.csv, in order. Every value is a function of the config alone.
+METRIC_FIELDS = (
+    "env_steps",
+    "episodes",
+    "updates",
+    "epsilon",
+    "episode_ctor_best",
+    "episode_ctor_final",
+    "episode_return",
+    "coverage_score",
+    "loss",
+    "q_mean",
+    "grad_norm",
+    "val_ctor",
+    "val_ctor_frac",
+    "val_coverage",
+    "val_best",
+    "is_best",
+)
+#: Columns of speed.csv (wall-clock; differs between runs).
+SPEED_FIELDS = (
+    "env_steps",
+    "elapsed_s",
+    "env_steps_per_s",
+    "updates_per_s",
+    "update_ms",
+    "update_fraction",
+    "env_fraction",
+    "wait_fraction",
+    "val_s",
+)
+
+
+def csv_cell(value: Any) -> str:
+    """A CSV cell: empty for None/NaN, ints as ints, floats with 10 significant digits."""
+    if value is None:
+        return ""
+    if isinstance(value, (bool, np.bool_, int, np.integer)):
+        return str(int(value))
+    value = float(value)
+    if math.isnan(value):
+        return ""
+    return f"{value:.10g}"
+
+
+class CsvLog:
+    """An append-only CSV file with fixed columns, flushed after every row.
+
+    Args:
+        path: The file; created with a header if missing.
+        fields: Column names.
+        keep_until: If given (resume), rows whose ``env_steps`` exceed it are dropped
+            first, so that rows written after the checkpoint and before a crash do not
+            appear twice.
+    """
+
+    def __init__(self, path: Path, fields: tuple[str, ...], keep_until: int | None = None):
+        self.path = path
+        self.fields = fields
+        if keep_until is not None and path.exists():
+            self._truncate(keep_until)
+        new = not path.exists()
+        self._file = open(path, "a", newline="", encoding="utf-8")
+        self._writer = csv.writer(self._file, lineterminator="\n")
+        if new:
+            self._writer.writerow(fields)
+            self._file.flush()
+
+    def _truncate(self, keep_until: int) -> None:
+        with open(self.path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+        if not rows or tuple(rows[0]) != self.fields:
+            raise ValueError(
+                f"{str(self.path)!r} does not have the columns this code writes {self.fields}"
+            )
+        column = rows[0].index("env_steps")
+        kept = [rows[0]] + [r for r in rows[1:] if r and int(r[column]) <= keep_until]
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerows(kept)
+        atomic.write_text(self.path, buffer.getvalue())
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        """Append one row (missing columns are empty) and flush it."""
+        self._writer.writerow([csv_cell(row.get(name)) for name in self.fields])
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def read_metrics(path: str | os.PathLike[str]) -> list[dict[str, float | None]]:
+    """Rows of a run's ``metrics.csv`` (or ``speed.csv``) as floats (None where empty)."""
+    with open(path, newline="", encoding="utf-8") as f:
+        return [
+            {k: float(v) if v != "" else None for k, v in row.items()} for row in csv.DictReader(f)
+        ]
+
+
+def validation_column(mode: str) -> str:
+    """The metrics.csv column a run of ``mode`` is validated by: ``val_ctor_frac``
+    (static, the fraction of the K = 8 optimum, higher is better) or ``val_coverage``
+    (dynamic, mean coverage score S, lower is better)."""
+    return "val_ctor_frac" if mode == "static" else "val_coverage"
