@@ -107,7 +107,7 @@ def test_from_random_starts_it_reaches_the_k8_optimum() -> None:
             best[e] = max(best[e], ctor_of_states(states[e], maps[e], CFG)[0])
     # The goal is the K=8 optimum moved to the nearest K=32 values, then a greedy climb.
     assert (best / np.array(optima) > 0.97).all()
-    # Its optimum CTOR is that of the K = 8 lattice (what value_ceiling bounds with).
+    # The goal comes from the exact optimum of the K = 8 lattice.
     np.testing.assert_allclose(teacher.optimum_ctor, optima, rtol=1e-12)
     assert OptimumTeacher(CFG).optimum_ctor.shape == (0,)
 
