@@ -91,6 +91,10 @@ class EnvConfig:
     """H: extent of the area along y, metres."""
     map_shape: tuple[int, int] = (100, 100)
     """(m, n): rows and columns of random relevance maps (a given map brings its own)."""
+    map_family: str | tuple[str, ...] = "blobs"
+    """The family of the random maps a reset draws (:data:`swarm_patrol.core.families.FAMILIES`,
+    docs/maps.md), or a tuple of names of which each reset draws one, uniformly, from the
+    episode's generator. A fixed or given map ignores it."""
 
     z_min: float = 2.0
     """Lowest altitude, metres (> 0)."""
@@ -174,6 +178,10 @@ class EnvConfig:
                     f"{name} must be a tuple or list, got {type(value).__name__} {value!r}"
                 )
             object.__setattr__(self, name, tuple(_python_number(v) for v in value))
+        if isinstance(self.map_family, Sequence | np.ndarray) and not isinstance(
+            self.map_family, (str, bytes)
+        ):
+            object.__setattr__(self, "map_family", tuple(self.map_family))
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if isinstance(value, (np.integer, np.floating)):
@@ -191,6 +199,7 @@ class EnvConfig:
             raise ValueError(f"map_shape must be (rows, cols), got {self.map_shape!r}")
         for i, side in enumerate(self.map_shape):
             _integer(f"map_shape[{i}]", side, 1)
+        self._validate_map_family()
         for name in ("z_min", "z_max", "f_min", "f_max", "sensor_width", "sensor_height"):
             _positive(name, getattr(self, name))
         _range("z_min", self.z_min, "z_max", self.z_max)
@@ -231,17 +240,38 @@ class EnvConfig:
         _finite("mask_recovery", self.mask_recovery)
         if not 0.0 <= self.mask_recovery <= 1.0:
             raise ValueError(f"mask_recovery must be in [0, 1], got {self.mask_recovery!r}")
+        self._validate_observation()
+        _finite("min_separation", self.min_separation)
+        if self.min_separation < 0:
+            raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
+        _choice("backend", self.backend, BACKENDS)
+
+    def _validate_map_family(self) -> None:
+        """``map_family``: a family name or a non-empty tuple of them."""
+        if self.map_family == "blobs":
+            return
+        from swarm_patrol.core.families import FAMILIES
+
+        names = (self.map_family,) if isinstance(self.map_family, str) else self.map_family
+        if not isinstance(names, tuple) or not names:
+            raise ValueError(
+                f"map_family must be a family name or a non-empty list of them "
+                f"({', '.join(FAMILIES)}), got {self.map_family!r}"
+            )
+        for name in names:
+            if name not in FAMILIES:
+                raise ValueError(
+                    f"map_family: unknown family {name!r}; known families: {', '.join(FAMILIES)}"
+                )
+
+    def _validate_observation(self) -> None:
+        """The observation options, and the reward options that need static or dynamic."""
         _integer("obs_size", self.obs_size, 8)
         if self.obs_pixel is not None:
             _positive("obs_pixel", self.obs_pixel)
-        if not isinstance(self.observe_others, bool):
-            raise TypeError(f"observe_others must be a bool, got {self.observe_others!r}")
-        if not isinstance(self.observe_camera, bool):
-            raise TypeError(f"observe_camera must be a bool, got {self.observe_camera!r}")
-        if not isinstance(self.observe_base, bool):
-            raise TypeError(f"observe_base must be a bool, got {self.observe_base!r}")
-        if not isinstance(self.observe_best, bool):
-            raise TypeError(f"observe_best must be a bool, got {self.observe_best!r}")
+        for name in ("observe_others", "observe_camera", "observe_base", "observe_best"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name, on in (
             ("reward='best'", self.reward == "best"),
             ("observe_best", self.observe_best),
@@ -256,10 +286,6 @@ class EnvConfig:
                 "reward='coverage' needs mode='dynamic' (it shares out the drop of the "
                 f"coverage score, which only a dynamic map has), got mode={self.mode!r}"
             )
-        _finite("min_separation", self.min_separation)
-        if self.min_separation < 0:
-            raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
-        _choice("backend", self.backend, BACKENDS)
 
     # Derived quantities ----------------------------------------------------------------
 
@@ -329,6 +355,11 @@ class EnvConfig:
         return (1, 2) if self.observe_others else (1,)
 
     @property
+    def map_families(self) -> tuple[str, ...]:
+        """``map_family`` as a tuple of names."""
+        return (self.map_family,) if isinstance(self.map_family, str) else self.map_family
+
+    @property
     def pixel_size(self) -> float:
         """Metres per observation pixel."""
         if self.obs_pixel is not None:
@@ -358,6 +389,8 @@ class EnvConfig:
         out = dataclasses.asdict(self)
         out["map_shape"] = list(self.map_shape)
         out["k_corners"] = list(self.k_corners)
+        if isinstance(self.map_family, tuple):
+            out["map_family"] = list(self.map_family)
         return out
 
     def to_json(self, **kwargs: Any) -> str:

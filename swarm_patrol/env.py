@@ -204,7 +204,7 @@ class SwarmPatrolEnv(ParallelEnv):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None:
             self.np_random, self._np_random_seed = seeding.np_random(seed)
-        # Keys other than relevance_map, map_seed and states are ignored, as Gymnasium
+        # Keys other than relevance_map, map_seed, map_family and states are ignored, as Gymnasium
         # and PettingZoo expect of env-specific options.
         options = dict(options or {})
         self._relevance = episode_map(self.config, self._fixed_map, self.np_random, options)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.families import check_family
 from swarm_patrol.core.kinematics import DroneStates, Lattice, positions
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
 
@@ -41,7 +42,9 @@ def episode_map(
     """The relevance map of a new episode: from ``options``, the fixed map, or drawn.
 
     ``options["relevance_map"]`` wins over ``options["map_seed"]``, which wins over the
-    env's fixed map; without any of them a random map is drawn from ``rng``.
+    env's fixed map; without any of them a random map is drawn from ``rng``. A seeded or
+    drawn map is of ``options["map_family"]`` if given, else of ``config.map_family``
+    (:func:`episode_family`).
     """
     shape = config.map_shape
     if options.get("relevance_map") is not None:
@@ -50,17 +53,33 @@ def episode_map(
         seed = options["map_seed"]
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
             raise TypeError(f"options['map_seed'] must be an int, got {seed!r}")
-        relevance = random_relevance_map(shape, int(seed))
+        family = episode_family(config, rng, options)
+        relevance = random_relevance_map(shape, int(seed), family=family)
     elif fixed_map is not None:
         relevance = fixed_map
     else:
-        relevance = random_relevance_map(shape, rng)
+        relevance = random_relevance_map(shape, rng, family=episode_family(config, rng, options))
     if relevance.shape != shape:
         raise ValueError(
             f"relevance map shape {relevance.shape} differs from this env's map_shape "
             f"{shape} (the observation and state spaces depend on it)"
         )
     return relevance
+
+
+def episode_family(config: EnvConfig, rng: np.random.Generator, options: Mapping[str, Any]) -> str:
+    """The family of a new episode's random map: ``options["map_family"]``, else the
+    config's one family, else one of its families drawn uniformly from ``rng`` (the only
+    case that draws).
+
+    Raises:
+        ValueError: ``options["map_family"]`` names no family.
+    """
+    given = options.get("map_family")
+    if given is not None:
+        return check_family(given, "options['map_family']")
+    names = config.map_families
+    return names[0] if len(names) == 1 else names[int(rng.integers(len(names)))]
 
 
 def episode_states(

@@ -89,7 +89,7 @@ class BatchedSwarmPatrol:
 
     ``reset(seed, options)``: ``seed`` an int (copy ``e`` gets ``seed + e``) or a sequence
     of E ints; ``options`` as for ``SwarmPatrolEnv`` (``relevance_map``, ``map_seed``,
-    ``states``), each one value for every copy or a sequence of E values.
+    ``map_family``, ``states``), each one value for every copy or a sequence of E values.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -205,11 +205,13 @@ class BatchedSwarmPatrol:
             {
                 "relevance_map": m,
                 "map_seed": s,
+                "map_family": f,
                 "states": st,
             }
-            for m, s, st in zip(
+            for m, s, f, st in zip(
                 _per_copy(options.get("relevance_map"), e, "options['relevance_map']", 2),
                 _per_copy(options.get("map_seed"), e, "options['map_seed']", -1),
+                _per_copy(options.get("map_family"), e, "options['map_family']", -1),
                 _per_copy(options.get("states"), e, "options['states']", 2),
                 strict=True,
             )

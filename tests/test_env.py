@@ -176,6 +176,53 @@ def test_reset_options_map_seed_and_relevance_map(tmp_path) -> None:
     assert fixed.relevance_map[3, 4] == 1.0
 
 
+def test_map_family_draws_maps_of_that_family() -> None:
+    """One family: the reset draws its map from the episode's generator as the blobs did,
+    with no extra draw; several: one draw picks the family, then the map."""
+    from gymnasium.utils import seeding
+
+    shape = (30, 45)
+    env = swarm_patrol.parallel_env(map_shape=shape, map_family="outlines")
+    env.reset(seed=4)
+    rng = seeding.np_random(4)[0]
+    np.testing.assert_array_equal(
+        env.relevance_map, random_relevance_map(shape, rng, family="outlines")
+    )
+    families = ("roads", "parcels", "points")
+    env = swarm_patrol.parallel_env(map_shape=shape, map_family=list(families))
+    assert env.config.map_family == families
+    seen = set()
+    for seed in range(8):
+        env.reset(seed=seed)
+        rng = seeding.np_random(seed)[0]
+        family = families[int(rng.integers(3))]
+        seen.add(family)
+        np.testing.assert_array_equal(
+            env.relevance_map, random_relevance_map(shape, rng, family=family)
+        )
+    assert len(seen) > 1
+    env.reset(seed=0, options={"map_seed": 5, "map_family": "terrain"})
+    np.testing.assert_array_equal(
+        env.relevance_map, random_relevance_map(shape, 5, family="terrain")
+    )
+    with pytest.raises(ValueError, match=r"options\['map_family'\].*'lakes'"):
+        env.reset(options={"map_seed": 5, "map_family": "lakes"})
+
+
+def test_default_map_family_leaves_episodes_as_they_were() -> None:
+    """map_family='blobs' (the default) draws exactly what an env without it drew."""
+    from gymnasium.utils import seeding
+
+    env = swarm_patrol.parallel_env(map_shape=(20, 30))
+    _, infos = env.reset(seed=9)
+    rng = seeding.np_random(9)[0]
+    np.testing.assert_array_equal(env.relevance_map, random_relevance_map((20, 30), rng))
+    # The states come next from the same generator: nothing was drawn in between.
+    lattice = swarm_patrol.core.Lattice.from_config(env.config)
+    states = swarm_patrol.core.DroneStates.random(1, lattice, rng).as_array(lattice)
+    np.testing.assert_array_equal(infos["drone_0"]["state"], states[0])
+
+
 def test_options_states_and_their_errors() -> None:
     env = swarm_patrol.parallel_env(n_drones=2)
     states = np.array([nadir_state(0.0, 100.0, 3), nadir_state(50.0, 50.0, 31, ipsi=31)])

@@ -43,6 +43,8 @@ def test_static_quick(tmp_path: Path) -> None:
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert float(cells[2]) == pytest.approx(high, abs=1e-4)
         assert float(cells[4]) == pytest.approx(low, abs=1e-4)
+    # Without --families or --map-dir: no family column, no families.csv.
+    assert "family" not in rows[0] and not (out / "families.csv").exists()
     # A non-empty --out is refused without --overwrite.
     assert static.main(["--quick", "--out", str(out)]) == 2
     assert static.main(["--quick", "--out", str(out), "--overwrite", "--runs", "1"]) == 0
@@ -125,6 +127,120 @@ def test_swarm_quick(tmp_path: Path) -> None:
         (n, p) for n in ("1", "2") for p in ("greedy", "zigzag", "random")
     }
     assert (out / "swarm.png").exists()
+
+
+def _rows(path: Path) -> list[dict]:
+    return list(csv.DictReader(path.open()))
+
+
+def test_static_by_family_against_its_runs(tmp_path: Path) -> None:
+    """families.csv's figures are the means and shares of runs.csv's rows, per family; each
+    family flies the same seeds, its maps are the family's, and the report names the worst."""
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.core.maps import random_relevance_map
+    from swarm_patrol.optimal import exact_optimum
+
+    out = tmp_path / "static"
+    argv = ["--maps", "2", "--runs", "3", "--steps", "30", "--optimum-k", "8"]
+    assert static.main([*argv, "--families", "roads", "points", "--out", str(out)]) == 0
+    runs, table = _rows(out / "runs.csv"), _rows(out / "families.csv")
+    maps = _rows(out / "maps.csv")
+    assert [(m["family"], m["map_seed"]) for m in maps] == [
+        (f, str(s)) for f in ("roads", "points") for s in (2_000_000, 2_000_001)
+    ]
+    relevance = random_relevance_map((100, 100), 2_000_001, family="points")
+    optimum = exact_optimum(relevance, 8, config=EnvConfig(), top=1).ctor
+    assert float(maps[3]["optimum_k8"]) == pytest.approx(optimum, rel=1e-12)
+    greedy = {(r["family"], r["map_seed"], r["run"]): float(r["best_ctor"]) for r in runs
+              if r["policy"] == "greedy"}  # fmt: skip
+    assert len(table) == 4  # 2 families x (greedy, random)
+    for row in table:
+        mine = [r for r in runs if r["family"] == row["family"] and r["policy"] == row["policy"]]
+        assert int(row["runs"]) == len(mine) == 6
+        ratios = [float(r["ratio_k8"]) for r in mine]
+        assert float(row["ratio_k8"]) == pytest.approx(np.mean(ratios), rel=1e-12)
+        if row["policy"] == "random":
+            below = [float(r["best_ctor"]) < greedy[r["family"], r["map_seed"], r["run"]] - 1e-12
+                     for r in mine]  # fmt: skip
+            assert float(row["worse_than_greedy"]) == pytest.approx(np.mean(below))
+    report = (out / "report.md").read_text()
+    randoms = {r["family"]: float(r["ratio_k8"]) for r in table if r["policy"] == "greedy"}
+    worst = min(randoms, key=randoms.get)
+    assert f"on **{worst}** (the worst family)" in report.split("## By map family")[1]
+
+
+def _write_maps(folder: Path) -> None:
+    from PIL import Image
+
+    folder.mkdir()
+    np.save(folder / "b_field.npy", np.random.default_rng(0).uniform(size=(50, 80)))
+    picture = (np.random.default_rng(1).uniform(size=(120, 90)) * 255).astype(np.uint8)
+    Image.fromarray(picture).save(folder / "a_site.png")
+    (folder / "notes.txt").write_text("not a map")
+
+
+def test_patrol_on_a_folder_of_maps(tmp_path: Path) -> None:
+    """--map-dir: every map file of the folder, sorted, as one family named after it;
+    worse_than_zigzag and the improvement come from episodes.csv."""
+    from swarm_patrol.eval.mapsets import suite_maps
+
+    folder = tmp_path / "my_maps"
+    _write_maps(folder)
+    specs = suite_maps("test", 1, (), folder)
+    assert [(m.family, m.seed, Path(m.path).name) for m in specs] == [
+        ("my_maps", 0, "a_site.png"), ("my_maps", 1, "b_field.npy")
+    ]  # fmt: skip
+    resampled = specs[1].load((100, 100))
+    assert resampled.shape == (100, 100) and resampled.sum() == pytest.approx(1.0)
+    out = tmp_path / "patrol"
+    argv = ["--maps", "1", "--steps", "40", "--burn-in", "5", "--compare", "zigzag"]
+    assert patrol.main([*argv, "--map-dir", str(folder), "--out", str(out)]) == 0
+    episodes, table = _rows(out / "episodes.csv"), _rows(out / "families.csv")
+    assert {r["family"] for r in episodes} == {"my_maps"} and len(table) == 2
+    zigzag = {r["map_seed"]: float(r["mean_S"]) for r in episodes if r["policy"] == "zigzag"}
+    greedy = [r for r in episodes if r["policy"] == "greedy"]
+    row = next(r for r in table if r["policy"] == "greedy")
+    worse = np.mean([float(r["mean_S"]) > zigzag[r["map_seed"]] + 1e-12 for r in greedy])
+    assert float(row["worse_than_zigzag"]) == pytest.approx(worse)
+    mean_s = np.mean([float(r["mean_S"]) for r in greedy])
+    assert float(row["improvement_vs_zigzag"]) == pytest.approx(
+        1 - mean_s / np.mean(list(zigzag.values()))
+    )
+
+
+def test_swarm_by_family(tmp_path: Path) -> None:
+    out = tmp_path / "swarm"
+    argv = ["--quick", "--compare", "zigzag", "--families", "terrain", "outlines"]
+    assert swarm.main([*argv, "--out", str(out)]) == 0
+    table = _rows(out / "families.csv")
+    assert {(r["n_drones"], r["family"], r["policy"]) for r in table} == {
+        (n, f, p) for n in ("1", "2") for f in ("terrain", "outlines") for p in ("greedy", "zigzag")
+    }
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda d: d.mkdir(), "holds no map file"),
+        (lambda d: (d.mkdir(), np.save(d / "bad.npy", -np.ones((4, 4)))), "'bad.npy'"),
+        (lambda d: (d.mkdir(), (d / "broken.png").write_bytes(b"no image")), "'broken.png'"),
+        (lambda d: None, "is not a folder"),
+    ],
+    ids=["empty", "negative-npy", "broken-png", "missing"],
+)
+def test_bad_map_dir_is_a_clear_error(tmp_path: Path, capsys, make, message) -> None:
+    folder = tmp_path / "maps"
+    make(folder)
+    argv = ["--maps", "1", "--runs", "1", "--steps", "5", "--optimum-k", "4"]
+    assert static.main([*argv, "--map-dir", str(folder), "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()  # refused before anything is written
+
+
+def test_unknown_family_is_refused_by_name(tmp_path: Path, capsys) -> None:
+    argv = ["--quick", "--families", "roads", "lakes", "--out", str(tmp_path / "o")]
+    assert patrol.main(argv) == 2
+    assert "'lakes'" in capsys.readouterr().err
 
 
 def test_unknown_policy_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -234,6 +234,10 @@ def test_temporal_update_equals_the_reference(rule: str, geometry: dict) -> None
 #: change the step (separation, difference reward, paper rule, reward scale).
 EPISODES = {
     "n1-static": dict(n_drones=1),
+    "n2-dynamic-map-families": dict(
+        n_drones=2, mode="dynamic", map_shape=(40, 60), width=120.0, height=80.0,
+        map_family=("roads", "points", "terrain"),
+    ),
     "n1-dynamic-nonsquare": dict(
         n_drones=1, mode="dynamic", width=120.0, height=80.0, map_shape=(40, 60)
     ),
@@ -384,3 +388,19 @@ def test_import_does_not_load_numba() -> None:
         "assert 'numba' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_batched_copies_draw_the_maps_of_single_envs(backend: str) -> None:
+    """BatchedSwarmPatrol draws each copy's map of its families as SwarmPatrolEnv does."""
+    from swarm_patrol.vector import BatchedSwarmPatrol
+
+    kwargs = dict(map_shape=(30, 40), map_family=("parcels", "rasters", "mixture"))
+    config = EnvConfig(backend=backend, **kwargs)
+    batch = BatchedSwarmPatrol(3, config=config, threads=1)
+    batch.reset(seed=20)
+    for e in range(3):
+        env = swarm_patrol.parallel_env(backend=backend, **kwargs)
+        env.reset(seed=20 + e)
+        np.testing.assert_array_equal(batch.relevance_maps[e], env.relevance_map)
+    batch.close()

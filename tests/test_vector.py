@@ -112,6 +112,17 @@ def test_reset_options_per_copy_and_shared() -> None:
     np.testing.assert_array_equal(batch.drone_states, states[::-1])
     with pytest.raises(ValueError, match="one value per env copy"):
         batch.reset(options={"map_seed": [1, 2, 3]})
+    # A map family per copy (or one for all): each copy's map is that family's map of
+    # its seed, as a single env draws it.
+    from swarm_patrol.core.maps import random_relevance_map
+
+    batch.reset(seed=0, options={"map_seed": [3, 3], "map_family": ["roads", "points"]})
+    for e, family in enumerate(["roads", "points"]):
+        want = random_relevance_map((20, 20), 3, family=family)
+        np.testing.assert_array_equal(batch.relevance_maps[e], want)
+    batch.reset(seed=0, options={"map_seed": 5, "map_family": "parcels"})
+    want = random_relevance_map((20, 20), 5, family="parcels")
+    np.testing.assert_array_equal(batch.relevance_maps, np.stack([want, want]))
     # A fixed map serves every copy and every episode.
     fixed = BatchedSwarmPatrol(3, relevance_map=maps[0], max_cycles=2)
     fixed.reset(seed=1)

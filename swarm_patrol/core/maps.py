@@ -4,7 +4,7 @@ A relevance map is a finite, non-negative 2-D array ``R[m, n]``, not all zero, w
 (row r, column c) covers x in [c W/n, (c+1) W/n], y in [r H/m, (r+1) H/m]; row 0 is the
 low-y edge. Every map is normalised to sum 1 on load, so CTOR is a fraction of all the
 relevance. Maps come from an array, a ``.npy`` file, a grayscale image, or a seeded
-random mixture of Gaussian blobs.
+generator of a map family (:mod:`swarm_patrol.core.families`; Gaussian blobs by default).
 
 Images are read as a picture of the area seen from above, north (high y) at the top:
 the image's top row becomes the map's last row.
@@ -103,35 +103,37 @@ def random_relevance_map(
     shape: tuple[int, int] = (100, 100),
     seed: int | np.random.Generator | None = None,
     *,
-    n_blobs: tuple[int, int] = (3, 8),
-    spread: tuple[float, float] = (0.08, 0.25),
+    family: str = "blobs",
+    n_blobs: tuple[int, int] | None = None,
+    spread: tuple[float, float] | None = None,
 ) -> np.ndarray:
-    """A seeded random map: a mixture of Gaussian blobs, normalised to sum 1.
+    """A seeded random map of a family of :mod:`swarm_patrol.core.families`, sum 1.
 
-    Each blob has a uniform random centre on the map, an axis-aligned spread drawn per
-    axis from ``spread`` (fractions of the map's smaller side), and a weight in [0.2, 1].
-    Same seed, same map. The defaults give maps whose exact K=8 optimum CTOR is about
-    0.09 on average (0.065-0.15 over seeds 0-19 at the default camera), like the paper's
-    0.063-0.10 (its Table 1).
+    The default family, Gaussian blobs: 3-8 blobs with uniform random centres, an
+    axis-aligned spread drawn per axis from ``spread`` (fractions of the map's smaller
+    side), and weights in [0.2, 1]. Same seed, same map. The defaults give maps whose exact
+    K=8 optimum CTOR is about 0.09 on average (0.065-0.15 over seeds 0-19 at the default
+    camera), like the paper's 0.063-0.10 (its Table 1). docs/maps.md describes every family.
 
     Args:
         shape: ``(m, n)`` rows and columns.
         seed: an int seed or a numpy ``Generator`` (consumed).
-        n_blobs: inclusive range of the number of blobs.
-        spread: range of the blobs' standard deviations, as fractions of min(m, n).
+        family: a name of ``swarm_patrol.core.families.FAMILIES``.
+        n_blobs: blobs only: inclusive range of the number of blobs (default (3, 8)).
+        spread: blobs only: range of the blobs' standard deviations, as fractions of
+            min(m, n) (default (0.08, 0.25)).
+
+    Raises:
+        ValueError: an unknown family, or blob options for another family.
     """
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    rows, cols = shape
-    count = int(rng.integers(n_blobs[0], n_blobs[1] + 1))
-    centre_r = rng.uniform(0, rows, count)
-    centre_c = rng.uniform(0, cols, count)
-    sigma = rng.uniform(spread[0], spread[1], (count, 2)) * min(rows, cols)
-    weight = rng.uniform(0.2, 1.0, count)
-    r = np.arange(rows)[:, None] + 0.5
-    c = np.arange(cols)[None, :] + 0.5
-    values = np.zeros(shape)
-    for i in range(count):
-        values += weight[i] * np.exp(
-            -0.5 * (((r - centre_r[i]) / sigma[i, 0]) ** 2 + ((c - centre_c[i]) / sigma[i, 1]) ** 2)
+    from swarm_patrol.core import families
+
+    if family == "blobs" and (n_blobs is not None or spread is not None):
+        rng = families.family_rng("blobs", seed)
+        values = families.blob_map(
+            shape, rng, n_blobs or (3, 8), spread if spread is not None else (0.08, 0.25)
         )
-    return normalise_relevance(values, "random relevance map")
+        return normalise_relevance(values, "random relevance map")
+    if n_blobs is not None or spread is not None:
+        raise ValueError(f"n_blobs and spread apply to family 'blobs' only, got family={family!r}")
+    return families.family_map(shape, seed, family)

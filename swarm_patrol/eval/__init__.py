@@ -13,9 +13,12 @@ of :mod:`swarm_patrol.eval.args` with tyro and call a suite:
   :mod:`~swarm_patrol.eval.swarm`: the three suites (paper Table 1, Fig. 7, swarm sizes).
 * :mod:`~swarm_patrol.eval.figures` and :mod:`~swarm_patrol.eval.texts`: the reports'
   drawing helpers and prose.
+* :mod:`~swarm_patrol.eval.mapsets` and :mod:`~swarm_patrol.eval.by_family`: the maps a
+  suite flies (``--families``, ``--map-dir``) and the figures per family.
 
 Maps are ``random_relevance_map(map_shape, seed)`` for the first M seeds of the test (or
-validation) split of :mod:`swarm_patrol.seeds`. Start states are drawn from
+validation) split of :mod:`swarm_patrol.seeds`, or those seeds' maps of each of
+``--families`` and the files of ``--map-dir`` (docs/maps.md). Start states are drawn from
 ``default_rng([seed, map_seed, run])``, so every policy starts from the same states.
 Nothing here imports torch or matplotlib until a checkpoint is loaded or a figure drawn.
 """

@@ -38,6 +38,12 @@ class CommonArgs:
     action_mask: bool = True
     """A checkpoint policy chooses among the actions its drone's infos action_mask allows
     (those no range blocks); --no-action-mask takes the argmax over all 12."""
+    families: tuple[str, ...] = ()
+    """Map families (docs/maps.md) to fly, each on the same --maps seeds of --split, and
+    report by family (families.csv); none: blob maps, as before."""
+    map_dir: Path | None = None
+    """A folder of your own maps (.npy, .png, .jpg, .jpeg, .tif, .tiff; sorted), flown as
+    one more family named after the folder (resampled to the config's map_shape)."""
 
 
 @dataclasses.dataclass

@@ -18,14 +18,13 @@ from typing import Any
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.core.maps import random_relevance_map
-from swarm_patrol.eval import figures, texts
+from swarm_patrol.eval import by_family, figures, texts
 from swarm_patrol.eval.args import PatrolArgs, apply_quick, check_burn_in
+from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.policies import base_config, check_policy_spec, policy_label, policy_list
 from swarm_patrol.eval.rollout import run_episodes, start_states
 from swarm_patrol.eval.runner import run_tasks
 from swarm_patrol.reporting import markdown_table, prepare_out, write_csv_atomic, write_text_atomic
-from swarm_patrol.seeds import map_seeds
 
 #: Maps whose episodes one dynamic task steps together (one batch per policy).
 MAPS_PER_TASK = 10
@@ -41,7 +40,7 @@ _SUMMARY_HEADERS = ("policy", "mean S", "improvement vs zig-zag", "weighted idle
 class DynamicTask:
     """Episodes of every policy on some maps: ``runs`` per map, each from its own start."""
 
-    map_seeds: tuple[int, ...]
+    maps: tuple[MapSpec, ...]
     seed: int
     config: EnvConfig
     policies: tuple[str, ...]
@@ -50,36 +49,37 @@ class DynamicTask:
 
 
 def dynamic_tasks(
-    seeds: Sequence[int],
+    maps: Sequence[MapSpec],
     seed: int,
     config: EnvConfig,
     policies: tuple[str, ...],
     runs: int,
     action_mask: bool = True,
 ) -> list[DynamicTask]:
-    """The maps ``seeds`` in tasks of :data:`MAPS_PER_TASK` maps."""
-    chunks = [tuple(seeds[i : i + MAPS_PER_TASK]) for i in range(0, len(seeds), MAPS_PER_TASK)]
+    """The ``maps`` in tasks of :data:`MAPS_PER_TASK` maps."""
+    chunks = [tuple(maps[i : i + MAPS_PER_TASK]) for i in range(0, len(maps), MAPS_PER_TASK)]
     return [DynamicTask(chunk, seed, config, policies, runs, action_mask) for chunk in chunks]
 
 
 def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
     """Every map's episodes (``runs`` each) of every policy; per policy one batch."""
     cfg = task.config
-    keys = [(m, run) for m in task.map_seeds for run in range(task.runs)]
-    maps = {m: random_relevance_map(cfg.map_shape, m) for m in task.map_seeds}
-    starts = [start_states(task.seed, m, run, cfg) for m, run in keys]
+    keys = [(i, run) for i in range(len(task.maps)) for run in range(task.runs)]
+    maps = [m.load(cfg.map_shape) for m in task.maps]
+    starts = [start_states(task.seed, task.maps[i].seed, run, cfg) for i, run in keys]
     run_seeds = [task.seed + run for _, run in keys]
     out = [
-        {"map_seed": m, "n_drones": cfg.n_drones, "episodes": {spec: [] for spec in task.policies}}
-        for m in task.map_seeds
-    ]
+        {"map_seed": m.seed, "family": m.family, "n_drones": cfg.n_drones,
+         "episodes": {spec: [] for spec in task.policies}}
+        for m in task.maps
+    ]  # fmt: skip
     for spec in task.policies:
         episodes = run_episodes(
-            cfg, spec, [maps[m] for m, _ in keys], starts, run_seeds, idleness=True,
+            cfg, spec, [maps[i] for i, _ in keys], starts, run_seeds, idleness=True,
             action_mask=task.action_mask,
         )  # fmt: skip
-        for (m, _), ep in zip(keys, episodes, strict=True):
-            out[task.map_seeds.index(m)]["episodes"][spec].append(
+        for (i, _), ep in zip(keys, episodes, strict=True):
+            out[i]["episodes"][spec].append(
                 {
                     "score": ep.score,
                     "idleness_mean": ep.idleness_mean,
@@ -110,9 +110,10 @@ def episode_summary(ep: Mapping[str, Any], burn_in: int) -> dict[str, float]:
 
 
 def _episode_rows(results: list[dict], policies: Sequence[str], burn_in: int) -> list[dict]:
-    """episodes.csv rows: one per map, policy and run."""
+    """episodes.csv rows: one per map, policy and run (with each map's family)."""
     return [
-        {"map_seed": res["map_seed"], "policy": spec, "run": run} | episode_summary(ep, burn_in)
+        {"family": res["family"], "map_seed": res["map_seed"], "policy": spec, "run": run}
+        | episode_summary(ep, burn_in)
         for res in results
         for spec in policies
         for run, ep in enumerate(res["episodes"][spec])
@@ -157,7 +158,10 @@ def _per_map(results: list[dict], args: PatrolArgs, policies: Sequence[str]) -> 
             for spec in policies
         }
         improvement = 1 - means[args.policy] / means[reference] if reference else math.nan
-        table.append([res["map_seed"], *[means[spec] for spec in policies], improvement])
+        name = (
+            f"{res['family']} {res['map_seed']}" if by_family.requested(args) else res["map_seed"]
+        )
+        table.append([name, *[means[spec] for spec in policies], improvement])
     return table
 
 
@@ -168,6 +172,7 @@ def run_patrol(args: PatrolArgs) -> Path:
     for spec in policies:
         check_policy_spec(spec)
     check_burn_in(args)
+    maps = suite_maps(args.split, args.maps, args.families, args.map_dir)
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
     # One drone (Fig. 7), whatever swarm size a checkpoint policy was trained with; N
@@ -175,12 +180,12 @@ def run_patrol(args: PatrolArgs) -> Path:
     cfg = base_config(args).replace(
         mode="dynamic", n_drones=1, max_cycles=args.steps, temporal_update=args.temporal_update
     )
-    seeds = map_seeds(args.split, args.maps)
-    tasks = dynamic_tasks(seeds, args.seed, cfg, policies, args.runs, args.action_mask)
+    tasks = dynamic_tasks(maps, args.seed, cfg, policies, args.runs, args.action_mask)
     results = run_dynamic_tasks(tasks, args, "patrol maps")
     seconds = time.perf_counter() - started
     rows = _episode_rows(results, policies, args.burn_in)
-    write_csv_atomic(out / "episodes.csv", rows)
+    families = by_family.requested(args)
+    write_csv_atomic(out / "episodes.csv", rows, [k for k in rows[0] if families or k != "family"])
     curves = {
         spec: np.array([ep["score"] for res in results for ep in res["episodes"][spec]])
         for spec in policies
@@ -190,16 +195,54 @@ def run_patrol(args: PatrolArgs) -> Path:
     write_csv_atomic(
         out / "summary.csv", [dict(zip(_SUMMARY_FIELDS, row, strict=True)) for row in summary]
     )
-    blocks = _report(args, cfg, seeds, results, summary, curves, out)
+    blocks = _report(args, cfg, len(maps), results, summary, curves, out)
+    if families:
+        blocks += family_blocks(rows, policies, policy_label(args.policy), out)
+    seeds = sorted({m.seed for m in maps})
     blocks += [texts.settings_block(args, cfg, seeds, seconds), texts.PATROL["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
     return out
 
 
+def family_blocks(
+    rows: list[dict],
+    policies: Sequence[str],
+    main: str,
+    out: Path,
+    groups: Sequence[str] = (),
+    label: Any = policy_label,
+) -> list[str]:
+    """Writes families.csv (per group, family and policy: episodes, means, improvement
+    over zig-zag, share of episodes worse than zig-zag's from the same start) and returns
+    the report's section by family; ``main`` is the reported policy's label."""
+    keys = ["mean_S", "idleness_mean", "idleness_worst"]
+    table = by_family.family_rows(
+        rows, policies, keys, ("zigzag", "mean_S", False), groups, label=label
+    )
+    reference = {tuple(r[g] for g in (*groups, "family")): r["mean_S"] for r in table
+                 if r["policy"] == "zigzag"}  # fmt: skip
+    for r in table:
+        zigzag = reference.get(tuple(r[g] for g in (*groups, "family")))
+        r["improvement_vs_zigzag"] = 1 - r["mean_S"] / zigzag if zigzag else math.nan
+    write_csv_atomic(out / "families.csv", table)
+    t = texts.PATROL_FAMILIES
+    blocks = [t["title"], t["intro"], by_family.table_block(table)]
+    for group in dict.fromkeys(tuple(r[g] for g in groups) for r in table):
+        chosen = [r for r in table if tuple(r[g] for g in groups) == group]
+        named = main + "".join(f", {g}={v}" for g, v in zip(groups, group, strict=True))
+        column, higher, measure = "improvement_vs_zigzag", True, t["measure"]
+        if not reference:
+            column, higher, measure = "mean_S", False, "mean S"
+        found = by_family.spread(chosen, main, column, higher)
+        worse = [r["worse_than_zigzag"] for r in chosen if r["policy"] == main]
+        blocks += texts.family_sentences(t, found, named, measure, worse)
+    return blocks
+
+
 def _report(
     args: PatrolArgs,
     cfg: EnvConfig,
-    seeds: list[int],
+    n_maps: int,
     results: list[dict],
     summary: list[list],
     curves: Mapping[str, np.ndarray],
@@ -216,7 +259,7 @@ def _report(
         t["title"],
         t["intro"].format(
             policy=policy_label(args.policy), others=", ".join(map(policy_label, policies[1:])),
-            maps=len(seeds), runs=args.runs, steps=args.steps, first=args.burn_in + 1,
+            maps=n_maps, runs=args.runs, steps=args.steps, first=args.burn_in + 1,
             burn_in=args.burn_in, temporal_update=args.temporal_update, floor=cfg.mask_floor,
             recovery=cfg.mask_recovery, reward=cfg.reward, reward_scale=cfg.reward_scale,
         ),

@@ -24,15 +24,14 @@ import numpy as np
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.kinematics import DroneStates, Lattice
-from swarm_patrol.core.maps import random_relevance_map
-from swarm_patrol.eval import figures, texts
+from swarm_patrol.eval import by_family, figures, texts
 from swarm_patrol.eval.args import StaticArgs, apply_quick
+from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.policies import base_config, check_policy_spec, policy_label, policy_list
 from swarm_patrol.eval.rollout import Episode, run_episodes, start_states
 from swarm_patrol.eval.runner import run_tasks
 from swarm_patrol.optimal import exact_optimum, min_actions, net_moves
 from swarm_patrol.reporting import markdown_table, prepare_out, write_csv_atomic, write_text_atomic
-from swarm_patrol.seeds import map_seeds
 
 #: Ground distances (m) from the start's view to the optimum's that the report bins.
 DISTANCE_BINS = ((0.0, 20.0), (20.0, 40.0), (40.0, 60.0), (60.0, 80.0), (80.0, math.inf))
@@ -55,7 +54,7 @@ _RUN_TAIL = ("optimum_distance", "start_state", "best_state")
 
 @dataclasses.dataclass(frozen=True)
 class _StaticTask:
-    map_seed: int
+    map: MapSpec
     seed: int
     config: EnvConfig
     policies: tuple[str, ...]
@@ -159,7 +158,7 @@ def _optima(task: _StaticTask, relevance: np.ndarray) -> dict[int, dict[str, Any
     for k in task.optimum_k:
         if task.known_optima and k in task.known_optima:
             optima[k] = _checked_optimum(
-                relevance, k, task.known_optima[k], task.config, task.map_seed
+                relevance, k, task.known_optima[k], task.config, task.map.seed
             )
             continue
         result = exact_optimum(
@@ -171,10 +170,10 @@ def _optima(task: _StaticTask, relevance: np.ndarray) -> dict[int, dict[str, Any
 
 def static_map_task(task: _StaticTask) -> dict[str, Any]:
     """One map's optima and every policy's runs (each policy's runs stepped together)."""
-    cfg = task.config
-    relevance = random_relevance_map(cfg.map_shape, task.map_seed)
+    cfg, map_seed = task.config, task.map.seed
+    relevance = task.map.load(cfg.map_shape)
     optima = _optima(task, relevance)
-    starts = [start_states(task.seed, task.map_seed, run, cfg) for run in range(task.runs)]
+    starts = [start_states(task.seed, map_seed, run, cfg) for run in range(task.runs)]
     run_seeds = [task.seed + run for run in range(task.runs)]
     runs = []
     for spec in task.policies:
@@ -183,9 +182,14 @@ def static_map_task(task: _StaticTask) -> dict[str, Any]:
         )
         for run, (start, episode) in enumerate(zip(starts, episodes, strict=True)):
             row = best_along(episode, cfg)
-            row.update(policy=spec, run=run, map_seed=task.map_seed, start_state=start[0])
+            row.update(policy=spec, run=run, map_seed=map_seed, start_state=start[0])
+            row["family"] = task.map.family
             runs.append(row)
-    return {"map_seed": task.map_seed, "relevance": relevance, "optima": optima, "runs": runs}
+    family = task.map.family
+    return {
+        "map_seed": map_seed, "family": family, "path": task.map.path, "relevance": relevance,
+        "optima": optima, "runs": runs,
+    }  # fmt: skip
 
 
 def view_centre(state: np.ndarray, cfg: EnvConfig) -> np.ndarray:
@@ -234,24 +238,34 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else math.nan
 
 
-def _tasks(args: StaticArgs, cfg: EnvConfig, seeds: list[int]) -> list[_StaticTask]:
-    """One task per map (one thread for the optimum's search when tasks run in a pool)."""
+def _tasks(args: StaticArgs, cfg: EnvConfig, maps: list[MapSpec]) -> list[_StaticTask]:
+    """One task per map (one thread for the optimum's search when tasks run in a pool).
+
+    Raises:
+        ValueError: ``--optima-from`` with ``--families`` or ``--map-dir``.
+    """
     policies = tuple(policy_list(args.policy, args.compare))
     threads = 1 if args.workers > 1 else None
+    if args.optima_from and by_family.requested(args):
+        raise ValueError("--optima-from reuses blob maps' optima: not with --families/--map-dir")
+    seeds = [m.seed for m in maps]
     known = read_optima(args.optima_from, seeds, args.optimum_k) if args.optima_from else {}
     ks = tuple(args.optimum_k)
     return [
-        _StaticTask(s, args.seed, cfg, policies, args.runs, ks, threads, args.action_mask,
-                    known.get(s))
-        for s in seeds
+        _StaticTask(m, args.seed, cfg, policies, args.runs, ks, threads, args.action_mask,
+                    known.get(m.seed))
+        for m in maps
     ]  # fmt: skip
 
 
-def _map_row(res: Mapping[str, Any], ks: Sequence[int]) -> dict[str, Any]:
-    """A maps.csv row: the optima's CTOR, state and search time per K."""
+def _map_row(res: Mapping[str, Any], ks: Sequence[int], families: bool) -> dict[str, Any]:
+    """A maps.csv row: the optima's CTOR, state and search time per K (with ``families``,
+    first the map's family and file)."""
     opt = res["optima"]
+    head = {"family": res["family"], "map_file": res["path"] or ""} if families else {}
     return (
-        {"map_seed": res["map_seed"]}
+        head
+        | {"map_seed": res["map_seed"]}
         | {f"optimum_k{k}": opt[k]["ctor"] for k in ks}
         | {f"optimum_k{k}_state": json.dumps(opt[k]["state"].tolist()) for k in ks}
         | {f"optimum_k{k}_seconds": opt[k]["seconds"] for k in ks}
@@ -281,7 +295,7 @@ def _run_rows(results: list[dict[str, Any]], ks: Sequence[int], cfg: EnvConfig) 
     return rows
 
 
-def _table1(results: list[dict[str, Any]], main: str, ks: Sequence[int]) -> str:
+def _table1(results: list[dict[str, Any]], main: str, ks: Sequence[int], families: bool) -> str:
     """Table 1: per map the optima, the main policy's mean best CTOR, their ratios and the
     actions ratio, and the means over maps."""
     headers = ["map", *[f"BF K={k} (×100)" for k in ks], f"{policy_label(main)} CTOR (×100)"]
@@ -290,7 +304,8 @@ def _table1(results: list[dict[str, Any]], main: str, ks: Sequence[int]) -> str:
     for res in results:
         mine = [r for r in res["runs"] if r["policy"] == main]
         best = _mean([r["best_ctor"] for r in mine])
-        row = [res["map_seed"], *[100 * res["optima"][k]["ctor"] for k in ks], 100 * best]
+        name = f"{res['family']} {res['map_seed']}" if families else res["map_seed"]
+        row = [name, *[100 * res["optima"][k]["ctor"] for k in ks], 100 * best]
         row += [best / res["optima"][k]["ctor"] for k in ks]
         row += [_mean([r["actions_ratio"] for r in mine])]
         table.append(row)
@@ -345,33 +360,57 @@ def run_static(args: StaticArgs) -> Path:
     policies = tuple(policy_list(args.policy, args.compare))
     for spec in policies:
         check_policy_spec(spec)
+    maps = suite_maps(args.split, args.maps, args.families, args.map_dir)
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
     cfg = base_config(args).replace(mode="static", n_drones=1, max_cycles=args.steps)
-    seeds = map_seeds(args.split, args.maps)
-    tasks = _tasks(args, cfg, seeds)
+    tasks = _tasks(args, cfg, maps)
     results = run_tasks(
         static_map_task, tasks, args.workers, "static maps", args.executor, args.address
     )
     seconds = time.perf_counter() - started
-    ks = tuple(args.optimum_k)
+    ks, families = tuple(args.optimum_k), by_family.requested(args)
     run_rows = _run_rows(results, ks, cfg)
     ratios = [f"ratio_k{k}" for k in ks]
-    write_csv_atomic(out / "runs.csv", run_rows, [*_RUN_FIELDS, *ratios, *_RUN_TAIL])
-    write_csv_atomic(out / "maps.csv", [_map_row(res, ks) for res in results])
+    head = ("family",) if families else ()
+    write_csv_atomic(out / "runs.csv", run_rows, [*head, *_RUN_FIELDS, *ratios, *_RUN_TAIL])
+    write_csv_atomic(out / "maps.csv", [_map_row(res, ks, families) for res in results])
     summary = _summary(run_rows, policies, ks)
     fields = ["policy", "runs", "best_ctor", *ratios, "actions_ratio", "start_k0", "best_k0"]
     write_csv_atomic(out / "summary.csv", [dict(zip(fields, r, strict=True)) for r in summary])
-    blocks = _report(args, cfg, seeds, results, run_rows, summary, out)
+    blocks = _report(args, cfg, len(maps), results, run_rows, summary, out)
+    if families:
+        blocks += _family_blocks(args, run_rows, policies, ks, out)
+    seeds = sorted({m.seed for m in maps})
     blocks += [texts.settings_block(args, cfg, seeds, seconds), texts.STATIC["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
     return out
 
 
+def _family_blocks(
+    args: StaticArgs, run_rows: list[dict], policies: Sequence[str], ks: Sequence[int], out: Path
+) -> list[str]:
+    """Writes families.csv; the report's section by family: the table, the main policy's
+    spread across families and its share of runs below greedy's from the same start."""
+    column = f"ratio_k{ks[0]}"
+    means = ["best_ctor", *[f"ratio_k{k}" for k in ks]]
+    table = by_family.family_rows(
+        run_rows, policies, means, ("greedy", "best_ctor", True), label=policy_label
+    )
+    write_csv_atomic(out / "families.csv", table)
+    main = policy_label(args.policy)
+    found = by_family.spread(table, main, column, higher_is_better=True)
+    worse = [r["worse_than_greedy"] for r in table if r["policy"] == main]
+    t = texts.STATIC_FAMILIES
+    measure = t["measure"].format(k=ks[0])
+    blocks = [t["title"], t["intro"], by_family.table_block(table)]
+    return blocks + texts.family_sentences(t, found, main, measure, worse)
+
+
 def _report(
     args: StaticArgs,
     cfg: EnvConfig,
-    seeds: list[int],
+    n_maps: int,
     results: list[dict[str, Any]],
     run_rows: list[dict],
     summary: list[list],
@@ -389,10 +428,10 @@ def _report(
     headers = ["policy", "runs", "best CTOR", *[f"/ BF K={k}" for k in ks], "actions ratio"]
     return [
         t["title"],
-        t["intro"].format(policy=policy_label(main), maps=len(seeds), runs=args.runs,
+        t["intro"].format(policy=policy_label(main), maps=n_maps, runs=args.runs,
                           lattice=cfg.lattice_size, steps=args.steps),
         t["table1"],
-        _table1(results, main, ks),
+        _table1(results, main, ks, by_family.requested(args)),
         t["policies"],
         markdown_table([*headers, "start k=0", "best k=0"], summary),
         t["k0"],

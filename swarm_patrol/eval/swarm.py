@@ -11,12 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm_patrol.eval import figures, texts
+from swarm_patrol.eval import by_family, figures, texts
 from swarm_patrol.eval.args import SwarmArgs, apply_quick, check_burn_in
-from swarm_patrol.eval.patrol import dynamic_tasks, episode_summary, run_dynamic_tasks
+from swarm_patrol.eval.mapsets import suite_maps
+from swarm_patrol.eval.patrol import (
+    dynamic_tasks,
+    episode_summary,
+    family_blocks,
+    run_dynamic_tasks,
+)
 from swarm_patrol.eval.policies import base_config, check_policy_spec, is_baseline
 from swarm_patrol.reporting import markdown_table, prepare_out, write_csv_atomic, write_text_atomic
-from swarm_patrol.seeds import map_seeds
 
 #: The figures of each episode the suite averages, in the tables' order.
 _KEYS = ("mean_S", "idleness_mean", "idleness_worst", "reward_per_drone", "ctor_per_drone")
@@ -40,9 +45,14 @@ def _entries(args: SwarmArgs) -> dict[str, str]:
 
 
 def _episode_rows(results: list[dict], entries: dict[str, str], burn_in: int) -> list[dict]:
-    """episodes.csv rows: one per swarm size, map and policy."""
+    """episodes.csv rows: one per swarm size, map and policy (with each map's family)."""
     return [
-        {"n_drones": res["n_drones"], "map_seed": res["map_seed"], "policy": label}
+        {
+            "n_drones": res["n_drones"],
+            "family": res["family"],
+            "map_seed": res["map_seed"],
+            "policy": label,
+        }
         | episode_summary(ep, burn_in)
         for res in results
         for label, spec in entries.items()
@@ -68,24 +78,25 @@ def run_swarm(args: SwarmArgs) -> Path:
     for spec in entries.values():
         check_policy_spec(spec)
     check_burn_in(args)
+    maps = suite_maps(args.split, args.maps, args.families, args.map_dir)
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
     base = base_config(args).replace(
         mode="dynamic", max_cycles=args.steps, temporal_update=args.temporal_update
     )
-    seeds = map_seeds(args.split, args.maps)
     specs = tuple(dict.fromkeys(entries.values()))
     tasks = [
         task
         for n in args.n_drones
         for task in dynamic_tasks(
-            seeds, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask
+            maps, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask
         )
     ]
     results = run_dynamic_tasks(tasks, args, "swarm tasks")
     seconds = time.perf_counter() - started
     rows = _episode_rows(results, entries, args.burn_in)
-    write_csv_atomic(out / "episodes.csv", rows)
+    families = by_family.requested(args)
+    write_csv_atomic(out / "episodes.csv", rows, [k for k in rows[0] if families or k != "family"])
     summary = _summary_rows(rows, args.n_drones, list(entries))
     write_csv_atomic(out / "summary.csv", summary)
     figure = figures.swarm_figure(
@@ -93,13 +104,17 @@ def run_swarm(args: SwarmArgs) -> Path:
     )
     t = texts.SWARM
     intro = t["intro"].format(
-        sizes=list(args.n_drones), maps=len(seeds), steps=args.steps,
+        sizes=list(args.n_drones), maps=len(maps), steps=args.steps,
         temporal_update=args.temporal_update, first=args.burn_in + 1, reward=base.reward,
         reward_scale=base.reward_scale,
     )  # fmt: skip
     table = [[r["n_drones"], r["policy"], *[r[k] for k in _KEYS]] for r in summary]
     blocks = [t["title"], intro, markdown_table(_HEADERS, table),
-              t["figure"].format(figure=figure.name),
-              texts.settings_block(args, base, seeds, seconds), t["files"]]  # fmt: skip
+              t["figure"].format(figure=figure.name)]  # fmt: skip
+    if families:
+        main = next(iter(entries))
+        blocks += family_blocks(rows, list(entries), main, out, ("n_drones",), label=str)
+    seeds = sorted({m.seed for m in maps})
+    blocks += [texts.settings_block(args, base, seeds, seconds), t["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
     return out

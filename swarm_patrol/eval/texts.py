@@ -102,6 +102,62 @@ SWARM = {
 }
 
 
+#: The section by family of a static report (``--families``, ``--map-dir``).
+STATIC_FAMILIES = {
+    "title": "\n## By map family\n",
+    "intro": (
+        "Every policy on each family's maps (families.csv): runs, mean best CTOR and mean "
+        "ratios to the exact optima. worse_than_greedy = the share of a policy's runs whose "
+        "best CTOR ended below greedy's run from the same start (blank when greedy is not "
+        "compared).\n"
+    ),
+    "measure": "mean best CTOR / BF K={k}",
+    "reference": "greedy",
+}
+
+#: The section by family of a patrol or swarm report.
+PATROL_FAMILIES = {
+    "title": "\n## By map family\n",
+    "intro": (
+        "Every policy on each family's maps (families.csv): episodes, mean S (lower is "
+        "better) and, per family, the improvement over zig-zag. worse_than_zigzag = the "
+        "share of a policy's episodes whose mean S ended above zig-zag's episode from the "
+        "same start (blank when zig-zag is not compared).\n"
+    ),
+    "measure": "improvement over zig-zag",
+    "reference": "zig-zag",
+}
+
+#: The sentences after the table by family.
+FAMILY_SPREAD = (
+    "\n{policy}: {measure} from {worst_value:.4f} on **{worst}** (the worst family) to "
+    "{best_value:.4f} on {best}: a spread of {spread:.4f} across families.\n"
+)
+FAMILY_WORSE = (
+    "\nRuns of {policy} worse than {reference}'s from the same start: {low:.1%} to "
+    "{high:.1%} per family.\n"
+)
+
+
+def family_sentences(
+    t: dict[str, str], found: dict[str, Any] | None, policy: str, measure: str, worse: list[float]
+) -> list[str]:
+    """What follows the table by family: the policy's ``measure`` across families (its
+    worst family and the spread, from :func:`swarm_patrol.eval.by_family.spread`) and the
+    range of its per-family shares of runs worse than the reference's (NaN: not compared)."""
+    blocks = []
+    if found is not None:
+        blocks.append(FAMILY_SPREAD.format(policy=policy, measure=measure, **found))
+    shares = [w for w in worse if w == w]
+    if shares:
+        blocks.append(
+            FAMILY_WORSE.format(
+                policy=policy, reference=t["reference"], low=min(shares), high=max(shares)
+            )
+        )
+    return blocks
+
+
 def settings_block(args: Any, config: EnvConfig, seeds: list[int], seconds: float) -> str:
     """The report's last section: the command, its options, the maps, the environment and
     the wall time."""

@@ -218,7 +218,7 @@ def test_from_dict_validates() -> None:
             k_corners=(10.0, 20.0, 300.0, 900.0), reward_scale=2.5, reward="difference",
             temporal_update="paper", mask_floor=0.2, mask_recovery=0.05, obs_size=32,
             obs_pixel=1.5, observe_others=True, observe_base=True, observe_camera=True,
-            min_separation=3.0,
+            min_separation=3.0, map_family=("roads", "rasters"),
         ),
         EnvConfig(reward="best", observe_best=True),
     ],
@@ -251,7 +251,7 @@ def test_every_field_changed_case_covers_every_field() -> None:
                 "reward_scale": 2.5, "reward": "difference", "temporal_update": "paper",
                 "mask_floor": 0.2, "mask_recovery": 0.05, "obs_size": 32, "obs_pixel": 1.5,
                 "observe_others": True, "observe_base": True, "observe_camera": True,
-                "min_separation": 3.0,
+                "min_separation": 3.0, "map_family": ["terrain"],
                 "backend": "numpy",
             }
         )
@@ -263,6 +263,22 @@ def test_every_field_changed_case_covers_every_field() -> None:
         if field.name == "observe_best":
             changed = best.observe_best != default.observe_best
         assert changed, field.name
+
+
+def test_map_family_takes_a_name_or_a_list_of_names() -> None:
+    assert EnvConfig().map_family == "blobs" and EnvConfig().map_families == ("blobs",)
+    assert EnvConfig(map_family=["roads", "points"]).map_family == ("roads", "points")
+    assert EnvConfig(map_family="terrain").map_families == ("terrain",)
+    assert EnvConfig().to_dict()["map_family"] == "blobs"
+    assert EnvConfig(map_family=("roads",)).to_dict()["map_family"] == ["roads"]
+    with pytest.raises(ValueError, match=r"map_family: unknown family 'lines'.*roads"):
+        EnvConfig(map_family="lines")
+    with pytest.raises(ValueError, match=r"map_family: unknown family 'x'"):
+        EnvConfig(map_family=("roads", "x"))
+    with pytest.raises(ValueError, match="map_family must be a family name or a non-empty"):
+        EnvConfig(map_family=())
+    with pytest.raises(ValueError, match="map_family must be"):
+        EnvConfig(map_family=3)
 
 
 def test_config_is_frozen() -> None:
