@@ -249,7 +249,16 @@ def test_unknown_policy_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureF
     assert not (tmp_path / "x").exists()
 
 
-ENTRY_POINTS = ("static", "patrol", "swarm", "main", "compare", "benchmark")
+ENTRY_POINTS = (
+    "static",
+    "patrol",
+    "swarm",
+    "main",
+    "compare",
+    "benchmark",
+    "families",
+    "round_profile",
+)
 
 
 @pytest.mark.parametrize("how", ["module", "path"])
