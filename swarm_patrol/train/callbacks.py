@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from swarm_patrol.train.config import flat_fields
 from swarm_patrol.train.logs import METRIC_FIELDS, SPEED_FIELDS, CsvLog
 
 if TYPE_CHECKING:
@@ -110,7 +111,7 @@ class TensorBoardLog(Callback):
         purge = run.start_steps + 1 if run.resuming else None
         self.writer = SummaryWriter(str(run.run_dir), purge_step=purge)
         if not run.resuming:
-            rows = "\n".join(f"|{k}|{v}|" for k, v in _flat(run.config.to_dict()).items())
+            rows = "\n".join(f"|{k}|{v}|" for k, v in flat_fields(run.config).items())
             self.writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + rows)
             for key, value in (run.validator.greedy or {}).items():
                 self.writer.add_scalar(f"val/{key}", value, 0)
@@ -188,13 +189,3 @@ def default_callbacks(progress: bool) -> list[Callback]:
     """The built-in logs of every run (the progress bar with ``run.progress``)."""
     callbacks: list[Callback] = [MetricsLog(), TensorBoardLog()]
     return [*callbacks, ProgressBar()] if progress else callbacks
-
-
-def _flat(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in data.items():
-        if isinstance(value, Mapping):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out

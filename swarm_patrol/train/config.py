@@ -22,7 +22,7 @@ import numpy as np
 import tyro
 
 from swarm_patrol import seeds
-from swarm_patrol.agents import NETWORKS, WEIGHTS, DDQNConfig
+from swarm_patrol.agents import WEIGHTS, DDQNConfig
 from swarm_patrol.config import MODES, EnvConfig
 from swarm_patrol.teacher import TEACHERS
 
@@ -281,8 +281,6 @@ class TrainConfig:
         check_int("TrainConfig", "n_drones", self.n_drones)
         check_choice("TrainConfig", "weights", self.weights, WEIGHTS)
         check_choice("TrainConfig", "mode", self.mode, MODES)
-        if self.ddqn.network not in NETWORKS:
-            raise ValueError(f"DDQNConfig.network must be one of {sorted(NETWORKS)}")
         if self.total_steps is not None:
             check_int("TrainConfig", "total_steps", self.total_steps)
         check_int("TrainConfig", "seed", self.seed, 0)
@@ -449,8 +447,13 @@ def from_flags(**options: Any) -> TrainConfig:
     unknown = sorted(set(options) - set(paths))
     if unknown:
         raise ValueError(f"TrainConfig has no options {unknown}")
-    nested: dict[str, Any] = {}
-    for name, value in options.items():
-        section, _, field = paths[name].rpartition(".")
-        (nested.setdefault(section, {}) if section else nested)[field] = value
-    return TrainConfig.from_dict(nested)
+    return TrainConfig.from_dict(nested_fields({paths[k]: v for k, v in options.items()}))
+
+
+def nested_fields(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """The inverse of :func:`flat_fields`: ``{"eval.every": 7}`` -> ``{"eval": {"every": 7}}``."""
+    out: dict[str, Any] = {}
+    for path, value in flat.items():
+        section, _, field = path.rpartition(".")
+        (out.setdefault(section, {}) if section else out)[field] = value
+    return out

@@ -79,13 +79,15 @@ def export_run(
     return out
 
 
-def _which(checkpoint: str, config: TrainConfig, data: Mapping[str, Any], score: str) -> str:
-    """What the exported file holds: one network, a mean of weights, or an ensemble."""
+def _which(
+    checkpoint: str, config: TrainConfig, data: Mapping[str, Any], step: int, score: str
+) -> str:
+    """What the exported file holds (the network of ``step``, validated at ``score``, a
+    mean of weights, or an ensemble)."""
     drones = config.validation_drones
     flown = "" if drones == config.n_drones else f", {drones} drone(s) flown"
     validated = f"{config.eval.maps} validation maps x {config.eval.starts} starts{flown}"
     what = "best CTOR / K=8 optimum" if config.mode == "static" else "mean coverage score S"
-    step = int(data["learner"]["counters"]["env_steps"])
     which = f"`{checkpoint}` at step {step:,}, validation {what} {score} ({validated})"
     averaged = data["extra"].get("averaged_from")
     if averaged:  # average_policies: one network, the mean of several networks' weights
@@ -151,7 +153,7 @@ def _readme(
         f"- run: `{recorded.get('run_name', run.name)}`, {reached:,} "
         f"environment steps, {int(metrics[-1]['updates'] or 0):,} updates, {minutes:.1f} "
         "minutes of training (validation included)",
-        f"- `policy.pt`: {_which(checkpoint, config, data, score)}; "
+        f"- `policy.pt`: {_which(checkpoint, config, data, step, score)}; "
         f"{policy.stat().st_size / 1e6:.1f} MB, `swarm_patrol.agents.load_policy` on CPU",
         f"- validation curve: `{key}` in metrics.csv, plotted in learning_curve.png",
         "",

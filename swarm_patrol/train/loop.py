@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -60,7 +61,6 @@ class Run:
     threads: int
     envs: BatchedSwarmPatrol
     validator: Validator
-    checkpoints: RunCheckpoints
     callbacks: Callback
     fixed_map: np.ndarray | None = None
     teacher: Any = None
@@ -71,6 +71,13 @@ class Run:
     clock: float = 0.0
     session_start: float = 0.0
     stop_requested: bool = False
+    checkpoints: RunCheckpoints = dataclasses.field(init=False)
+
+    def __post_init__(self) -> None:
+        self.checkpoints = RunCheckpoints(
+            self.run_dir, self.learner, self.config.ddqn, self.env_config,
+            self.checkpoint_extra, self.config.run.keep_top,
+        )  # fmt: skip
 
     def request_stop(self) -> None:
         """End the run after the round in progress (``latest.pt`` is written first)."""
@@ -145,8 +152,6 @@ def resolve_device(device: str) -> torch.device:
 
 
 def _cores() -> int:
-    import os
-
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
@@ -173,8 +178,8 @@ def _start(folder: RunFolder, callbacks: list[Callback]) -> Run:
         constant_channels=env_config.constant_channels,
         binary_channels=env_config.binary_channels,
     )
-    state, rng = RunState(), np.random.default_rng(run_seq)
-    folder.restore(learner, state, rng, env_config)
+    rng = np.random.default_rng(run_seq)
+    state = folder.restore(learner, rng, env_config)
     envs = BatchedSwarmPatrol(
         config.num_envs, relevance_map=folder.fixed_map, config=env_config, threads=1
     )
@@ -186,11 +191,8 @@ def _start(folder: RunFolder, callbacks: list[Callback]) -> Run:
     torch.set_num_threads(threads)
     run = Run(
         config, folder.run_dir, folder.resuming, env_config, learner, state, rng, threads,
-        envs, validator, None, CallbackList(callbacks), folder.fixed_map,  # type: ignore[arg-type]
+        envs, validator, CallbackList(callbacks), folder.fixed_map,
     )  # fmt: skip
-    run.checkpoints = RunCheckpoints(
-        run.run_dir, learner, config.ddqn, env_config, run.checkpoint_extra, config.run.keep_top
-    )
     run.teacher, run.teacher_rng = folder.make_teacher(env_config)
     run.start_steps = learner.env_steps
     run.refill = len(learner.replays[0]) == 0 and run.start_steps > 0

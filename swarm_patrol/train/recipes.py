@@ -58,8 +58,3 @@ def read_recipe(recipe: str) -> TrainConfig:
     except (TypeError, ValueError) as err:
         raise ValueError(f"recipe {str(path)!r}: {err}") from err
     return TrainConfig.merged(config, {"run": {"recipe": recipe}})
-
-
-def recipe_summary(recipe: str) -> str:
-    """The one-line summary a recipe file gives of itself."""
-    return str(json.loads(recipe_path(recipe).read_text(encoding="utf-8")).get("summary", ""))

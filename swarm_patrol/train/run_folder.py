@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,7 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import load_relevance_map
 from swarm_patrol.teacher import GreedyTeacher, OptimumTeacher
 from swarm_patrol.train.checkpoints import RunState, check_recorded, remove_stale_temporaries
-from swarm_patrol.train.config import TrainConfig, flag_of, flat_fields
+from swarm_patrol.train.config import TrainConfig, flag_of, flat_fields, nested_fields
 
 #: Options that ``--resume`` may change (dotted paths into TrainConfig); every other option
 #: comes from the saved run.
@@ -61,10 +60,11 @@ class RunFolder:
     fixed_map: np.ndarray | None = None
 
     def restore(
-        self, learner: MultiDroneDDQN, state: RunState, rng: np.random.Generator, env: EnvConfig
-    ) -> None:
-        """Load the checkpoint into ``learner``, ``state`` and ``rng`` (resume), or the
-        starting weights of ``init_from`` into ``learner`` (a new run)."""
+        self, learner: MultiDroneDDQN, rng: np.random.Generator, env: EnvConfig
+    ) -> RunState:
+        """The run's counters: the checkpoint's, with the checkpoint loaded into ``learner``
+        and ``rng`` (resume), or fresh ones, with the starting weights of ``init_from``
+        loaded into ``learner`` (a new run)."""
         if self.checkpoint is not None:
             path = self.checkpoint_path
             check_recorded(self.checkpoint, path, env, self.config.ddqn)
@@ -77,9 +77,9 @@ class RunFolder:
                 raise CheckpointError(
                     f"{str(path)!r} does not fit the run in {str(self.run_dir)!r}: {err}"
                 ) from err
-            vars(state).update(vars(restored))
-            state.resumes += 1
-        elif self.config.init_from is not None:
+            restored.resumes += 1
+            return restored
+        if self.config.init_from is not None:
             source = load_checkpoint(self.config.init_from)
             try:
                 learner.init_weights(source["learner"])
@@ -87,6 +87,7 @@ class RunFolder:
                 raise CheckpointError(
                     f"--init-from {str(self.config.init_from)!r} cannot start this run: {err}"
                 ) from err
+        return RunState()
 
     def make_teacher(self, env: EnvConfig) -> tuple[Any, np.random.Generator | None]:
         """The static task's teacher and its own generator (restored on resume)."""
@@ -181,15 +182,7 @@ def _resumed_config(cli: TrainConfig, run_dir: Path) -> TrainConfig:
                 f"with --resume only {allowed} may change"
             )
     changes.setdefault("total_steps", saved.planned_steps)
-    return TrainConfig.merged(saved, _nested(changes))
-
-
-def _nested(flat: Mapping[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for name, value in flat.items():
-        section, _, field = name.rpartition(".")
-        (out.setdefault(section, {}) if section else out)[field] = value
-    return out
+    return TrainConfig.merged(saved, nested_fields(changes))
 
 
 def run_files(run: Any, device: str) -> None:
