@@ -18,7 +18,11 @@ Random actions, observations included:
 - the training loop end to end (CPU network, default options, the env copies stepped in
   their own thread): env steps/s, updates/s and the share of the round each side is
   busy (no reference: the loop has one form);
-- the time to render and write a GIF.
+- the time to render and write a GIF;
+- with ``--learning-minutes M``: the time each recipe of ``--learning-recipes`` takes to
+  first validate at fixed levels (static 0.85, 0.90 and 0.92 of the K = 8 optimum;
+  patrol S = 0.72 and 0.70), each trained from scratch for up to M minutes, one run at a
+  time (:mod:`evaluation.time_to_level`), with its env steps/s and updates/s.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ import numpy as np
 import tyro
 
 import swarm_patrol
+from evaluation import time_to_level
 from swarm_patrol.render import write_gif
 from swarm_patrol.vector import BatchedSwarmPatrol
 
@@ -70,6 +75,14 @@ class Args:
     training_rounds: int = 3
     """Rounds (16 copies x 128 steps each) of each training figure (0 skips them); the
     last round's rates count (the first ones hold the replay warm-up)."""
+    learning_minutes: float = 0.0
+    """Also train each of learning_recipes from scratch for up to this many minutes and
+    report when each first validates at the fixed levels (evaluation.time_to_level;
+    0 skips it: it takes the recipes' minutes one after the other)."""
+    learning_recipes: list[str] = dataclasses.field(
+        default_factory=lambda: list(time_to_level.Args().recipes)
+    )
+    """Recipes the time-to-level figure trains, in this order."""
     seed: int = 0
 
 
@@ -344,6 +357,12 @@ def main(args: Args) -> None:
         print(
             f"GIF of {args.gif_frames} frames (N=4, with env steps): render {rendered:.1f} s, "
             f"write {written:.1f} s, total {rendered + written:.1f} s"
+        )
+    if args.learning_minutes:
+        time_to_level.main(
+            time_to_level.Args(
+                recipes=args.learning_recipes, minutes=args.learning_minutes, seed=args.seed + 1
+            )
         )
 
 

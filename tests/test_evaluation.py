@@ -258,6 +258,7 @@ ENTRY_POINTS = (
     "benchmark",
     "families",
     "round_profile",
+    "time_to_level",
 )
 
 

@@ -1,4 +1,4 @@
-"""Double-DQN agents for swarm_patrol (paper sec. 2.1, 3.4; docs/design.md section 8).
+"""Q-learning drones: Double DQN (paper sec. 2.1, 3.4) and PQN (docs/design.md section 8).
 
 Only numpy and torch are needed: evaluation code can load a trained policy
 (:func:`load_policy`) without the training scripts or the environment.
@@ -14,9 +14,10 @@ from swarm_patrol.agents.ddqn import (
     soft_update_,
     td_loss,
 )
-from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN, masked_q
+from swarm_patrol.agents.learner import MultiDroneDDQN
 from swarm_patrol.agents.networks import (
     NETWORKS,
+    CpuLayerNormQNetwork,
     CpuQNetwork,
     PaperQNetwork,
     QEnsemble,
@@ -34,15 +35,21 @@ from swarm_patrol.agents.policy import (
     load_policy,
     save_checkpoint,
 )
+from swarm_patrol.agents.pqn import MultiDronePQN, PQNConfig, q_lambda_returns
+from swarm_patrol.agents.q_learner import WEIGHTS, DroneQLearner, masked_q
 from swarm_patrol.agents.replay import ReplayMemory, ReplaySample
 
 __all__ = [
     "NETWORKS",
     "WEIGHTS",
     "CheckpointError",
+    "CpuLayerNormQNetwork",
     "CpuQNetwork",
     "DDQNConfig",
+    "DroneQLearner",
     "MultiDroneDDQN",
+    "MultiDronePQN",
+    "PQNConfig",
     "PaperQNetwork",
     "Policy",
     "QEnsemble",
@@ -60,6 +67,7 @@ __all__ = [
     "load_policy",
     "make_q_network",
     "masked_q",
+    "q_lambda_returns",
     "save_checkpoint",
     "soft_update_",
     "td_loss",

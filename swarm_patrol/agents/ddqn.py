@@ -64,7 +64,7 @@ class DDQNConfig:
     """Hyper-parameters of the Double DQN learner; validated, JSON round-trip.
 
     Attributes:
-        network: Q-network architecture, ``"paper"`` or ``"cpu"`` (see networks.py).
+        network: Q-network architecture, ``"paper"``, ``"cpu"`` or ``"cpu_ln"`` (networks.py).
         gamma: Discount factor in [0, 1].
         lr: Adam learning rate, > 0.
         batch_size: Mini-batch size per network and gradient step, >= 1.
@@ -86,7 +86,7 @@ class DDQNConfig:
             leaves eq. 12 as it is.
     """
 
-    network: Literal["paper", "cpu"] = "paper"
+    network: Literal["paper", "cpu", "cpu_ln"] = "paper"
     gamma: float = 0.9
     lr: float = 3e-4
     batch_size: int = 32
@@ -299,11 +299,28 @@ def gradient_step(
         gradient 2-norm before clipping).
     """
     loss, q_taken = ddqn_loss(online, target, batch, config, constant_channels)
+    return descend(loss, q_taken, online, optimizer, config.grad_clip)
+
+
+def descend(
+    loss: torch.Tensor,
+    q_taken: torch.Tensor,
+    net: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    grad_clip: float | None,
+) -> dict[str, float]:
+    """Backpropagate ``loss``, clip the gradients' global norm to ``grad_clip`` (None: no
+    clipping) and step ``optimizer``: the end of every learner's gradient step.
+
+    Returns:
+        ``loss``, ``q_mean`` (the mean of ``q_taken``, the Q(s, a) the loss compared)
+        and ``grad_norm`` (global gradient 2-norm before clipping).
+    """
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
-    params = [p for p in online.parameters() if p.grad is not None]
-    if config.grad_clip is not None:
-        grad_norm = torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
+    params = [p for p in net.parameters() if p.grad is not None]
+    if grad_clip is not None:
+        grad_norm = torch.nn.utils.clip_grad_norm_(params, grad_clip)
     else:
         grad_norm = torch.linalg.vector_norm(
             torch.stack([torch.linalg.vector_norm(p.grad) for p in params])

@@ -103,9 +103,24 @@ class CpuQNetwork(nn.Module):
         return self.layers(obs)
 
 
+class CpuLayerNormQNetwork(CpuQNetwork):
+    """:class:`CpuQNetwork` with a LayerNorm after its 512-unit layer (before the ReLU).
+
+    For learners without a target network (PQN, :mod:`swarm_patrol.agents.pqn`):
+    normalising the last hidden layer bounds how far one update can move the
+    bootstrapped values the next targets are made of. 1,024 more parameters.
+    """
+
+    def __init__(self, in_channels: int = 2, n_actions: int = N_ACTIONS) -> None:
+        super().__init__(in_channels, n_actions)
+        layers = list(self.layers)
+        self.layers = nn.Sequential(*layers[:6], nn.LayerNorm(512), *layers[6:])
+
+
 NETWORKS: dict[str, Callable[[int, int], nn.Module]] = {
     "paper": PaperQNetwork,
     "cpu": CpuQNetwork,
+    "cpu_ln": CpuLayerNormQNetwork,
 }
 """Registry of Q-network architectures by name (``DDQNConfig.network``)."""
 

@@ -42,8 +42,8 @@ import numpy as np
 import torch
 
 from swarm_patrol.agents.ddqn import DDQNConfig
-from swarm_patrol.agents.learner import WEIGHTS, MultiDroneDDQN, masked_q
 from swarm_patrol.agents.networks import OBS_SIZE, QEnsemble, QNetworkStack
+from swarm_patrol.agents.q_learner import WEIGHTS, DroneQLearner, masked_q, policy_state
 from swarm_patrol.atomic import atomic_write
 
 CHECKPOINT_FORMAT = "swarm_patrol.agents.checkpoint"
@@ -133,7 +133,7 @@ def _write(
 
 def save_checkpoint(
     path: str | os.PathLike[str],
-    learner: MultiDroneDDQN,
+    learner: DroneQLearner,
     env_config: Mapping[str, Any] | None = None,
     extra: Mapping[str, Any] | None = None,
     include_replay: bool = False,
@@ -236,7 +236,7 @@ def export_policy(
         CheckpointError: If ``source`` is not a readable checkpoint.
     """
     data = load_checkpoint(source)
-    learner = MultiDroneDDQN.policy_state(data["learner"])
+    learner = policy_state(data["learner"])
     if "ensemble" in data["learner"]:
         learner["ensemble"] = data["learner"]["ensemble"]
     return _write(destination, learner, data["env_config"], {**data["extra"], **(extra or {})})
@@ -326,7 +326,7 @@ def average_policies(
         for k in online
     }
     newest = max(loaded, key=lambda item: _env_steps(item[1]))[1]
-    learner = MultiDroneDDQN.policy_state(newest["learner"]) | {"online": mean}
+    learner = policy_state(newest["learner"]) | {"online": mean}
     record = [{"file": str(path), "env_steps": _env_steps(data)} for path, data in loaded]
     own = {**newest["extra"], "averaged_from": record, **(extra or {})}
     return _write(destination, learner, first["env_config"], own)
@@ -361,7 +361,7 @@ def ensemble_policies(
     loaded = _load_compatible(sources, "ensemble")
     first = loaded[0][1]
     members = [d["learner"]["online"] for _, d in loaded]
-    learner = MultiDroneDDQN.policy_state(first["learner"]) | {
+    learner = policy_state(first["learner"]) | {
         "online": members[0],
         "ensemble": members,
     }
@@ -467,11 +467,11 @@ class Policy:
 
     @classmethod
     def from_learner(
-        cls, learner: MultiDroneDDQN, device: torch.device | str | None = None
+        cls, learner: DroneQLearner, device: torch.device | str | None = None
     ) -> Policy:
         """A greedy snapshot of ``learner``'s current online networks (their weights
         alone: no optimiser, generator or replay state is read or copied); its Q-values
-        are those of :meth:`MultiDroneDDQN.q_values`, bit for bit, on the same device.
+        are those of :meth:`DroneQLearner.q_values`, bit for bit, on the same device.
 
         Args:
             learner: The learner.

@@ -2,8 +2,10 @@
 
 A run's options nest by what they configure: the task (drones, mode, map, observation)
 at the top, the learner's hyper-parameters in ``ddqn`` (a
-:class:`~swarm_patrol.agents.DDQNConfig`, with the CPU defaults of :data:`CPU_DDQN`),
-the static task's teacher in ``teacher``, validation in ``eval`` and where and how the
+:class:`~swarm_patrol.agents.DDQNConfig`, with the CPU defaults of :data:`CPU_DDQN`; the
+Q-learning settings both learners share) and ``pqn`` (a
+:class:`~swarm_patrol.agents.PQNConfig`, read with ``algo="pqn"`` only), the static task's
+teacher in ``teacher``, validation in ``eval`` and where and how the
 run is written in ``run``. Each dataclass validates its own fields; :class:`TrainConfig`
 checks the rules that join them. The command line keeps flat flags (``--gamma``,
 ``--teacher optimum``, ``--eval-every``): each flag names one field of one sub-config.
@@ -22,7 +24,7 @@ import numpy as np
 import tyro
 
 from swarm_patrol import seeds
-from swarm_patrol.agents import WEIGHTS, DDQNConfig
+from swarm_patrol.agents import WEIGHTS, DDQNConfig, PQNConfig
 from swarm_patrol.config import MODES, EnvConfig
 from swarm_patrol.teacher import TEACHERS
 
@@ -184,6 +186,7 @@ class RunConfig:
 #: The sub-configs of :class:`TrainConfig`, by field name.
 SECTIONS: dict[str, type] = {
     "ddqn": DDQNConfig,
+    "pqn": PQNConfig,
     "teacher": TeacherConfig,
     "eval": EvalConfig,
     "run": RunConfig,
@@ -201,6 +204,11 @@ class TrainConfig:
     paper's own.
     """
 
+    algo: Literal["ddqn", "pqn"] = "ddqn"
+    """The learner: 'ddqn', Double DQN with a replay memory and a target network (the
+    paper); 'pqn', Q(lambda) from short rollouts of every env copy, no replay or target
+    network (swarm_patrol.agents.pqn; its own options are q_lambda, rollout_steps and
+    epochs)."""
     n_drones: int = 1
     """Number of drones N sharing one map (1 is the paper)."""
     weights: Literal["shared", "independent"] = "shared"
@@ -247,6 +255,7 @@ class TrainConfig:
     (those no range blocks), as the evaluation suites fly a policy; False: every action
     (the paper)."""
     ddqn: DDQNConfig = dataclasses.field(default_factory=lambda: CPU_DDQN)
+    pqn: PQNConfig = dataclasses.field(default_factory=PQNConfig)
     teacher: TeacherConfig = dataclasses.field(default_factory=TeacherConfig)
     eval: EvalConfig = dataclasses.field(default_factory=EvalConfig)
     run: RunConfig = dataclasses.field(default_factory=RunConfig)
@@ -274,10 +283,22 @@ class TrainConfig:
                 f"EvalConfig.burn_in ({self.eval.burn_in}) must be < the validation steps "
                 f"({self.validation_steps})"
             )
+        if self.algo == "pqn":
+            self._check_pqn()
         if self.env_config is None:  # a bad environment option fails before any work
             self.make_env_config()
 
+    def _check_pqn(self) -> None:
+        """The rules that join PQN's options to the others."""
+        if self.episode_length % self.pqn.rollout_steps:
+            raise ValueError(
+                f"PQNConfig.rollout_steps ({self.pqn.rollout_steps}) must divide "
+                f"episode_length ({self.episode_length}): checkpoints fall between rounds, "
+                "and a rollout must not be cut by one"
+            )
+
     def _check_types(self) -> None:
+        check_choice("TrainConfig", "algo", self.algo, ("ddqn", "pqn"))
         check_int("TrainConfig", "n_drones", self.n_drones)
         check_choice("TrainConfig", "weights", self.weights, WEIGHTS)
         check_choice("TrainConfig", "mode", self.mode, MODES)
@@ -358,7 +379,7 @@ class TrainConfig:
         out: dict[str, Any] = {}
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if field.name == "ddqn":
+            if field.name in ("ddqn", "pqn"):
                 value = value.to_dict()
             elif field.name in SECTIONS:
                 value = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)}

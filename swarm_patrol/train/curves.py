@@ -69,3 +69,32 @@ def plot_learning_curve(
     save_figure_atomic(fig, out)
     plt.close(fig)
     return out
+
+
+def reached(value: float, level: float, mode: str) -> bool:
+    """Whether a validation score is at ``level`` or better: a static run's best CTOR
+    over the optimum rises to it, a dynamic run's coverage score falls to it."""
+    return value >= level if mode == "static" else value <= level
+
+
+def time_to_levels(
+    run_dir: str | os.PathLike[str], levels: list[float]
+) -> dict[float, tuple[float, int] | None]:
+    """When a run's validation first reached each of ``levels``: (minutes of the run's
+    own clock, validations included; environment steps), or None if it never did.
+
+    The minutes are ``speed.csv``'s ``elapsed_s`` at the validated round: wall-clock time,
+    so they depend on the machine and on what else ran beside the run.
+    """
+    run_dir = Path(run_dir)
+    mode = json.loads((run_dir / "config.json").read_text())["train"]["mode"]
+    key = validation_column(mode)
+    elapsed = {r["env_steps"]: r["elapsed_s"] for r in read_metrics(run_dir / "speed.csv")}
+    rows = [r for r in read_metrics(run_dir / "metrics.csv") if r[key] is not None]
+    out: dict[float, tuple[float, int] | None] = {}
+    for level in levels:
+        hit = next((r for r in rows if reached(r[key], level, mode)), None)
+        out[level] = (
+            None if hit is None else (elapsed[hit["env_steps"]] / 60.0, int(hit["env_steps"]))
+        )
+    return out

@@ -19,6 +19,9 @@ from swarm_patrol.train.recipes import read_recipe
 _COMMAND_SKIP = ("run.out", "run.run_name", "run.resume", "run.progress", "run.recipe")
 _RECORDS = ("config.json", "metrics.csv", "speed.csv", "validation.json")
 
+#: How an exported README names each learner (``TrainConfig.algo``).
+LEARNER_NAMES = {"ddqn": "Double DQN", "pqn": "PQN (Q(lambda), no replay or target network)"}
+
 
 def train_command(config: TrainConfig) -> str:
     """The ``python -m training.train`` command line of ``config``: its recipe (if it
@@ -137,7 +140,8 @@ def _readme(
     stopped = config.run.time_limit is not None and reached < config.planned_steps
     lines = [
         f"# {name}\n",
-        f"Double DQN, {config.n_drones} drone(s), {config.mode} maps, {config.weights} weights, "
+        f"{LEARNER_NAMES[config.algo]}, {config.n_drones} drone(s), {config.mode} maps, "
+        f"{config.weights} weights, "
         f"`{config.ddqn.network}` network; trained on random maps from the training seed split.\n",
         "Trained with:\n",
         f"```\n{command}\n```\n",

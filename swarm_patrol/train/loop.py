@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from swarm_patrol import seeds
-from swarm_patrol.agents import DDQNConfig, MultiDroneDDQN
+from swarm_patrol.agents import DDQNConfig, DroneQLearner, MultiDroneDDQN, MultiDronePQN
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.train.callbacks import Callback, CallbackList, default_callbacks
 from swarm_patrol.train.checkpoints import RunCheckpoints, RunState, learner_config
@@ -55,7 +55,7 @@ class Run:
     run_dir: Path
     resuming: bool
     env_config: EnvConfig
-    learner: MultiDroneDDQN
+    learner: DroneQLearner
     state: RunState
     rng: np.random.Generator
     threads: int
@@ -151,6 +151,27 @@ def resolve_device(device: str) -> torch.device:
     return torch.device(device)
 
 
+def make_learner(
+    config: TrainConfig,
+    env_config: EnvConfig,
+    device: torch.device,
+    seq: np.random.SeedSequence,
+) -> DroneQLearner:
+    """The learner of ``config.algo`` for the env's channels, seeded from ``seq``."""
+    seed = int(seq.generate_state(1, dtype=np.uint64)[0])
+    shape = (config.n_drones, env_config.n_channels)
+    if config.algo == "pqn":
+        return MultiDronePQN(
+            *shape, config.ddqn, config.pqn, weights=config.weights, device=device, seed=seed,
+            constant_channels=env_config.constant_channels,
+        )  # fmt: skip
+    return MultiDroneDDQN(
+        *shape, config.ddqn, weights=config.weights, device=device, seed=seed,
+        constant_channels=env_config.constant_channels,
+        binary_channels=env_config.binary_channels,
+    )  # fmt: skip
+
+
 def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
@@ -168,16 +189,7 @@ def _start(folder: RunFolder, callbacks: list[Callback]) -> Run:
     env_config = config.make_env_config(
         None if folder.fixed_map is None else folder.fixed_map.shape
     )
-    learner = MultiDroneDDQN(
-        config.n_drones,
-        env_config.n_channels,
-        config.ddqn,
-        weights=config.weights,
-        device=device,
-        seed=int(learner_seq.generate_state(1, dtype=np.uint64)[0]),
-        constant_channels=env_config.constant_channels,
-        binary_channels=env_config.binary_channels,
-    )
+    learner = make_learner(config, env_config, device, learner_seq)
     rng = np.random.default_rng(run_seq)
     state = folder.restore(learner, rng, env_config)
     envs = BatchedSwarmPatrol(
@@ -195,7 +207,8 @@ def _start(folder: RunFolder, callbacks: list[Callback]) -> Run:
     )  # fmt: skip
     run.teacher, run.teacher_rng = folder.make_teacher(env_config)
     run.start_steps = learner.env_steps
-    run.refill = len(learner.replays[0]) == 0 and run.start_steps > 0
+    # A Double DQN run resumed without its replay refills it before learning again.
+    run.refill = config.algo == "ddqn" and len(learner.replays[0]) == 0 and run.start_steps > 0
     run.gate = dataclasses.replace(
         config.ddqn, learning_starts=run.start_steps + config.ddqn.learning_starts
     )

@@ -23,7 +23,7 @@ def _recorded(model: str) -> dict:
 
 
 def test_every_named_recipe_loads_and_records_its_name() -> None:
-    assert recipe_names() == ["paper", "patrol", "static", "swarm"]
+    assert recipe_names() == ["paper", "patrol", "patrol_pqn", "static", "static_pqn", "swarm"]
     for name in recipe_names():
         config = read_recipe(name)
         assert config.run.recipe == name
