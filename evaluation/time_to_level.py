@@ -164,7 +164,8 @@ def _read_row(path: Path) -> dict[str, Any]:
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The rows as a Markdown table; a level not reached reads '> {the run's budget}'."""
-    columns = sorted({k for r in rows for k in r if k.startswith("min_to_")}, key=_level_key)
+    # Levels in the order the rows list them: static ones rising, patrol ones falling.
+    columns = list(dict.fromkeys(k for r in rows for k in r if k.startswith("min_to_")))
     head = ["recipe", "algo", "env steps/s", "updates/s", *(c[7:] for c in columns)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -178,10 +179,6 @@ def table(rows: list[dict[str, Any]]) -> str:
                 cells.append(f"{r[c]:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def _level_key(column: str) -> tuple[float]:
-    return (float(column[len("min_to_") :]),)
 
 
 def write_csv(rows: list[dict[str, Any]], path: Path) -> None:

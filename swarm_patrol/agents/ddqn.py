@@ -142,11 +142,17 @@ class DDQNConfig:
         Raises:
             ValueError: On unknown fields or invalid values.
         """
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"DDQNConfig has no fields {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        return strict_config(cls, data)
+
+
+def strict_config(kind: type, data: Mapping[str, Any]) -> Any:
+    """The dataclass ``kind`` built from ``data``, refusing unknown fields by name (the
+    dataclass validates the values); missing fields take their defaults."""
+    known = {f.name for f in dataclasses.fields(kind)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"{kind.__name__} has no fields {unknown}; known: {sorted(known)}")
+    return kind(**data)
 
 
 def epsilon_at(step: int, eps_start: float, eps_end: float, eps_decay: float) -> float:

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from swarm_patrol.agents.ddqn import DDQNConfig, descend, td_loss
+from swarm_patrol.agents.ddqn import DDQNConfig, descend, strict_config, td_loss
 from swarm_patrol.agents.networks import N_ACTIONS, q_forward
 from swarm_patrol.agents.q_learner import DroneQLearner, policy_state
 from swarm_patrol.agents.replay import Transitions, allowed_actions
@@ -78,11 +78,7 @@ class PQNConfig:
         Raises:
             ValueError: On unknown fields or invalid values.
         """
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"PQNConfig has no fields {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        return strict_config(cls, data)
 
 
 def q_lambda_returns(
