@@ -278,24 +278,7 @@ class MultiDroneDDQN(DroneQLearner):
     def _check_fits(self, state: Mapping[str, Any]) -> None:
         """Raise ValueError unless ``state`` has this code's version and was made by a
         learner of this structure and replay layout."""
-        if state.get("version") != STATE_VERSION:
-            raise ValueError(
-                f"state has learner version {state.get('version')!r}; this code reads "
-                f"version {STATE_VERSION}"
-            )
-        mine = (self.n_drones, self.in_channels, self.n_actions, self.weights, self.config.network)
-        theirs = (
-            state["n_drones"],
-            state["in_channels"],
-            state["n_actions"],
-            state["weights"],
-            state["config"]["network"],
-        )
-        if mine != theirs:
-            raise ValueError(
-                "state is for (n_drones, in_channels, n_actions, weights, network) = "
-                f"{theirs}, this learner is {mine}"
-            )
+        self._check_structure(state, STATE_VERSION)
         layout = (tuple(state["constant_channels"]), tuple(state["binary_channels"]))
         if layout != (self.constant_channels, self.binary_channels):
             raise ValueError(

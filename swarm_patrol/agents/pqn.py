@@ -34,7 +34,7 @@ import torch
 from swarm_patrol.agents.ddqn import DDQNConfig, descend, strict_config, td_loss
 from swarm_patrol.agents.networks import N_ACTIONS, q_forward
 from swarm_patrol.agents.q_learner import DroneQLearner, policy_state
-from swarm_patrol.agents.replay import Transitions, allowed_actions
+from swarm_patrol.agents.replay import Transitions, allowed_actions, check_channels
 
 #: Version of :meth:`MultiDronePQN.state_dict`'s layout.
 PQN_STATE_VERSION = 1
@@ -173,8 +173,8 @@ class MultiDronePQN(DroneQLearner):
     ) -> None:
         super().__init__(n_drones, in_channels, config, weights, device, seed, n_actions)
         self.pqn = pqn if pqn is not None else PQNConfig()
-        constant = sorted(set(int(c) for c in constant_channels))
-        if any(not 0 < c < in_channels for c in constant):
+        constant = check_channels("constant_channels", constant_channels, in_channels)
+        if 0 in constant:  # channel 0 is the map
             raise ValueError(f"constant_channels {constant} out of range (0, {in_channels})")
         self.constant_channels: tuple[int, ...] = tuple(constant)
         self.binary_channels: tuple[int, ...] = ()
@@ -354,19 +354,7 @@ class MultiDronePQN(DroneQLearner):
             )
         if not state.get("resumable", True):
             raise ValueError("state holds only policy weights (saved with resumable=False)")
-        if state.get("version") != PQN_STATE_VERSION:
-            raise ValueError(
-                f"state has PQN version {state.get('version')!r}; this code reads "
-                f"version {PQN_STATE_VERSION}"
-            )
-        mine = (self.n_drones, self.in_channels, self.n_actions, self.weights, self.config.network)
-        theirs = tuple(state[k] for k in ("n_drones", "in_channels", "n_actions", "weights"))
-        theirs += (state["config"]["network"],)
-        if mine != theirs:
-            raise ValueError(
-                "state is for (n_drones, in_channels, n_actions, weights, network) = "
-                f"{theirs}, this learner is {mine}"
-            )
+        self._check_structure(state, PQN_STATE_VERSION)
         self.online.load_stacked_state(state["online"])
         for opt, opt_state in zip(self.optimizers, state["optimizers"], strict=True):
             opt.load_state_dict(opt_state)

@@ -321,3 +321,20 @@ class DroneQLearner:
 
     def _after_init_weights(self) -> None:
         """What a subclass must update once the online weights were replaced."""
+
+    def _check_structure(self, state: Mapping[str, Any], version: int) -> None:
+        """Raise ValueError unless ``state`` has the state layout ``version`` and was made
+        by a learner of this structure (drones, channels, actions, weights, network)."""
+        if state.get("version") != version:
+            raise ValueError(
+                f"state has learner version {state.get('version')!r}; this code reads "
+                f"version {version}"
+            )
+        mine = (self.n_drones, self.in_channels, self.n_actions, self.weights, self.config.network)
+        theirs = tuple(state[k] for k in ("n_drones", "in_channels", "n_actions", "weights"))
+        theirs += (state["config"]["network"],)
+        if mine != theirs:
+            raise ValueError(
+                "state is for (n_drones, in_channels, n_actions, weights, network) = "
+                f"{theirs}, this learner is {mine}"
+            )

@@ -181,7 +181,7 @@ def _check_values(batch: Transitions, n_actions: int) -> None:
             )
 
 
-def _channels(name: str, channels: Sequence[int], n_channels: int) -> list[int]:
+def check_channels(name: str, channels: Sequence[int], n_channels: int) -> list[int]:
     """``channels`` sorted without repeats, checked to be ints in ``[0, n_channels)``."""
     values = list(channels) if isinstance(channels, (Sequence, np.ndarray)) else None
     if (
@@ -227,10 +227,10 @@ class ReplayMemory:
             raise ValueError(f"n_actions must be an int in [1, {MAX_ACTIONS}], got {n_actions!r}")
         if not 1 <= n_actions <= MAX_ACTIONS:
             raise ValueError(f"n_actions must be an int in [1, {MAX_ACTIONS}], got {n_actions!r}")
-        constant = _channels("constant_channels", constant_channels, n_channels)
+        constant = check_channels("constant_channels", constant_channels, n_channels)
         if binary_channels is None:
             binary_channels = [c for c in range(1, n_channels) if c not in constant]
-        binary = _channels("binary_channels", binary_channels, n_channels)
+        binary = check_channels("binary_channels", binary_channels, n_channels)
         if set(binary) & set(constant):
             raise ValueError(
                 f"channels {sorted(set(binary) & set(constant))} cannot be both binary and constant"
