@@ -167,6 +167,7 @@ def test_static_by_family_against_its_runs(tmp_path: Path) -> None:
     randoms = {r["family"]: float(r["ratio_k8"]) for r in table if r["policy"] == "greedy"}
     worst = min(randoms, key=randoms.get)
     assert f"on **{worst}** (the worst family)" in report.split("## By map family")[1]
+    assert "](families.png)" in report and (out / "families.png").stat().st_size > 1000
 
 
 def _write_maps(folder: Path) -> None:
@@ -325,3 +326,42 @@ def test_view_distance_and_distance_bins_by_hand() -> None:
         {"optimum_distance": 200.0, "r": float("nan")},  # optimum 0: left out
     ]
     assert by_distance(rows, "r") == ["2: 0.8000, 0.500", "-", "1: 0.9000, 0.000", "-", "-"]
+
+
+def test_training_and_held_out_families_are_told_apart(tmp_path: Path) -> None:
+    """A checkpoint's saved map_family decides each family's side; the protocol table
+    averages per-family means with each family weighted equally and names the worst."""
+    from swarm_patrol.agents import save_checkpoint
+    from swarm_patrol.agents.ddqn import DDQNConfig
+    from swarm_patrol.agents.learner import MultiDroneDDQN
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.eval import by_family
+    from swarm_patrol.eval.policies import training_families
+
+    learner = MultiDroneDDQN(1, 2, DDQNConfig(network="cpu"), seed=0)
+    trained = EnvConfig(map_family=("roads", "points")).to_dict()
+    path = save_checkpoint(tmp_path / "p.pt", learner, trained)
+    assert training_families(str(path)) == ("roads", "points")
+    old = save_checkpoint(tmp_path / "old.pt", learner, EnvConfig().to_dict())
+    assert training_families(str(old)) == ("blobs",)
+    assert training_families("greedy") == ()
+    table = [
+        {"family": f, "policy": p, "ratio": v}
+        for f, p, v in [("roads", "a", 0.9), ("points", "a", 0.7), ("rasters", "a", 0.8),
+                        ("terrain", "a", 0.6), ("roads", "b", 0.5), ("rasters", "b", 0.4)]
+    ]  # fmt: skip
+    by_family.mark_protocol(table, ("roads", "points"))
+    assert [r["protocol"] for r in table] == ["training", "training", "held-out", "held-out",
+                                              "training", "held-out"]  # fmt: skip
+    rows = by_family.protocol_rows(table, "ratio", higher_is_better=True)
+    assert [(r["policy"], r["families"], r["count"], r["worst"]) for r in rows] == [
+        ("a", "training", 2, "points"), ("a", "held-out", 2, "terrain"),
+        ("b", "training", 1, "roads"), ("b", "held-out", 1, "rasters"),
+    ]  # fmt: skip
+    assert [r["ratio"] for r in rows] == pytest.approx([0.8, 0.7, 0.5, 0.4])
+    assert rows[1]["worst_ratio"] == pytest.approx(0.6)
+    lower = by_family.protocol_rows(table, "ratio", higher_is_better=False)
+    assert lower[0]["worst"] == "roads"
+    untouched = [{"family": "roads", "policy": "greedy", "ratio": 0.5}]
+    by_family.mark_protocol(untouched, ())
+    assert "protocol" not in untouched[0]

@@ -23,6 +23,7 @@ import torch
 from swarm_patrol import seeds
 from swarm_patrol.agents import CheckpointError, load_checkpoint, load_policy
 from swarm_patrol.agents.learner import MultiDroneDDQN
+from swarm_patrol.core.maps import random_relevance_map
 from swarm_patrol.env import parallel_env
 from swarm_patrol.train import (
     METRIC_FIELDS,
@@ -301,6 +302,50 @@ def test_validation_maps_never_overlap_training_maps() -> None:
     assert chosen[0] == seeds.VALIDATION.start and all(s not in seeds.TRAIN for s in chosen)
     drawn = seeds.training_map_seeds(np.random.default_rng(0), 10_000)
     assert set(drawn.tolist()).isdisjoint(chosen)
+
+
+def test_validation_flies_the_training_families_in_turn(tmp_path: Path) -> None:
+    """Map i of validation is validation seed i in family i mod F of the training env, and
+    validation.json records them; a blob-only env validates on the blob maps it always did."""
+    families = ("roads", "points", "blobs")
+    (tmp_path / "env.json").write_text(json.dumps({"map_family": list(families)}))
+    config = TrainConfig.from_dict(
+        {"env_config": str(tmp_path / "env.json"), "eval": {"maps": 5, "starts": 1}}
+    )
+    validator = Validator(config, config.make_env_config(), None)
+    expected = ["roads", "points", "blobs", "roads", "points"]
+    assert validator.describe()["map_families"] == expected
+    for seed, family, relevance in zip(validator.map_seeds, expected, validator.maps, strict=True):
+        assert np.array_equal(relevance, random_relevance_map((100, 100), seed, family=family))
+    plain = TrainConfig.from_dict({"eval": {"maps": 2, "starts": 1}})
+    blobs = Validator(plain, plain.make_env_config(), None)
+    assert blobs.describe()["map_families"] == ["blobs", "blobs"]
+    assert np.array_equal(blobs.maps[1], random_relevance_map((100, 100), seeds.VALIDATION[1]))
+
+
+def test_select_top_shares_its_maps_out_among_a_runs_families(tmp_path: Path) -> None:
+    """A run on roads and points is selected on --maps 2 = one validation map of each (the
+    patrol suite's figure over them), not on blob maps."""
+    from evaluation import patrol
+    from training.select_top import main as select_main
+
+    (tmp_path / "env.json").write_text(
+        json.dumps({"mode": "dynamic", "map_family": ["roads", "points"]})
+    )
+    env = str(tmp_path / "env.json")
+    run = train(
+        tiny(tmp_path, "fam", mode="dynamic", env_config=env, eval_burn_in=5, total_steps=100)
+    )
+    assert select_main([str(run), "--maps", "2"]) == 0
+    row = next(r for r in rows(run / "selection.csv") if r["checkpoint"] == "best.pt")
+    argv = ["--policy", str(run / "checkpoints" / "best.pt"), "--split", "validation"]
+    argv += ["--maps", "1", "--families", "roads", "points", "--out"]
+    patrol.main([*argv, str(tmp_path / "fam_suite")])
+    summary = rows(tmp_path / "fam_suite" / "summary.csv")[0]  # the policy's row
+    assert float(row["score"]) == pytest.approx(float(summary["mean_S"]), rel=1e-12)
+    patrol.main([*argv[:6], "--out", str(tmp_path / "blob_suite")])
+    blobs = rows(tmp_path / "blob_suite" / "summary.csv")[0]
+    assert float(blobs["mean_S"]) != pytest.approx(float(row["score"]), rel=1e-6)
 
 
 # Other tasks ----------------------------------------------------------------------------

@@ -4,7 +4,8 @@ Training picks ``best.pt`` on its own few validation runs (``--eval-maps``, 16 b
 default), and the best of some forty checkpoints scored on 16 maps is partly luck. With
 ``--keep-top K`` the run also kept its K best networks (``checkpoints/top/``); this
 command flies each of them (and ``best.pt``, if not among them) on the first ``--maps``
-maps of the validation split (never the test split) with the evaluation suite the run's
+maps of the validation split (never the test split; shared out among the run's map
+families when it trained on several) with the evaluation suite the run's
 task belongs to (``patrol``: one drone on a dynamic map; ``static``: best CTOR against
 the exact K = 8 optimum), writes ``RUN/selection.csv`` (atomically) and prints the
 ranking and the command that exports the winner.
@@ -27,6 +28,7 @@ from pathlib import Path
 import tyro
 
 from swarm_patrol.agents import average_policies, load_checkpoint
+from swarm_patrol.config import EnvConfig
 from swarm_patrol.eval.args import PatrolArgs, StaticArgs
 from swarm_patrol.eval.patrol import run_patrol
 from swarm_patrol.eval.static import run_static
@@ -78,11 +80,15 @@ def candidates(run: Path, config: TrainConfig, best: int | None = None) -> list[
 
 def score(run: Path, name: str, config: TrainConfig, args: Args, scratch: Path) -> float:
     """The suite's figure for one checkpoint: mean S (dynamic) or mean fraction of the
-    K = 8 optimum (static)."""
+    K = 8 optimum (static), on blob maps or, for a run on several map families, on an
+    equal share of ``--maps`` in each of its families (the ones it trained on)."""
+    recorded = json.loads((run / "config.json").read_text())["env"]
+    families = EnvConfig.from_dict(recorded).map_families
     common = dict(
         policy=str(run / "checkpoints" / name),
         split="validation",
-        maps=args.maps,
+        maps=math.ceil(args.maps / len(families)),
+        families=families if families != ("blobs",) else (),
         workers=args.workers,
         out=scratch,
         overwrite=True,

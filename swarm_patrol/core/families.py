@@ -42,6 +42,14 @@ MIXABLE = ("blobs", "roads", "outlines", "parcels", "points", "terrain")
 #: The real rasters of the ``rasters`` family: files of matplotlib's ``sample_data``.
 RASTERS = ("grace_hopper.jpg", "jacksboro_fault_dem.npz", "topobathy.npz", "s1045.ima.gz")
 
+#: The leave-family-out protocol (docs/maps.md): the shipped policies train and are
+#: selected on TRAINING_FAMILIES only and meet HELD_OUT_FAMILIES first in the test suites.
+#: The held-out ones hold the real rasters, a geometric family (outlines), the noise
+#: family and the mixture (whose components include outlines and terrain, so that no
+#: training map ever holds a held-out family's structure).
+TRAINING_FAMILIES = ("blobs", "roads", "parcels", "points")
+HELD_OUT_FAMILIES = ("outlines", "terrain", "mixture", "rasters")
+
 #: Exact K = 8 optimum CTOR (``swarm_patrol.optimal.exact_optimum`` at the default
 #: EnvConfig, 100 x 100 maps) per family: the lowest and highest over seeds 0-19.
 OPTIMUM_K8 = {

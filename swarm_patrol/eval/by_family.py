@@ -103,6 +103,46 @@ def spread(
     }
 
 
+def mark_protocol(table: Sequence[dict[str, Any]], trained: Sequence[str]) -> None:
+    """Adds ``protocol`` to each row: ``training`` where its family is one the reported
+    policy trained on (``trained``, from its checkpoint), else ``held-out``; nothing when
+    ``trained`` is empty (a baseline records no families)."""
+    if not trained:
+        return
+    for row in table:
+        row["protocol"] = "training" if row["family"] in trained else "held-out"
+
+
+def protocol_rows(
+    table: Sequence[Mapping[str, Any]],
+    column: str,
+    higher_is_better: bool,
+    groups: Sequence[str] = (),
+) -> list[dict[str, Any]]:
+    """Per group, policy and side of the protocol (rows marked by :func:`mark_protocol`):
+    the families, the mean of ``column`` over them (each family weighted equally) and the
+    worst family with its value."""
+    out = []
+    order = {p: i for i, p in enumerate(dict.fromkeys(r["policy"] for r in table))}
+    keys = dict.fromkeys((*(r[g] for g in groups), r["policy"], r["protocol"]) for r in table)
+    for *group, policy, side in sorted(
+        keys, key=lambda k: (k[:-2], order[k[-2]], k[-1] != "training")
+    ):
+        chosen = [
+            r for r in table
+            if (*(r[g] for g in groups), r["policy"], r["protocol"]) == (*group, policy, side)
+            and not math.isnan(r[column])
+        ]  # fmt: skip
+        if not chosen:
+            continue
+        worst = (min if higher_is_better else max)(chosen, key=lambda r: r[column])
+        row = dict(zip(groups, group, strict=True))
+        row |= {"policy": policy, "families": side, "count": len(chosen)}
+        row |= {column: _mean([r[column] for r in chosen]), "worst": worst["family"]}
+        out.append(row | {f"worst_{column}": worst[column]})
+    return out
+
+
 def table_block(table: Sequence[Mapping[str, Any]]) -> str:
     """``families.csv``'s rows as a markdown table."""
     headers = list(table[0])

@@ -157,3 +157,33 @@ def swarm_figure(
     figure.tight_layout()
     save_figure_atomic(figure, path)
     return path
+
+
+def family_figure(table: Sequence[Mapping[str, Any]], column: str, label: str, path: Path) -> Path:
+    """Suites by family: one bar per policy and family of ``column`` (families.csv's
+    rows), the families a policy trained on first and the held-out ones shaded."""
+    from matplotlib.figure import Figure
+
+    families = list(dict.fromkeys(r["family"] for r in table))
+    held = [f for f in families if any(r.get("protocol") == "held-out" for r in table
+                                       if r["family"] == f)]  # fmt: skip
+    families = [f for f in families if f not in held] + held
+    policies = list(dict.fromkeys(r["policy"] for r in table))
+    value = {(r["family"], r["policy"]): r[column] for r in table}
+    figure = Figure(figsize=(max(4.8, 0.9 * len(families) + 1.6), 3.8), dpi=100)
+    ax = figure.add_subplot(1, 1, 1)
+    width = 0.8 / len(policies)
+    for i, policy in enumerate(policies):
+        heights = [value.get((f, policy), math.nan) for f in families]
+        offsets = np.arange(len(families)) - 0.4 + width * (i + 0.5)
+        ax.bar(offsets, heights, width, label=policy)
+    if held and len(held) < len(families):
+        ax.axvspan(len(families) - len(held) - 0.5, len(families) - 0.5, color="0.92", zorder=0)
+        ax.text(len(families) - len(held) / 2 - 0.5, ax.get_ylim()[1], "held out",
+                ha="center", va="bottom", fontsize=8)  # fmt: skip
+    ax.set_xticks(np.arange(len(families)), families, fontsize=8)
+    ax.set_ylabel(label)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(policies))
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return path

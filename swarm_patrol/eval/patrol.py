@@ -21,7 +21,13 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.eval import by_family, figures, texts
 from swarm_patrol.eval.args import PatrolArgs, apply_quick, check_burn_in
 from swarm_patrol.eval.mapsets import MapSpec, suite_maps
-from swarm_patrol.eval.policies import base_config, check_policy_spec, policy_label, policy_list
+from swarm_patrol.eval.policies import (
+    base_config,
+    check_policy_spec,
+    policy_label,
+    policy_list,
+    training_families,
+)
 from swarm_patrol.eval.rollout import run_episodes, start_states
 from swarm_patrol.eval.runner import run_tasks
 from swarm_patrol.reporting import markdown_table, prepare_out, write_csv_atomic, write_text_atomic
@@ -197,7 +203,8 @@ def run_patrol(args: PatrolArgs) -> Path:
     )
     blocks = _report(args, cfg, len(maps), results, summary, curves, out)
     if families:
-        blocks += family_blocks(rows, policies, policy_label(args.policy), out)
+        trained = training_families(args.policy)
+        blocks += family_blocks(rows, policies, policy_label(args.policy), trained, out)
     seeds = sorted({m.seed for m in maps})
     blocks += [texts.settings_block(args, cfg, seeds, seconds), texts.PATROL["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
@@ -208,13 +215,15 @@ def family_blocks(
     rows: list[dict],
     policies: Sequence[str],
     main: str,
+    trained: Sequence[str],
     out: Path,
     groups: Sequence[str] = (),
     label: Any = policy_label,
 ) -> list[str]:
     """Writes families.csv (per group, family and policy: episodes, means, improvement
-    over zig-zag, share of episodes worse than zig-zag's from the same start) and returns
-    the report's section by family; ``main`` is the reported policy's label."""
+    over zig-zag, share of episodes worse than zig-zag's from the same start, the side of
+    the protocol) and returns the report's section by family; ``main`` is the reported
+    policy's label, ``trained`` the families it trained on."""
     keys = ["mean_S", "idleness_mean", "idleness_worst"]
     table = by_family.family_rows(
         rows, policies, keys, ("zigzag", "mean_S", False), groups, label=label
@@ -224,9 +233,14 @@ def family_blocks(
     for r in table:
         zigzag = reference.get(tuple(r[g] for g in (*groups, "family")))
         r["improvement_vs_zigzag"] = 1 - r["mean_S"] / zigzag if zigzag else math.nan
+    by_family.mark_protocol(table, trained)
     write_csv_atomic(out / "families.csv", table)
     t = texts.PATROL_FAMILIES
+    last = tuple(table[-1][g] for g in groups)  # the largest swarm of the swarm suite
+    shown = [r for r in table if tuple(r[g] for g in groups) == last]
+    picture = figures.family_figure(shown, "mean_S", t["axis"], out / "families.png")
     blocks = [t["title"], t["intro"], by_family.table_block(table)]
+    blocks += [texts.FAMILY_FIGURE.format(figure=picture.name)]
     for group in dict.fromkeys(tuple(r[g] for g in groups) for r in table):
         chosen = [r for r in table if tuple(r[g] for g in groups) == group]
         named = main + "".join(f", {g}={v}" for g, v in zip(groups, group, strict=True))
@@ -236,7 +250,8 @@ def family_blocks(
         found = by_family.spread(chosen, main, column, higher)
         worse = [r["worse_than_zigzag"] for r in chosen if r["policy"] == main]
         blocks += texts.family_sentences(t, found, named, measure, worse)
-    return blocks
+    column, higher = ("improvement_vs_zigzag", True) if reference else ("mean_S", False)
+    return blocks + texts.protocol_block(table, main, trained, column, higher, groups)
 
 
 def _report(

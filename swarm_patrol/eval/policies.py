@@ -121,13 +121,26 @@ def base_config(args: CommonArgs) -> EnvConfig:
     number of drones and episode length."""
     if args.env_config is not None:
         return EnvConfig.from_json(Path(args.env_config).read_text())
-    if not is_baseline(args.policy):
-        paths = [args.policy.replace("{n}", str(n)) for n in _SIZES]
-        path = next((p for p in paths if Path(p).is_file()), None)  # RLlib ones are folders
-        saved = getattr(load_checkpoint_policy(path), "env_config", None) if path else None
-        if saved:
-            return saved_env_config(saved)
-    return EnvConfig()
+    saved = saved_policy_config(args.policy)
+    return saved_env_config(saved) if saved else EnvConfig()
+
+
+def saved_policy_config(spec: str) -> Mapping[str, Any] | None:
+    """The env config saved with a checkpoint policy (for a ``{n}`` path, the first of
+    its swarm sizes found); None for a baseline, an RLlib folder or a file without one."""
+    if is_baseline(spec):
+        return None
+    paths = [spec.replace("{n}", str(n)) for n in _SIZES]
+    path = next((p for p in paths if Path(p).is_file()), None)  # RLlib ones are folders
+    return getattr(load_checkpoint_policy(path), "env_config", None) if path else None
+
+
+def training_families(spec: str) -> tuple[str, ...]:
+    """The map families a checkpoint policy was trained on: its saved env config's
+    ``map_family`` (blobs for a policy saved before there were families); () where
+    nothing is saved (a baseline, an RLlib folder)."""
+    saved = saved_policy_config(spec)
+    return saved_env_config(saved).map_families if saved else ()
 
 
 def observed_as(config: EnvConfig, policy_config: Mapping[str, Any] | None) -> EnvConfig:

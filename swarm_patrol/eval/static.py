@@ -27,7 +27,13 @@ from swarm_patrol.core.kinematics import DroneStates, Lattice
 from swarm_patrol.eval import by_family, figures, texts
 from swarm_patrol.eval.args import StaticArgs, apply_quick
 from swarm_patrol.eval.mapsets import MapSpec, suite_maps
-from swarm_patrol.eval.policies import base_config, check_policy_spec, policy_label, policy_list
+from swarm_patrol.eval.policies import (
+    base_config,
+    check_policy_spec,
+    policy_label,
+    policy_list,
+    training_families,
+)
 from swarm_patrol.eval.rollout import Episode, run_episodes, start_states
 from swarm_patrol.eval.runner import run_tasks
 from swarm_patrol.optimal import exact_optimum, min_actions, net_moves
@@ -397,14 +403,19 @@ def _family_blocks(
     table = by_family.family_rows(
         run_rows, policies, means, ("greedy", "best_ctor", True), label=policy_label
     )
+    trained = training_families(args.policy)
+    by_family.mark_protocol(table, trained)
     write_csv_atomic(out / "families.csv", table)
     main = policy_label(args.policy)
     found = by_family.spread(table, main, column, higher_is_better=True)
     worse = [r["worse_than_greedy"] for r in table if r["policy"] == main]
     t = texts.STATIC_FAMILIES
     measure = t["measure"].format(k=ks[0])
+    picture = figures.family_figure(table, column, measure, out / "families.png")
     blocks = [t["title"], t["intro"], by_family.table_block(table)]
-    return blocks + texts.family_sentences(t, found, main, measure, worse)
+    blocks += [texts.FAMILY_FIGURE.format(figure=picture.name)]
+    blocks += texts.family_sentences(t, found, main, measure, worse)
+    return blocks + texts.protocol_block(table, main, trained, column, True)
 
 
 def _report(

@@ -20,7 +20,12 @@ from swarm_patrol.eval.patrol import (
     family_blocks,
     run_dynamic_tasks,
 )
-from swarm_patrol.eval.policies import base_config, check_policy_spec, is_baseline
+from swarm_patrol.eval.policies import (
+    base_config,
+    check_policy_spec,
+    is_baseline,
+    training_families,
+)
 from swarm_patrol.reporting import markdown_table, prepare_out, write_csv_atomic, write_text_atomic
 
 #: The figures of each episode the suite averages, in the tables' order.
@@ -113,7 +118,8 @@ def run_swarm(args: SwarmArgs) -> Path:
               t["figure"].format(figure=figure.name)]  # fmt: skip
     if families:
         main = next(iter(entries))
-        blocks += family_blocks(rows, list(entries), main, out, ("n_drones",), label=str)
+        trained = training_families(entries[main])
+        blocks += family_blocks(rows, list(entries), main, trained, out, ("n_drones",), label=str)
     seeds = sorted({m.seed for m in maps})
     blocks += [texts.settings_block(args, base, seeds, seconds), t["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))

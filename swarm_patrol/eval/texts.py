@@ -10,10 +10,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.eval import by_family
 
 STATIC = {
     "title": "# Static maps: best CTOR against the exact optimum (paper Table 1)\n",
@@ -126,7 +128,19 @@ PATROL_FAMILIES = {
     ),
     "measure": "improvement over zig-zag",
     "reference": "zig-zag",
+    "axis": "mean S (lower is better)",
 }
+
+#: The line that shows the figure by family.
+FAMILY_FIGURE = "\n![each policy by map family, held-out families shaded]({figure})\n"
+
+#: The section that sets the families a reported policy trained on against the others.
+PROTOCOL = (
+    "\n### Training families and held-out families\n\n"
+    "{policy} was trained (and selected) on {trained}, as its checkpoint records; every "
+    "other family here it meets for the first time. Means over each side's families, each "
+    "family weighted equally; worst = the family where a policy does worst.\n"
+)
 
 #: The sentences after the table by family.
 FAMILY_SPREAD = (
@@ -156,6 +170,24 @@ def family_sentences(
             )
         )
     return blocks
+
+
+def protocol_block(
+    table: Sequence[Mapping[str, Any]],
+    policy: str,
+    trained: Sequence[str],
+    column: str,
+    higher_is_better: bool,
+    groups: Sequence[str] = (),
+) -> list[str]:
+    """The training-against-held-out section (none for a policy that records no
+    families): :data:`PROTOCOL` and the table of
+    :func:`swarm_patrol.eval.by_family.protocol_rows`."""
+    if not trained:
+        return []
+    rows = by_family.protocol_rows(table, column, higher_is_better, groups)
+    text = PROTOCOL.format(policy=policy, trained=", ".join(trained))
+    return [text, by_family.table_block(rows)]
 
 
 def settings_block(args: Any, config: EnvConfig, seeds: list[int], seconds: float) -> str:

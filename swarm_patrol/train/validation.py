@@ -1,12 +1,14 @@
 """Validation: greedy flights of the learner on held-out maps (docs/design.md section 9).
 
 The greedy policy (argmax of the online Q-values, over the legal actions with
-``action_mask``) flies the first ``eval.maps`` maps of :data:`swarm_patrol.seeds.VALIDATION`
-(disjoint from the training seeds; asserted) from ``eval.starts`` fixed lattice starts
-per map, drawn by :func:`swarm_patrol.eval.rollout.start_states` with seed 0 (the starts
-of ``python -m evaluation.static --split validation --seed 0``), through the evaluation
-suites' own rollout. Static: the mean over runs of the best CTOR along the trajectory
-over the map's exact optimum at K = 8, higher is better; dynamic: the mean coverage
+``action_mask``) flies the first ``eval.maps`` maps of
+:data:`swarm_patrol.seeds.VALIDATION` (disjoint from the training seeds; asserted), map
+i of the training env's ``map_family`` number i modulo their count (so selection sees
+the training families only), from ``eval.starts`` fixed lattice starts per map, drawn by
+:func:`swarm_patrol.eval.rollout.start_states` with seed 0 (the starts of ``python -m
+evaluation.static --split validation --seed 0``), through the evaluation suites' own
+rollout. Static: the mean over runs of the best CTOR along the trajectory over the map's
+exact optimum at K = 8, higher is better; dynamic: the mean coverage
 score after ``eval.burn_in`` steps, lower is better.
 """
 
@@ -39,6 +41,12 @@ def validation_map_seeds(count: int) -> list[int]:
     return chosen
 
 
+def validation_families(families: tuple[str, ...], count: int) -> list[str]:
+    """The family of each of ``count`` validation maps: the training env's families in
+    turn, so that model selection sees every family it trains on and no other."""
+    return [families[i % len(families)] for i in range(count)]
+
+
 class Validator:
     """Greedy runs of a learner on held-out maps from fixed starts.
 
@@ -62,10 +70,11 @@ class Validator:
         )
         self.map_seeds = validation_map_seeds(config.eval.maps)
         self.fixed_map = fixed_map
+        self.families = validation_families(env_config.map_families, len(self.map_seeds))
         shape = self.env_config.map_shape
         self.maps = [
-            fixed_map if fixed_map is not None else random_relevance_map(shape, s)
-            for s in self.map_seeds
+            fixed_map if fixed_map is not None else random_relevance_map(shape, s, family=f)
+            for s, f in zip(self.map_seeds, self.families, strict=True)
         ]
         self.runs = [(m, r) for m in range(len(self.maps)) for r in range(config.eval.starts)]
         self.starts = [start_states(0, self.map_seeds[m], r, self.env_config) for m, r in self.runs]
@@ -102,6 +111,7 @@ class Validator:
         return {
             "split": "validation",
             "map_seeds": self.map_seeds if self.fixed_map is None else None,
+            "map_families": self.families if self.fixed_map is None else None,
             "fixed_map": self.fixed_map is not None,
             "start_seed": 0,
             "starts_per_map": len(self.runs) // len(self.maps),

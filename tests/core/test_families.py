@@ -195,3 +195,15 @@ def test_a_bad_family_is_refused_by_name() -> None:
         random_relevance_map((10, 10), 0, family="roads", n_blobs=(1, 2))
     with pytest.raises(ValueError, match="family must be one of"):
         families.check_family(3)
+
+
+def test_the_protocol_holds_out_rasters_a_geometric_family_and_every_mixture_of_them() -> None:
+    """Every family is on one side; the held-out side has at least three, the real rasters
+    and a shapely-built family among them; no training family draws a held-out one."""
+    trained, held = set(families.TRAINING_FAMILIES), set(families.HELD_OUT_FAMILIES)
+    assert trained | held == set(FAMILIES) and not trained & held
+    assert len(held) >= 3 and "rasters" in held
+    geometric = {"roads", "outlines", "parcels", "points"}
+    assert held & geometric and trained & geometric
+    if held & set(families.MIXABLE):
+        assert "mixture" in held

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from swarm_patrol.core.families import HELD_OUT_FAMILIES
 from swarm_patrol.train import read_recipe, recipe_names, train_command
 from swarm_patrol.train.config import TrainConfig
 from training.train import main, parse
@@ -23,7 +24,10 @@ def _recorded(model: str) -> dict:
 
 
 def test_every_named_recipe_loads_and_records_its_name() -> None:
-    assert recipe_names() == ["paper", "patrol", "patrol_pqn", "static", "static_pqn", "swarm"]
+    assert recipe_names() == [
+        "paper", "patrol", "patrol_families", "patrol_pqn", "static", "static_families",
+        "static_pqn", "swarm",
+    ]  # fmt: skip
     for name in recipe_names():
         config = read_recipe(name)
         assert config.run.recipe == name
@@ -94,3 +98,11 @@ def test_every_training_entry_point_runs_by_module_and_by_path(script: str) -> N
         )  # fmt: skip
         assert result.returncode == 0, (command, result.stderr[-2000:])
         assert "usage" in result.stdout.lower()
+
+
+@pytest.mark.parametrize("name", recipe_names())
+def test_no_recipe_trains_on_a_held_out_family(name: str) -> None:
+    """The leave-family-out protocol: training (and its validation, which flies the
+    training env's families) never sees a held-out family."""
+    families = read_recipe(name).make_env_config().map_families
+    assert not set(families) & set(HELD_OUT_FAMILIES), (name, families)
