@@ -27,6 +27,9 @@ COMMANDS = {
     "--workers 2 --out results/patrol",
     "patrol_paper": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt "
     "--maps 100 --temporal-update paper --workers 2 --out results/patrol_paper",
+    "patrol_families": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt "
+    "--maps 50 --families blobs roads parcels points outlines terrain mixture rasters "
+    "--workers 2 --out results/patrol_families",
     "swarm": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
     "--maps 20 --n-drones 1 2 4 8 --workers 2 --out results/swarm",
     "swarm_n4": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
@@ -132,6 +135,46 @@ def _patrol(results: Path, name: str, title: str) -> list[str]:
     ]
 
 
+#: Issue 27's patrol targets per side of the protocol: (vs greedy, vs zig-zag), each family.
+FAMILY_TARGETS = {"training": (0.20, 0.30), "held-out": (0.15, 0.25)}
+
+
+def _family_row(table: list[dict[str, str]], family: str) -> list[object]:
+    """One family's line: its side, the three mean S, the improvements and verdicts."""
+    s = {r["policy"]: float(r["mean_S"]) for r in table if r["family"] == family}
+    policy = next(r for r in table if r["family"] == family)
+    side, (low_g, low_z) = policy["protocol"], FAMILY_TARGETS[policy["protocol"]]
+    vs_g, vs_z = 1 - s[policy["policy"]] / s["greedy"], 1 - s[policy["policy"]] / s["zigzag"]
+    verdict = f"{_verdict(vs_g, low_g, True)} / {_verdict(vs_z, low_z, True)}"
+    return [family, side, s[policy["policy"]], s["greedy"], s["zigzag"], vs_g, vs_z, verdict]
+
+
+def _families(results: Path) -> list[str]:
+    table = _rows(results / "patrol_families" / "families.csv")
+    rows = [_family_row(table, f) for f in dict.fromkeys(r["family"] for r in table)]
+    rows.sort(key=lambda r: r[1] != "training")
+    means = []
+    for side in ("training", "held-out"):
+        mine = [r for r in rows if r[1] == side]
+        means.append(f"{side}: {sum(r[5] for r in mine) / len(mine):.1%} below greedy and "
+                     f"{sum(r[6] for r in mine) / len(mine):.1%} below zig-zag")  # fmt: skip
+    headers = ["family", "side", "policy S", "greedy S", "zig-zag S", "vs greedy",
+               "vs zig-zag", "targets (greedy / zig-zag)"]  # fmt: skip
+    return [
+        "## One drone's patrol by map family\n",
+        "50 test maps per family, one 1,000-step episode each. The policy was trained and "
+        "chosen on the training families only; it meets the held-out ones here for the "
+        "first time (docs/maps.md). Targets per family: 20% below greedy and 30% below "
+        "zig-zag on a training family, 15% and 25% on a held-out one.\n",
+        markdown_table(headers, rows),
+        f"\nMeans over the families, {'; '.join(means)}.\n",
+        "![the policy and the baselines by family](patrol_families/families.png)\n",
+        "One map of each family:\n\n![one map of each family](../docs/images/families.png)\n",
+        f"[patrol_families/report.md](patrol_families/report.md) · "
+        f"`{COMMANDS['patrol_families']}`\n",
+    ]
+
+
 def _swarm(results: Path) -> list[str]:
     four = _rows(results / "swarm_n4" / "summary.csv")
     s = {p: float(_pick(four, p, n_drones="4")["mean_S"]) for p in
@@ -185,8 +228,8 @@ HOW = """## How the targets were reached
 The static policy is two networks of the `static` recipe (the optimum teacher's roll-in,
 a 200 m view, the best-so-far reward, advantage learning, action masks) trained side by
 side, acting on the mean of their Q-values. The patrol policy is a four-drone network of
-the `patrol` recipe (the coverage-score reward), flown alone over the actions its mask
-allows. What was tried on the way is in
+the `patrol_families` recipe (PQN on the coverage-score reward, on four map families),
+flown alone over the actions its mask allows. What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """
@@ -210,6 +253,7 @@ def main(args: Args) -> Path:
         *_static(results),
         *_patrol(results, "patrol", PATROL_TITLE),
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
+        *_families(results),
         *_swarm(results),
         HOW,
         "## Regenerate\n",

@@ -33,6 +33,11 @@ def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
             {"policy": "zigzag", "mean_S": 0.8},
             {"policy": "greedy", "mean_S": 0.7},
         ])  # fmt: skip
+    _write(root / "patrol_families" / "families.csv", [
+        {"family": f, "policy": p, "mean_S": v, "protocol": side}
+        for f, side, policy_s in (("roads", "training", 0.55), ("rasters", "held-out", 0.63))
+        for p, v in (("policy (x.pt)", policy_s), ("zigzag", 0.8), ("greedy", 0.7))
+    ])  # fmt: skip
     _write(root / "swarm_n4" / "summary.csv", [
         {"n_drones": 4, "policy": p, "mean_S": s}
         for p, s in (("shared", shared_s), ("independent", 0.38), ("zigzag", 0.6), ("greedy", 0.4))
@@ -57,6 +62,12 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     assert "Shared weights win: mean S 0.3600 against 0.3800 (5.3% lower)" in text
     assert "S falls at every step from N = 1 to N = 8 for the learned policy" in text
     assert "python -m evaluation.static --policy models/static_n1/policy.pt" in text
+    # By family: roads 1 - 0.55/0.7 = 21.4% (met), 1 - 0.55/0.8 = 31.25% (met); rasters (held
+    # out) 1 - 0.63/0.7 = 10%, 5 short of 15%, and 1 - 0.63/0.8 = 21.25%, 3.75 short of 25%.
+    assert "| roads | training | 0.5500 | 0.7000 | 0.8000 | 0.2143 | 0.3125 | met / met |" in text
+    assert "| rasters | held-out | 0.6300 | 0.7000 | 0.8000 | 0.1000 | 0.2125 | missed by 0.050" \
+        " / missed by 0.037 |" in text  # fmt: skip
+    assert "training: 21.4% below greedy" in text and "held-out: 10.0% below greedy" in text
 
 
 def test_a_missed_patrol_target_says_by_how_much(tmp_path: Path) -> None:

@@ -6,7 +6,8 @@ behaviour must not change). Each test runs the same command as a user would and
 compares the output byte for byte: a training run's ``metrics.csv`` (static, with the
 teacher, best-so-far reward, advantage learning and action masks; dynamic, two drones
 on the coverage reward with the base map and other drones' footprints), and the static
-and patrol suites' CSV files for two shipped policies.
+and patrol suites' CSV files for two shipped policies. The patrol suite's files were
+recorded again when `models/dynamic_n1` was replaced by the map-family policy.
 """
 
 from __future__ import annotations

@@ -36,7 +36,11 @@ def test_every_named_recipe_loads_and_records_its_name() -> None:
 
 @pytest.mark.parametrize(
     ("recipe", "model"),
-    [("static", "static_n1"), ("patrol", "dynamic_n1"), ("swarm", "dynamic_n4_shared")],
+    [
+        ("static", "static_n1"),
+        ("patrol_families", "dynamic_n1"),
+        ("swarm", "dynamic_n4_shared"),
+    ],
 )
 def test_a_recipe_is_how_its_shipped_model_was_trained(recipe: str, model: str) -> None:
     """The recipe with the model's seed gives the model's recorded config, up to where it
@@ -44,7 +48,7 @@ def test_a_recipe_is_how_its_shipped_model_was_trained(recipe: str, model: str) 
     recorded = TrainConfig.from_dict(_recorded(model))
     config = parse(["--recipe", recipe, "--seed", str(recorded.seed)])
     same_place = {
-        "out": recorded.run.out, "run_name": recorded.run.run_name, "recipe": None,
+        "out": recorded.run.out, "run_name": recorded.run.run_name, "recipe": recorded.run.recipe,
         "progress": recorded.run.progress,
     }  # fmt: skip
     config = dataclasses.replace(config, run=dataclasses.replace(config.run, **same_place))
