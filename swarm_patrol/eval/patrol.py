@@ -236,21 +236,20 @@ def family_blocks(
     by_family.mark_protocol(table, trained)
     write_csv_atomic(out / "families.csv", table)
     t = texts.PATROL_FAMILIES
-    last = tuple(table[-1][g] for g in groups)  # the largest swarm of the swarm suite
-    shown = [r for r in table if tuple(r[g] for g in groups) == last]
+    largest = max(tuple(r[g] for g in groups) for r in table)  # the swarm suite's largest N
+    shown = [r for r in table if tuple(r[g] for g in groups) == largest]
     picture = figures.family_figure(shown, "mean_S", t["axis"], out / "families.png")
     blocks = [t["title"], t["intro"], by_family.table_block(table)]
     blocks += [texts.FAMILY_FIGURE.format(figure=picture.name)]
+    column, higher, measure = "improvement_vs_zigzag", True, t["measure"]
+    if not reference:
+        column, higher, measure = "mean_S", False, "mean S"
     for group in dict.fromkeys(tuple(r[g] for g in groups) for r in table):
         chosen = [r for r in table if tuple(r[g] for g in groups) == group]
         named = main + "".join(f", {g}={v}" for g, v in zip(groups, group, strict=True))
-        column, higher, measure = "improvement_vs_zigzag", True, t["measure"]
-        if not reference:
-            column, higher, measure = "mean_S", False, "mean S"
         found = by_family.spread(chosen, main, column, higher)
         worse = [r["worse_than_zigzag"] for r in chosen if r["policy"] == main]
         blocks += texts.family_sentences(t, found, named, measure, worse)
-    column, higher = ("improvement_vs_zigzag", True) if reference else ("mean_S", False)
     return blocks + texts.protocol_block(table, main, trained, column, higher, groups)
 
 
