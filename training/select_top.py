@@ -78,12 +78,12 @@ def candidates(run: Path, config: TrainConfig, best: int | None = None) -> list[
     return names
 
 
-def score(run: Path, name: str, config: TrainConfig, args: Args, scratch: Path) -> float:
+def score(
+    run: Path, name: str, config: TrainConfig, args: Args, scratch: Path, families: tuple[str, ...]
+) -> float:
     """The suite's figure for one checkpoint: mean S (dynamic) or mean fraction of the
-    K = 8 optimum (static), on blob maps or, for a run on several map families, on an
-    equal share of ``--maps`` in each of its families (the ones it trained on)."""
-    recorded = json.loads((run / "config.json").read_text())["env"]
-    families = EnvConfig.from_dict(recorded).map_families
+    K = 8 optimum (static), on blob maps or, for a run on several map families
+    (``families``, the ones it trained on), on an equal share of ``--maps`` in each."""
     common = dict(
         policy=str(run / "checkpoints" / name),
         split="validation",
@@ -110,7 +110,10 @@ def main(argv: list[str] | None = None) -> int:
     if not config_file.is_file():
         print(f"error: {str(args.run)!r} is not a training run: no config.json", file=sys.stderr)
         return 2
-    config = TrainConfig.from_dict(json.loads(config_file.read_text())["train"])
+    recorded = json.loads(config_file.read_text())
+    config = TrainConfig.from_dict(recorded["train"])
+    families = EnvConfig.from_dict(recorded["env"]).map_families
+    flown = math.ceil(args.maps / len(families)) * len(families)  # maps scored, all families
     if config.mode == "dynamic" and config.validation_drones != 1:
         print(
             f"error: the run validates {config.validation_drones} drones; this command "
@@ -142,20 +145,20 @@ def main(argv: list[str] | None = None) -> int:
     folder = args.run / "checkpoints"
     with tempfile.TemporaryDirectory() as scratch:
         for name in names:
-            value = score(args.run, name, config, args, Path(scratch) / "eval")
-            rows.append({"checkpoint": name, "maps": args.maps, "score": value})
+            value = score(args.run, name, config, args, Path(scratch) / "eval", families)
+            rows.append({"checkpoint": name, "maps": flown, "score": value})
             print(f"{name}: {value:.4f}", flush=True)
         singles = [r["checkpoint"] for r in ranked(rows)]
         for k in args.average:
             name = f"avg_best{k}.pt"
             average_policies([folder / n for n in singles[:k]], folder / name)
-            value = score(args.run, name, config, args, Path(scratch) / "eval")
-            rows.append({"checkpoint": name, "maps": args.maps, "score": value})
+            value = score(args.run, name, config, args, Path(scratch) / "eval", families)
+            rows.append({"checkpoint": name, "maps": flown, "score": value})
             print(f"{name} (mean of {', '.join(singles[:k])}): {value:.4f}", flush=True)
     rows = ranked(rows)
     write_csv_atomic(args.run / "selection.csv", rows)
     what = "fraction of the K = 8 optimum" if higher else "mean coverage score S"
-    print(f"best on {args.maps} validation maps ({what}): {rows[0]['checkpoint']}")
+    print(f"best on {flown} validation maps ({what}): {rows[0]['checkpoint']}")
     print(f"export: python -m training.export {args.run} --checkpoint {rows[0]['checkpoint']}")
     return 0
 
