@@ -27,10 +27,9 @@ from swarm_patrol.core.kinematics import (
     enforce_separation,
     propose,
 )
-from swarm_patrol.core.maps import load_relevance_map
 from swarm_patrol.core.observation import camera_values, crop_indices, crop_offsets, gather
 from swarm_patrol.core.temporal import coverage_score, temporal_update
-from swarm_patrol.episodes import MapLike, episode_map, episode_states, read_only
+from swarm_patrol.episodes import MapLike, episode_map, episode_states, fixed_map, read_only
 from swarm_patrol.fast import resolve_backend
 
 
@@ -127,8 +126,7 @@ class SwarmPatrolEnv(ParallelEnv):
             )
         self._fixed_map: np.ndarray | None = None
         if relevance_map is not None:
-            self._fixed_map = load_relevance_map(relevance_map)
-            config = config.replace(map_shape=self._fixed_map.shape)
+            self._fixed_map, config = fixed_map(config, relevance_map)
         self.config = config
         self.render_mode = render_mode
         self.lattice = Lattice.from_config(config)

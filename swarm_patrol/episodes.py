@@ -17,9 +17,36 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.families import check_family
 from swarm_patrol.core.kinematics import DroneStates, Lattice, positions
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
+from swarm_patrol.geo.site import Site, is_site_source, load_site
 
-#: What a relevance map may be given as: an array, or a ``.npy`` or image path.
-MapLike = np.ndarray | str | os.PathLike
+#: What a relevance map may be given as: an array, a ``.npy`` or image path, or a site
+#: (:mod:`swarm_patrol.geo`: a GeoJSON mapping or file, a GeoTIFF, a ``Site``).
+MapLike = np.ndarray | str | os.PathLike | Mapping | Site
+
+
+def fixed_map(config: EnvConfig, source: MapLike) -> tuple[np.ndarray, EnvConfig]:
+    """An env's fixed map from ``source`` and the config it implies: the map's shape as
+    ``map_shape`` and, for a site, the site's extent as ``width`` and ``height``."""
+    if is_site_source(source):
+        site = load_site(source)
+        shape = site.relevance.shape
+        return site.relevance, config.replace(width=site.width, height=site.height, map_shape=shape)
+    relevance = load_relevance_map(source)
+    return relevance, config.replace(map_shape=relevance.shape)
+
+
+def _episode_source(config: EnvConfig, source: MapLike) -> np.ndarray:
+    """``options["relevance_map"]`` as a map: a site must have the env's extent."""
+    if not is_site_source(source):
+        return load_relevance_map(source)
+    site = load_site(source)
+    if (site.width, site.height) != (config.width, config.height):
+        raise ValueError(
+            f"options['relevance_map'] is a site of {site.width:g} x {site.height:g} m, and "
+            f"this env's area is {config.width:g} x {config.height:g} m (its lattice depends "
+            "on it): make a new env with relevance_map= the site"
+        )
+    return site.relevance
 
 
 def read_only(array: np.ndarray) -> np.ndarray:
@@ -48,7 +75,7 @@ def episode_map(
     """
     shape = config.map_shape
     if options.get("relevance_map") is not None:
-        relevance = load_relevance_map(options["relevance_map"])
+        relevance = _episode_source(config, options["relevance_map"])
     elif options.get("map_seed") is not None:
         seed = options["map_seed"]
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):

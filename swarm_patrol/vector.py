@@ -22,9 +22,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.kinematics import N_ACTIONS, Lattice
-from swarm_patrol.core.maps import load_relevance_map
 from swarm_patrol.env import SwarmPatrolEnv
-from swarm_patrol.episodes import MapLike, episode_map, episode_states, read_only
+from swarm_patrol.episodes import MapLike, episode_map, episode_states, fixed_map, read_only
 from swarm_patrol.fast import resolve_backend
 
 #: Keys of the batched infos, each an array with leading axes (E, N) (``coverage_score``:
@@ -115,8 +114,7 @@ class BatchedSwarmPatrol:
             config = config.replace(**options)
         self._fixed_map = None
         if relevance_map is not None:
-            self._fixed_map = load_relevance_map(relevance_map)
-            config = config.replace(map_shape=self._fixed_map.shape)
+            self._fixed_map, config = fixed_map(config, relevance_map)
         self.config = config
         self.num_envs = num_envs
         self.n_drones = config.n_drones

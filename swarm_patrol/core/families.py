@@ -19,7 +19,6 @@ keep the plain seed, so that ``random_relevance_map(shape, seed)`` is the map it
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import zlib
@@ -28,10 +27,9 @@ from collections.abc import Callable
 import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPoint, Point, Polygon, box
-from shapely.geometry.base import BaseGeometry
 
-from swarm_patrol.core.coverage import cell_centres
 from swarm_patrol.core.maps import load_relevance_map, normalise_relevance
+from swarm_patrol.geo.features import Feature, rasterise
 
 #: Narrowest line or ring and smallest point diameter, in cells (see the module docstring).
 MIN_WIDTH = 1.5
@@ -67,28 +65,6 @@ Shape = tuple[int, int]
 Generator = Callable[[Shape, np.random.Generator], np.ndarray]
 
 
-@dataclasses.dataclass(frozen=True)
-class Feature:
-    """One weighted shape of a geometric map.
-
-    Attributes:
-        geometry: A polyline, polygon boundary (ring), polygon or point, in cell units.
-        width: Full width of the buffer around ``geometry`` (0: the polygon itself).
-        weight: Relevance of the cells it covers.
-    """
-
-    geometry: BaseGeometry
-    width: float
-    weight: float
-
-    @property
-    def area(self) -> BaseGeometry:
-        """The region the feature covers."""
-        if self.width > 0:
-            return self.geometry.buffer(self.width / 2.0)
-        return self.geometry
-
-
 def family_rng(family: str, seed: int | np.random.Generator | None) -> np.random.Generator:
     """The generator a family draws from: a given ``Generator`` as is (consumed), else
     one seeded by ``seed`` mixed with the family's name (blobs: ``seed`` alone)."""
@@ -120,20 +96,6 @@ def family_map(
         raise ValueError(f"map shape must have rows, cols >= 1, got {shape!r}")
     values = FAMILIES[family]((int(rows), int(cols)), family_rng(family, seed))
     return normalise_relevance(values, f"{family} relevance map")
-
-
-def rasterise(features: list[Feature], shape: Shape) -> np.ndarray:
-    """Per cell the largest weight of the features whose area contains its centre."""
-    rows, cols = shape
-    xs, ys = cell_centres(float(cols), float(rows), shape)
-    x, y = np.meshgrid(xs, ys)
-    values = np.zeros(shape)
-    for feature in features:
-        area = feature.area
-        shapely.prepare(area)
-        inside = shapely.contains_xy(area, x, y)
-        values = np.where(inside, np.maximum(values, feature.weight), values)
-    return values
 
 
 def _width(rng: np.random.Generator, shape: Shape, low: float, high: float) -> float:
@@ -241,7 +203,7 @@ def parcel_features(shape: Shape, rng: np.random.Generator) -> list[Feature]:
     # voronoi_polygons does not keep the sites' order: match each region to its site.
     regions = [next(c for c in cells if c.contains(Point(s))).intersection(frame) for s in sites]
     features = [Feature(r, 0.0, float(w)) for r, w in zip(regions, weights, strict=True)]
-    if not rasterise(features, shape).any():
+    if not rasterise(features, shape, combine="max").any():
         sizes = [shapely.area(r) for r in regions]
         best = int(np.argmax(sizes))
         features[best] = Feature(regions[best], 0.0, float(rng.uniform(0.1, 1.0)))
@@ -265,7 +227,7 @@ def _geometric(features: Callable[[Shape, np.random.Generator], list[Feature]]) 
     """The family that rasterises ``features``."""
 
     def generate(shape: Shape, rng: np.random.Generator) -> np.ndarray:
-        return rasterise(features(shape, rng), shape)
+        return rasterise(features(shape, rng), shape, combine="max")
 
     generate.__doc__ = features.__doc__
     return generate
