@@ -10,6 +10,8 @@ Random actions, observations included:
 - the batched env (:class:`swarm_patrol.vector.BatchedSwarmPatrol`), E copies of N drones
   (agent-steps/s), on two threads and on one; its reference is E reference
   envs stepped one after the other;
+- the batched env with 20 random no-fly zones against none (one thread each; the ratio
+  is zones / none, the issue's target at least 0.8x);
 - startup: a fresh process importing the package and taking its first steps (with the
   compiled kernels cached; ``--cold-compile`` also times an empty cache);
 - the exact optimum at K = 32 on one test map; its reference is the plain evaluation of
@@ -42,6 +44,7 @@ import tyro
 
 import swarm_patrol
 from evaluation import time_to_level
+from swarm_patrol.core.airspace import random_zones
 from swarm_patrol.render import write_gif
 from swarm_patrol.vector import BatchedSwarmPatrol
 
@@ -168,6 +171,26 @@ def batched_figure(args: Args) -> dict[str, list[float]]:
         "numpy": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, backend="numpy"),
         "threads": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=2),
         "serial": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1),
+    }
+    for batch in batches.values():
+        batch.reset(seed=args.seed)
+        batch_window(batch, actions, 0.1)
+    rates = interleaved(
+        {k: (lambda b=b: batch_window(b, actions, args.seconds)) for k, b in batches.items()},
+        args.rounds,
+        args.max_rounds,
+    )
+    return {k: [r * e * n for r in v] for k, v in rates.items()}
+
+
+def zones_figure(args: Args, count: int = 20) -> dict[str, list[float]]:
+    """The batched env (one thread) without and with ``count`` random no-fly zones."""
+    e, n = args.batch_envs, args.batch_drones
+    actions = np.random.default_rng(args.seed).integers(0, 12, (64, e, n))
+    zones = random_zones(100.0, 100.0, count, np.random.default_rng(args.seed), size=0.05)
+    batches = {
+        "none": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1),
+        "zones": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1, no_fly=zones),
     }
     for batch in batches.values():
         batch.reset(seed=args.seed)
@@ -317,6 +340,13 @@ def main(args: Args) -> None:
     row(f"batched {shape}, 2 threads", "agent-steps/s", batched["numpy"], batched["threads"],
         TARGETS["batched"])  # fmt: skip
     row(f"batched {shape}, 1 thread", "agent-steps/s", batched["numpy"], batched["serial"], None)
+    zones = zones_figure(args)
+    ratio = max(zones["zones"]) / max(zones["none"])
+    print(
+        f"{'batched, 20 no-fly zones':<30} {'agent-steps/s':<14} {max(zones['none']):>10,.0f} "
+        f"{max(zones['zones']):>10,.0f} {ratio:>6.2f}x  >= 0.8x of no zones "
+        f"{'ok' if ratio >= 0.8 else 'MISSED'}  (numba both; the first column has no zones)"
+    )
     print(f"load average {os.getloadavg()[0]:.1f} at the end of the throughput figures")
     if args.optimum_k:
         k = args.optimum_k

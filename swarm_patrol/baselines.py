@@ -11,7 +11,9 @@ from ``infos[agent]["state"]``.
   Setup: each drone first turns to heading 0 (shortest way), then steps its altitude,
   tilt and zoom to the sweep's values, then flies to the nearest end of its strip's first
   or last lane; only then does it sweep. Setup takes up to about K/2 + 3 (K - 1) steps
-  plus the flight (about 60 steps on average at the defaults). Lanes run along x and are
+  plus the flight (about 60 steps on average at the defaults). With a boundary or no-fly
+  zones it flies the shortest route around them between waypoints and skips the
+  waypoints it cannot reach. Lanes run along x and are
   chosen so that one sweep observes the centre of every cell of the strip (if the
   footprint can reach it); after a sweep the drone sweeps back the other way.
 * :class:`GreedyPolicy`: one-step lookahead on the current map ``M_t``: each drone takes
@@ -24,6 +26,7 @@ from ``infos[agent]["state"]``.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 from collections.abc import Mapping
 from typing import Any, Protocol
@@ -229,12 +232,70 @@ def _reachable(start: float, step: float, limit: float) -> np.ndarray:
     return np.clip(start + step * np.arange(low, high + 1), 0.0, limit)
 
 
+#: The four moves at heading 0 and their steps on the grid of :class:`_Routes`.
+_GRID_MOVES = (
+    (Action.MOVE_FORWARD, 1, 0),
+    (Action.MOVE_BACKWARD, -1, 0),
+    (Action.MOVE_LEFT, 0, 1),
+    (Action.MOVE_RIGHT, 0, -1),
+)
+
+
+class _Routes:
+    """Shortest heading-0 routes around the airspace's refused positions, on the grid of
+    positions ``xs x ys`` that a drone reaches from its start (breadth first, one distance
+    field per goal)."""
+
+    def __init__(self, xs: np.ndarray, ys: np.ndarray, allowed: np.ndarray) -> None:
+        self.xs, self.ys, self.allowed = xs, ys, allowed
+        self._fields: dict[tuple[int, int], np.ndarray] = {}
+
+    def _node(self, x: float, y: float) -> tuple[int, int]:
+        return int(np.abs(self.xs - x).argmin()), int(np.abs(self.ys - y).argmin())
+
+    def _field(self, goal: tuple[int, int]) -> np.ndarray:
+        """Moves from every grid node to ``goal`` (-1: no route)."""
+        if goal not in self._fields:
+            field = np.full(self.allowed.shape, -1, dtype=np.int64)
+            if self.allowed[goal]:
+                field[goal] = 0
+                queue = collections.deque([goal])
+                while queue:
+                    i, j = queue.popleft()
+                    for _, di, dj in _GRID_MOVES:
+                        a, b = i + di, j + dj
+                        inside = 0 <= a < field.shape[0] and 0 <= b < field.shape[1]
+                        if inside and self.allowed[a, b] and field[a, b] < 0:
+                            field[a, b] = field[i, j] + 1
+                            queue.append((a, b))
+            self._fields[goal] = field
+        return self._fields[goal]
+
+    def step(self, xy: np.ndarray, goal: tuple[float, float]) -> int | None:
+        """The move that starts a shortest route from ``xy`` to ``goal``; None at the goal
+        or where no route reaches it (the caller moves on to its next waypoint)."""
+        here, target = self._node(*xy), self._node(*goal)
+        field = self._field(target)
+        if here == target or field[here] < 0:
+            return None
+        for action, di, dj in _GRID_MOVES:
+            a, b = here[0] + di, here[1] + dj
+            if (
+                0 <= a < field.shape[0]
+                and 0 <= b < field.shape[1]
+                and field[a, b] == field[here] - 1
+            ):
+                return int(action)
+        return None
+
+
 @dataclasses.dataclass
 class _Plan:
     waypoints: list[tuple[float, float]]
     index: int = 0
     sweeps: int = 0
     started: bool = False
+    routes: _Routes | None = None  # with an airspace: how to fly around it
 
 
 class ZigZagPolicy:
@@ -299,7 +360,26 @@ class ZigZagPolicy:
                     points += [(a, y), (b, y)]
                 options.append(points)
         first = min(options, key=lambda p: abs(p[0][0] - xy[0]) + abs(p[0][1] - xy[1]))
-        return _Plan(first)
+        routes = None
+        if cfg.airspace is not None:
+            gx = _reachable(float(xy[0]), delta, cfg.width)
+            gy = _reachable(float(xy[1]), delta, cfg.height)
+            grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1)
+            routes = _Routes(gx, gy, cfg.airspace.allowed(grid))
+        return _Plan(first, routes=routes)
+
+    @staticmethod
+    def _towards(plan: _Plan, xy: np.ndarray, goal: tuple[float, float], half: float) -> int | None:
+        """The move towards ``goal`` at heading 0, None once there (or, around an
+        airspace, where no route reaches it)."""
+        if plan.routes is not None:
+            return plan.routes.step(xy, goal)
+        ex, ey = goal[0] - xy[0], goal[1] - xy[1]
+        if abs(ex) > half:  # at heading 0, forward is +x and left is +y
+            return int(Action.MOVE_FORWARD if ex > 0 else Action.MOVE_BACKWARD)
+        if abs(ey) > half:
+            return int(Action.MOVE_LEFT if ey > 0 else Action.MOVE_RIGHT)
+        return None
 
     def _action(self, agent: str, xy: np.ndarray, index: np.ndarray) -> int:
         cam, size = self.camera, self.env.lattice.size
@@ -317,12 +397,9 @@ class ZigZagPolicy:
         plan = self._plans[agent]
         half = self.env.lattice.delta / 2
         for _ in range(len(plan.waypoints) + 2):
-            wx, wy = plan.waypoints[plan.index]
-            ex, ey = wx - xy[0], wy - xy[1]
-            if abs(ex) > half:  # at heading 0, forward is +x and left is +y
-                return int(Action.MOVE_FORWARD if ex > 0 else Action.MOVE_BACKWARD)
-            if abs(ey) > half:
-                return int(Action.MOVE_LEFT if ey > 0 else Action.MOVE_RIGHT)
+            move = self._towards(plan, xy, plan.waypoints[plan.index], half)
+            if move is not None:
+                return move
             if not plan.started:
                 plan.started = True
                 self.setup_steps[agent] = self._steps[agent]

@@ -96,6 +96,15 @@ class EnvConfig:
     docs/maps.md), or a tuple of names of which each reset draws one, uniformly, from the
     episode's generator. A fixed or given map ignores it."""
 
+    boundary: tuple[tuple[float, float], ...] | None = None
+    """The operating area's boundary, a simple polygon of (x, y) vertices in metres
+    (docs/sites.md): drones stay inside or on it, and every map's relevance outside it is
+    0. None: the whole W x H rectangle."""
+    no_fly: tuple[tuple[tuple[float, float], ...], ...] = ()
+    """No-fly zones, each a simple polygon of (x, y) vertices in metres: a move whose new
+    position is strictly inside one is blocked, as a move out of the area is, and no start
+    lies inside one. Cameras still see into them."""
+
     z_min: float = 2.0
     """Lowest altitude, metres (> 0)."""
     z_max: float = 30.0
@@ -154,6 +163,10 @@ class EnvConfig:
     """Add three constant observation channels after the others: the drone's altitude,
     tilt and focal length as lattice fractions index / (K - 1) in [0, 1] (a documented
     deviation from the paper, whose network infers them from the footprint)."""
+    observe_zones: bool = False
+    """Add an observation channel after the base map with the airspace a drone may not
+    enter: 1 at the cells whose centres lie outside the boundary or strictly inside a
+    no-fly zone, else 0 (and 1 beyond the area's edge, where no drone flies either)."""
     observe_best: bool = False
     """Static mode only: add one constant observation channel after the others with the
     drone's best CTOR so far this episode (start included) over ``max(R) x best_scale``
@@ -178,6 +191,7 @@ class EnvConfig:
                     f"{name} must be a tuple or list, got {type(value).__name__} {value!r}"
                 )
             object.__setattr__(self, name, tuple(_python_number(v) for v in value))
+        self._normalise_airspace()
         if isinstance(self.map_family, Sequence | np.ndarray) and not isinstance(
             self.map_family, (str, bytes)
         ):
@@ -187,6 +201,30 @@ class EnvConfig:
             if isinstance(value, (np.integer, np.floating)):
                 object.__setattr__(self, field.name, _python_number(value))
         self._validate()
+
+    def _normalise_airspace(self) -> None:
+        """``boundary`` and ``no_fly`` as tuples of (x, y) floats, each a simple polygon."""
+        from swarm_patrol.core.airspace import check_polygon
+
+        if self.boundary is not None:
+            object.__setattr__(self, "boundary", check_polygon(self.boundary, "boundary"))
+        zones = self.no_fly
+        if isinstance(zones, (str, bytes)) or not isinstance(zones, Sequence | np.ndarray):
+            raise TypeError(f"no_fly must be a list of polygons, got {type(zones).__name__}")
+        polygons = tuple(check_polygon(z, f"no_fly[{i}]") for i, z in enumerate(zones))
+        object.__setattr__(self, "no_fly", polygons)
+
+    def _validate_airspace(self) -> None:
+        """At least one lattice position where a drone may start."""
+        space = self.airspace
+        if space is None:
+            return
+        k = self.lattice_size
+        if len(space.start_cells(self.width, self.height, k)) == 0:
+            raise ValueError(
+                f"boundary and no_fly leave no start: none of the {k} x {k} lattice positions "
+                "lies inside the boundary and outside every no-fly zone"
+            )
 
     def _validate(self) -> None:
         _integer("n_drones", self.n_drones, 1)
@@ -245,6 +283,7 @@ class EnvConfig:
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
         _choice("backend", self.backend, BACKENDS)
+        self._validate_airspace()
 
     def _validate_map_family(self) -> None:
         """``map_family``: a family name or a non-empty tuple of them."""
@@ -269,7 +308,13 @@ class EnvConfig:
         _integer("obs_size", self.obs_size, 8)
         if self.obs_pixel is not None:
             _positive("obs_pixel", self.obs_pixel)
-        for name in ("observe_others", "observe_camera", "observe_base", "observe_best"):
+        for name in (
+            "observe_others",
+            "observe_camera",
+            "observe_base",
+            "observe_zones",
+            "observe_best",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name, on in (
@@ -288,6 +333,14 @@ class EnvConfig:
             )
 
     # Derived quantities ----------------------------------------------------------------
+
+    @property
+    def airspace(self) -> Any:
+        """The :class:`~swarm_patrol.core.airspace.Airspace` of ``boundary`` and ``no_fly``, or
+        None without either (built once per distinct area and polygons)."""
+        from swarm_patrol.core.airspace import airspace_of
+
+        return airspace_of(self.width, self.height, self.boundary, self.no_fly)
 
     @property
     def half_vertical_fov_deg(self) -> float:
@@ -310,8 +363,8 @@ class EnvConfig:
     def n_channels(self) -> int:
         """Observation channels: map, own footprint, optionally the others' footprints, the
         base map, the camera's altitude, tilt and focal length, and the best CTOR so far."""
-        extra = int(self.observe_base) + 3 * int(self.observe_camera) + int(self.observe_best)
-        return 2 + int(self.observe_others) + extra
+        extra = int(self.observe_base) + int(self.observe_zones) + 3 * int(self.observe_camera)
+        return 2 + int(self.observe_others) + extra + int(self.observe_best)
 
     @property
     def base_channel(self) -> int | None:
@@ -319,11 +372,16 @@ class EnvConfig:
         return 2 + int(self.observe_others) if self.observe_base else None
 
     @property
+    def zones_channel(self) -> int | None:
+        """Index of the forbidden-airspace channel (``observe_zones``), else None."""
+        return 2 + int(self.observe_others) + int(self.observe_base) if self.observe_zones else None
+
+    @property
     def camera_channel(self) -> int | None:
         """Index of the first camera channel (``observe_camera``), else None."""
         if not self.observe_camera:
             return None
-        return 2 + int(self.observe_others) + int(self.observe_base)
+        return 2 + int(self.observe_others) + int(self.observe_base) + int(self.observe_zones)
 
     @property
     def best_channel(self) -> int | None:
@@ -391,6 +449,9 @@ class EnvConfig:
         out["k_corners"] = list(self.k_corners)
         if isinstance(self.map_family, tuple):
             out["map_family"] = list(self.map_family)
+        if self.boundary is not None:
+            out["boundary"] = [list(v) for v in self.boundary]
+        out["no_fly"] = [[list(v) for v in zone] for zone in self.no_fly]
         return out
 
     def to_json(self, **kwargs: Any) -> str:

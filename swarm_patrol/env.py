@@ -17,6 +17,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.airspace import forbidden_cells
 from swarm_patrol.core.camera import footprint, polygon_area
 from swarm_patrol.core.coverage import footprint_masks, observed_relevance, penalty
 from swarm_patrol.core.kinematics import (
@@ -24,6 +25,7 @@ from swarm_patrol.core.kinematics import (
     DroneStates,
     Lattice,
     action_masks,
+    blocked_by,
     enforce_separation,
     propose,
 )
@@ -237,10 +239,12 @@ class SwarmPatrolEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode is over: call reset() before step()")
         chosen = self._parse_actions(actions)
+        before = self._states if self._world is None else self._world.drone_states(0)
         if self._world is not None:
             observations, rewards, infos = self._step_fast(chosen)
         else:
             observations, rewards, infos = self._step_numpy(chosen)
+        self._explain_blocked(before, chosen, infos)
         self.num_steps += 1
         truncated = self.num_steps >= self.config.episode_length
         agents = self.agents
@@ -361,6 +365,16 @@ class SwarmPatrolEnv(ParallelEnv):
                 chosen[i] = self._check_action(agents[i], value)
         return chosen
 
+    def _explain_blocked(
+        self, before: DroneStates, chosen: list[int], infos: dict[str, dict[str, Any]]
+    ) -> None:
+        """``infos[agent]["blocked_by"]`` of the drones whose action was blocked."""
+        blocked = np.array([infos[a]["blocked"] for a in self.possible_agents])
+        if blocked.any():
+            reasons = blocked_by(before, np.array(chosen), blocked, self.lattice, self.config)
+            for agent, reason in zip(self.possible_agents, reasons, strict=True):
+                infos[agent]["blocked_by"] = reason
+
     @staticmethod
     def _check_action(agent: str, value: Any) -> int:
         if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
@@ -417,6 +431,9 @@ class SwarmPatrolEnv(ParallelEnv):
             obs[:, 2] = gather(others, index, inside)
         if cfg.base_channel is not None:
             obs[:, cfg.base_channel] = gather(self._relevance / self._max_relevance, index, inside)
+        if cfg.zones_channel is not None:  # 1 beyond the area's edge, where no drone flies
+            allowed = 1.0 - forbidden_cells(cfg)
+            obs[:, cfg.zones_channel] = 1.0 - gather(allowed, index, inside)
         if cfg.camera_channel is not None:
             c = cfg.camera_channel
             obs[:, c : c + 3] = camera_values(self._states.index, self.lattice.size)[..., None]
@@ -455,6 +472,7 @@ class SwarmPatrolEnv(ParallelEnv):
                 "footprint": corners[i],
                 **dict(zip(names, scalars[i], strict=True)),
                 "blocked": blocked[i],
+                "blocked_by": None,
                 "action_mask": masks[i],
                 "coverage_score": score,
             }

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.airspace import bound_relevance
 from swarm_patrol.core.families import check_family
 from swarm_patrol.core.kinematics import DroneStates, Lattice, positions
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
@@ -26,13 +27,21 @@ MapLike = np.ndarray | str | os.PathLike | Mapping | Site
 
 def fixed_map(config: EnvConfig, source: MapLike) -> tuple[np.ndarray, EnvConfig]:
     """An env's fixed map from ``source`` and the config it implies: the map's shape as
-    ``map_shape`` and, for a site, the site's extent as ``width`` and ``height``."""
+    ``map_shape`` and, for a site, the site's extent as ``width`` and ``height`` and its
+    boundary and no-fly zones, where it has them, in place of the config's. Relevance
+    outside the boundary is 0."""
     if is_site_source(source):
         site = load_site(source)
         shape = site.relevance.shape
-        return site.relevance, config.replace(width=site.width, height=site.height, map_shape=shape)
+        config = config.replace(width=site.width, height=site.height, map_shape=shape)
+        if site.boundary is not None:
+            config = config.replace(boundary=site.boundary)
+        if site.no_fly:
+            config = config.replace(no_fly=site.no_fly)
+        return bound_relevance(config, site.relevance, "site"), config
     relevance = load_relevance_map(source)
-    return relevance, config.replace(map_shape=relevance.shape)
+    config = config.replace(map_shape=relevance.shape)
+    return bound_relevance(config, relevance, "relevance map"), config
 
 
 def _episode_source(config: EnvConfig, source: MapLike) -> np.ndarray:
@@ -91,7 +100,9 @@ def episode_map(
             f"relevance map shape {relevance.shape} differs from this env's map_shape "
             f"{shape} (the observation and state spaces depend on it)"
         )
-    return relevance
+    if relevance is fixed_map:  # bounded once, when the env was made
+        return relevance
+    return bound_relevance(config, relevance, "episode's map")
 
 
 def episode_family(config: EnvConfig, rng: np.random.Generator, options: Mapping[str, Any]) -> str:
@@ -122,7 +133,9 @@ def episode_states(
             )
         return result
     n, separation = config.n_drones, config.min_separation
-    result = DroneStates.random(n, lattice, rng)
+    space = config.airspace
+    starts = None if space is None else space.start_cells(config.width, config.height, lattice.size)
+    result = DroneStates.random(n, lattice, rng, starts)
     if separation <= 0:
         return result
     for _ in range(SEPARATION_ATTEMPTS):
@@ -134,7 +147,7 @@ def episode_states(
             return result
         # Redraw the later drone of every close pair.
         redraw = np.flatnonzero(np.triu(dist < separation).any(axis=0))
-        fresh = DroneStates.random(len(redraw), lattice, rng)
+        fresh = DroneStates.random(len(redraw), lattice, rng, starts)
         result.xy[redraw], result.index[redraw] = fresh.xy, fresh.index
     raise ValueError(
         f"could not place n_drones={n} at least min_separation={separation} m apart in "

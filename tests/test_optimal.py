@@ -71,6 +71,25 @@ def test_optimum_equals_naive_search(case: str) -> None:
         assert values[match[0]] == pytest.approx(value, abs=1e-12)
 
 
+def test_optimum_with_zones_equals_the_naive_search_over_allowed_positions() -> None:
+    """A zone over the free optimum's position and a boundary: the optimum is the best
+    state whose position a drone may hold, on the map bounded as the env bounds it."""
+    relevance = random_relevance_map((20, 20), 11)
+    free = exact_optimum(relevance, 6, width=40.0, height=40.0)
+    x, y = free.state[:2]
+    zone = ((x - 5, y - 5), (x + 5, y - 5), (x + 5, y + 5), (x - 5, y + 5))
+    boundary = ((0.0, 0.0), (40.0, 0.0), (40.0, 40.0), (0.0, 30.0))
+    options = dict(width=40.0, height=40.0, no_fly=[zone], boundary=boundary)
+    config = EnvConfig(lattice_size=6, map_shape=(20, 20), **options)
+    env = SwarmPatrolEnv(relevance_map=relevance, config=config)
+    env.reset(seed=0)
+    states, values = naive_ctor_table(np.asarray(env.relevance_map), config)
+    allowed = config.airspace.allowed(states[:, :2])
+    result = exact_optimum(relevance, 6, **options)
+    assert result.ctor == pytest.approx(values[allowed].max(), abs=1e-12)
+    assert result.ctor < free.ctor and config.airspace.allowed(result.state[:2])
+
+
 def test_optimum_is_what_the_env_reports() -> None:
     relevance = random_relevance_map((100, 100), 2_000_000)
     result = exact_optimum(relevance, 8, top=3)

@@ -126,10 +126,15 @@ class DroneStates:
         )
 
     @classmethod
-    def random(cls, n: int, lattice: Lattice, rng: np.random.Generator) -> DroneStates:
-        """Uniform lattice states (docs/design.md section 3)."""
+    def random(
+        cls, n: int, lattice: Lattice, rng: np.random.Generator, starts: np.ndarray | None = None
+    ) -> DroneStates:
+        """Uniform lattice states (docs/design.md section 3); with ``starts`` ``(P, 2)``, the
+        (x, y) lattice index pairs allowed (the airspace's), positions drawn from those."""
         k = lattice.size
         cells = rng.integers(0, k, size=(n, 6))
+        if starts is not None:
+            cells[:, :2] = starts[rng.integers(0, len(starts), size=n)]
         xy = np.column_stack([lattice.x[cells[:, 0]], lattice.y[cells[:, 1]]])
         return cls(xy, cells[:, 2:].astype(np.int64))
 
@@ -145,6 +150,12 @@ class DroneStates:
         for name, v, hi in (("x", x, config.width), ("y", y, config.height)):
             if (v < 0).any() or (v > hi).any():
                 raise ValueError(f"states: {name} must be in [0, {hi}], got {v.tolist()}")
+        if config.airspace is not None:
+            refused = config.airspace.refusal(states[:, :2])
+            if refused.any():
+                i = int(np.flatnonzero(refused)[0])
+                where = "outside the boundary" if refused[i] == 1 else "inside a no-fly zone"
+                raise ValueError(f"states: drone {i} at {states[i, :2].tolist()} is {where}")
         index = np.empty((len(states), 4), dtype=np.int64)
         psi = np.mod(states[:, 3], 2 * math.pi)
         columns = (
@@ -177,7 +188,8 @@ def propose(
 
     Returns:
         The new states and ``blocked (N,)``: True where the action would have left a range
-        (that drone's state is unchanged).
+        or the allowed airspace (:mod:`swarm_patrol.core.airspace`); that drone's state is
+        unchanged.
     """
     actions = np.asarray(actions, dtype=np.int64)
     new = states.copy()
@@ -192,6 +204,8 @@ def propose(
         tol = EDGE_TOLERANCE * limits
         outside = ((xy < -tol) | (xy > limits + tol)).any(axis=1)
         xy = np.clip(xy, 0.0, limits)
+        if config.airspace is not None:
+            outside |= ~config.airspace.allowed(xy)
         rows = np.flatnonzero(move)
         new.xy[rows[~outside]] = xy[~outside]
         blocked[rows[outside]] = True
@@ -210,8 +224,8 @@ def action_masks(
     does not block, ``xy (..., 2)`` and ``index (..., 4)`` being the drones' states.
 
     The mask reads the drone's own state only (its position and its altitude, tilt and
-    focal-length indices), never the map or the other drones, so separation can still
-    block a legal action. Yaw wraps, so rotations are always legal.
+    focal-length indices) and the airspace, never the map or the other drones, so
+    separation can still block a legal action. Yaw wraps, so rotations are always legal.
     """
     xy = np.asarray(xy, dtype=np.float64)
     index = np.asarray(index, dtype=np.int64)
@@ -221,10 +235,42 @@ def action_masks(
     limits = np.array([config.width, config.height])
     tol = EDGE_TOLERANCE * limits
     out[..., :4] = ((target >= -tol) & (target <= limits + tol)).all(axis=-1)
+    if config.airspace is not None:
+        out[..., :4] &= config.airspace.allowed(np.clip(target, 0.0, limits))
     moved = index[..., None, :] + INDEX_STEPS[4:]
     moved[..., 1] %= k
     out[..., 4:] = ((moved >= 0) & (moved < k)).all(axis=-1)
     return out
+
+
+#: What ``infos["blocked_by"]`` says of a blocked action, besides "boundary" and "no_fly".
+RANGE, SEPARATION = "range", "separation"
+
+
+def blocked_by(
+    states: DroneStates, actions: np.ndarray, blocked: np.ndarray, lattice: Lattice,
+    config: EnvConfig,
+) -> list[str | None]:  # fmt: skip
+    """Why each drone's action from ``states`` was blocked: "range", "boundary", "no_fly",
+    "separation", or None where it was not."""
+    reasons: list[str | None] = [None] * len(blocked)
+    rows = np.flatnonzero(blocked)
+    if len(rows) == 0:
+        return reasons
+    alone = DroneStates(states.xy[rows], states.index[rows])
+    moved, out_of_range = propose(alone, np.asarray(actions)[rows], lattice, config.replace(
+        boundary=None, no_fly=()
+    ))  # fmt: skip
+    from swarm_patrol.core.airspace import REFUSALS
+
+    space = config.airspace
+    for j, i in enumerate(rows):
+        if out_of_range[j]:
+            reasons[i] = RANGE
+            continue
+        code = 0 if space is None else int(space.refusal(moved.xy[j]))
+        reasons[i] = REFUSALS[code] or SEPARATION
+    return reasons
 
 
 def neighbours(

@@ -40,10 +40,11 @@ import numpy as np
 # Layout of the float parameter vector ``par``.
 WIDTH, HEIGHT, CELL_W, CELL_H, TOL, DELTA, EDGE_X, EDGE_Y = range(8)
 A0, A1, A2, A3, FLOOR, RECOVERY, SEPARATION, SCALE_C, SCALE_R, NUDGE, REWARD_SCALE = range(8, 19)
-N_PAR = 19
+AIR_TOL = 19
+N_PAR = 20
 # Layout of the integer flag vector ``flags``.
-DYNAMIC, PAPER_RULE, DIFFERENCE, OTHERS, BASE = range(5)
-N_FLAGS = 5
+DYNAMIC, PAPER_RULE, DIFFERENCE, OTHERS, BASE, ZONES = range(6)
+N_FLAGS = 6
 # Columns of the per-drone results ``values (E, N, 5)``.
 AREA, K_PEN, RHO, CTOR, REWARD = range(5)
 N_VALUES = 5
@@ -228,7 +229,40 @@ def _rho_alone(e, i, lo, hi, count, relevance, mask):
 
 
 @_jit
-def _propose(e, i, action, par, lat, directions, steps, xy, idx):
+def _inside_near(x, y, vertices, first, last, tol):
+    """airspace._inside_near of one point and polygon ``vertices[first:last]``."""
+    inside = False
+    near = False
+    count = last - first
+    for v in range(count):
+        ax, ay = vertices[first + v, 0], vertices[first + v, 1]
+        w = first + (v + 1) % count
+        bx, by = vertices[w, 0], vertices[w, 1]
+        ex, ey = bx - ax, by - ay
+        t = min(max(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        dx, dy = x - (ax + t * ex), y - (ay + t * ey)
+        if dx * dx + dy * dy <= tol * tol:
+            near = True
+        if (ay > y) != (by > y) and x < ax + (y - ay) * ex / ey:
+            inside = not inside
+    return inside, near
+
+
+@_jit
+def _allowed(x, y, air, tol):
+    """Airspace.allowed of one point; ``air`` is Airspace.packed (no polygons: allowed)."""
+    vertices, starts, kinds = air
+    for p in range(kinds.shape[0]):
+        inside, near = _inside_near(x, y, vertices, starts[p], starts[p + 1], tol)
+        if kinds[p] == 0 and not (inside or near):
+            return False
+        if kinds[p] == 1 and inside and not near:
+            return False
+    return True
+
+
+@_jit
+def _propose(e, i, action, par, lat, directions, steps, air, xy, idx):
     """kinematics.propose for one drone, in place; returns ``blocked``."""
     if action < 4:
         heading = idx[e, i, 1]
@@ -238,8 +272,11 @@ def _propose(e, i, action, par, lat, directions, steps, xy, idx):
         tx, ty = par[EDGE_X], par[EDGE_Y]
         if px < -tx or px > w + tx or py < -ty or py > h + ty:
             return True
-        xy[e, i, 0] = min(max(px, 0.0), w)
-        xy[e, i, 1] = min(max(py, 0.0), h)
+        px, py = min(max(px, 0.0), w), min(max(py, 0.0), h)
+        if not _allowed(px, py, air, par[AIR_TOL]):
+            return True
+        xy[e, i, 0] = px
+        xy[e, i, 1] = py
         return False
     size = lat.shape[1]
     new = np.empty(4, np.int64)
@@ -255,7 +292,7 @@ def _propose(e, i, action, par, lat, directions, steps, xy, idx):
 
 
 @_jit
-def _masks_copy(e, par, directions, steps, xy, idx, out):
+def _masks_copy(e, par, directions, steps, air, xy, idx, out):
     """kinematics.action_masks of copy ``e``'s drones into ``out[e] (N, A)`` int8: 1 where
     :func:`_propose` would not block the action (the same tests, not applied)."""
     size = directions.shape[0]
@@ -266,6 +303,9 @@ def _masks_copy(e, par, directions, steps, xy, idx, out):
             px = xy[e, i, 0] + delta * directions[heading, a, 0]
             py = xy[e, i, 1] + delta * directions[heading, a, 1]
             inside = not (px < -tx or px > w + tx or py < -ty or py > h + ty)
+            if inside:
+                px, py = min(max(px, 0.0), w), min(max(py, 0.0), h)
+                inside = _allowed(px, py, air, par[AIR_TOL])
             out[e, i, a] = 1 if inside else 0
         for a in range(4, steps.shape[0]):
             legal = 1
@@ -279,10 +319,10 @@ def _masks_copy(e, par, directions, steps, xy, idx, out):
 
 
 @_jit
-def action_masks(par, directions, steps, xy, idx, out):
+def action_masks(par, directions, steps, air, xy, idx, out):
     """kinematics.action_masks of every drone of every copy into ``out (E, N, A)``."""
     for e in range(xy.shape[0]):
-        _masks_copy(e, par, directions, steps, xy, idx, out)
+        _masks_copy(e, par, directions, steps, air, xy, idx, out)
 
 
 @_jit
@@ -367,9 +407,10 @@ def _sample_row(ax, ay, right_sin, right_cos, scale_c, scale_r, nudge, rows, col
 
 
 @_jit
-def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, obs):
+def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, zones, obs):
     """observation.crop_indices and gather: drone ``i``'s channels into ``obs[e, i]``;
-    ``base``: the base map's channel (grids plane 2), -1 for none."""
+    ``base``: the base map's channel (grids plane 2), -1 for none; ``zones``: the
+    forbidden airspace's channel (the last grids plane, whose outside cell is 1), -1 for none."""
     rows = lo.shape[2]
     cols = (grids.shape[2] - 1) // rows
     size = fwd.shape[0]
@@ -402,6 +443,10 @@ def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, bas
             out_base, base_map = obs[e, i, base, a], grids[e, 2]
             for b in range(size):
                 out_base[b] = base_map[cell[b]]
+        if zones >= 0:
+            out_zones, zone_map = obs[e, i, zones, a], grids[e, grids.shape[1] - 1]
+            for b in range(size):
+                out_zones[b] = zone_map[cell[b]]
     for r in range(rows):
         own[r * cols + lo_i[r] : r * cols + hi_i[r]] = 0.0
 
@@ -411,6 +456,7 @@ def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs):
     """Every drone's observation of copy ``e``."""
     others = flags[OTHERS] != 0
     base = 2 + int(others) if flags[BASE] != 0 else -1
+    zones = 2 + int(others) + int(flags[BASE] != 0) if flags[ZONES] != 0 else -1
     rows = lo.shape[2]
     if others:
         count = np.zeros(grids.shape[2], np.float32)  # drones per cell, flat, zero cell last
@@ -418,7 +464,7 @@ def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs):
     else:
         count = np.empty(1, np.float32)
     for i in range(xy.shape[1]):
-        _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, obs)
+        _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, zones, obs)
 
 
 @_jit
@@ -445,7 +491,7 @@ def _load_copy(
 
 @_jit
 def _step_copy(
-    e, actions, par, flags, lat, directions, steps, corner, xs, ys, fwd, right,
+    e, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
     relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
     corners, values, states, blocked, score, obs,
 ):  # fmt: skip
@@ -466,7 +512,7 @@ def _step_copy(
     old_xy = xy[e].copy()
     old_idx = idx[e].copy()
     for i in range(n):
-        blocked[e, i] = _propose(e, i, actions[e, i], par, lat, directions, steps, xy, idx)
+        blocked[e, i] = _propose(e, i, actions[e, i], par, lat, directions, steps, air, xy, idx)
     if par[SEPARATION] > 0.0 and n >= 2:
         _separate(e, old_xy, old_idx, lat, par[SEPARATION], xy, idx, blocked)
     # New footprints, CTOR and rewards (eq. 20), all on M_t.
@@ -510,7 +556,7 @@ def load_copies(
 
 @_jit
 def step_copies(
-    first, last, actions, par, flags, lat, directions, steps, corner, xs, ys, fwd, right,
+    first, last, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
     relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
     corners, values, states, blocked, score, obs, action_mask,
 ):  # fmt: skip
@@ -518,11 +564,11 @@ def step_copies(
     ``action_mask (E, N, A)`` receives the new states' :func:`action_masks`."""
     for e in range(first, last):
         _step_copy(
-            e, actions, par, flags, lat, directions, steps, corner, xs, ys, fwd, right,
+            e, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
             relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
             corners, values, states, blocked, score, obs,
         )  # fmt: skip
-        _masks_copy(e, par, directions, steps, xy, idx, action_mask)
+        _masks_copy(e, par, directions, steps, air, xy, idx, action_mask)
 
 
 @_jit

@@ -16,9 +16,10 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.airspace import forbidden_cells
 from swarm_patrol.core.camera import CORNER_SIGNS
 from swarm_patrol.core.coverage import TIE_TOLERANCE, cell_centres
-from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, Lattice
+from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, DroneStates, Lattice
 from swarm_patrol.core.observation import BORDER_NUDGE, camera_values, crop_offsets
 from swarm_patrol.fast import kernels as kn
 
@@ -41,12 +42,14 @@ def _parameters(config: EnvConfig, lattice: Lattice) -> tuple[np.ndarray, np.nda
     par[kn.SCALE_C], par[kn.SCALE_R] = cols / config.width, rows / config.height
     par[kn.NUDGE] = BORDER_NUDGE
     par[kn.REWARD_SCALE] = config.reward_scale
+    par[kn.AIR_TOL] = 0.0 if config.airspace is None else config.airspace.tol
     flags = np.zeros(kn.N_FLAGS, dtype=np.int64)
     flags[kn.DYNAMIC] = config.mode == "dynamic"
     flags[kn.PAPER_RULE] = config.temporal_update == "paper"
     flags[kn.DIFFERENCE] = config.reward == "difference"
     flags[kn.OTHERS] = config.observe_others
     flags[kn.BASE] = config.observe_base
+    flags[kn.ZONES] = config.observe_zones
     return par, flags
 
 
@@ -92,6 +95,11 @@ class FastWorld:
             )
         )
         self.directions = np.ascontiguousarray(lattice.directions)
+        self.air = (
+            (np.zeros((0, 2)), np.zeros(1, np.int64), np.zeros(0, np.int64))
+            if config.airspace is None
+            else config.airspace.packed()
+        )
         self.steps = np.ascontiguousarray(INDEX_STEPS)
         self.corner = np.ascontiguousarray(
             np.stack(
@@ -117,11 +125,15 @@ class FastWorld:
         self.relevance = np.zeros((e, rows, cols))
         self.mask = np.ones((e, rows, cols))
         self._spare_mask = np.ones((e, rows, cols))  # the temporal update writes here, then swaps
-        # Per copy: the flat map M / max(R) of channel 0, a footprint scratch grid and (with
-        # observe_base) the flat R / max(R), each with one more cell, always 0, that samples
-        # outside the map read.
-        planes = 3 if config.observe_base else 2
+        # Per copy: the flat map M / max(R) of channel 0, a footprint scratch grid, (with
+        # observe_base) the flat R / max(R) and (with observe_zones, last) the forbidden
+        # cells, each with one more cell that the samples outside the map read: 0, or 1 for
+        # the forbidden cells, since no drone flies beyond the area either.
+        planes = 2 + int(config.observe_base) + int(config.observe_zones)
         self.grids = np.zeros((e, planes, rows * cols + 1), dtype=np.float32)
+        if config.observe_zones:
+            self.grids[:, -1, :-1] = forbidden_cells(config).ravel()
+            self.grids[:, -1, -1] = 1.0
         self.max_rel = np.ones(e)
         self.sum_rel = np.ones(e)
         self.xy = np.zeros((e, n, 2))
@@ -174,7 +186,9 @@ class FastWorld:
         )  # fmt: skip
         copies = np.asarray(copies, dtype=np.int64)
         self.best[copies] = self.values[copies, :, 3]  # the start counts
-        kn.action_masks(self.par, self.directions, self.steps, self.xy, self.idx, self.action_mask)
+        kn.action_masks(
+            self.par, self.directions, self.steps, self.air, self.xy, self.idx, self.action_mask
+        )
         self._camera(obs, copies)
         self._best_plane(obs, copies)
 
@@ -215,7 +229,8 @@ class FastWorld:
             # mask alternates between two buffers.
             mask_out = np.empty_like(mask_in) if new_mask else self._spare_mask
         args = (
-            actions, self.par, self.flags, self.lat, self.directions, self.steps, self.corner,
+            actions, self.par, self.flags, self.lat, self.directions, self.steps, self.air,
+            self.corner,
             self.xs, self.ys, self.fwd, self.right, self.relevance, self.max_rel,
             self.sum_rel, mask_in, mask_out, self.grids, self.xy, self.idx, self.lo,
             self.hi, self.corners, self.values, self.states, self.blocked, self.score, obs,
@@ -249,6 +264,10 @@ class FastWorld:
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
+
+    def drone_states(self, copy: int) -> DroneStates:
+        """Copy ``copy``'s drone states now (a copy)."""
+        return DroneStates(self.xy[copy].copy(), self.idx[copy].copy())
 
     def masks(self, copy: int) -> np.ndarray:
         """Dense ``(N, m, n)`` observed-cell masks of one copy."""

@@ -11,6 +11,7 @@ collection less than one unit across), is projected onto a local metric frame wi
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -47,22 +48,80 @@ def read_geojson(source: Mapping[str, Any] | str | os.PathLike[str]) -> tuple[An
         raise ValueError(f"cannot read {name} as JSON: {exc}") from exc
 
 
-def collection_features(data: Any, name: str) -> tuple[list[Feature], Bounds | None, str | None]:
-    """The features of a FeatureCollection, its ``bbox`` (if given) and its CRS name.
+#: The ``role`` of a feature: weighted relevance (the default), the operating area's
+#: boundary (one polygon), or a no-fly zone (a polygon, or each part of a multipolygon).
+ROLES = ("relevance", "boundary", "no_fly")
+
+
+@dataclasses.dataclass
+class Collection:
+    """What a FeatureCollection holds, in its own coordinates."""
+
+    features: list[Feature]
+    boundary: BaseGeometry | None
+    zones: list[BaseGeometry]
+    bbox: Bounds | None
+    crs: str | None
+
+    def geometries(self) -> list[BaseGeometry]:
+        """Every geometry: the features', the boundary and the zones."""
+        extra = [] if self.boundary is None else [self.boundary]
+        return [f.geometry for f in self.features] + extra + self.zones
+
+
+def read_collection(data: Any, name: str) -> Collection:
+    """The features, boundary, zones, ``bbox`` (if given) and CRS name of a FeatureCollection.
 
     Raises:
-        ValueError: not a FeatureCollection, no features, or a feature that is invalid
-            (the message names it): no geometry, an unknown geometry type, an invalid or
-            self-intersecting polygon, a missing or bad ``relevance``, ``radius`` or ``width``.
+        ValueError: not a FeatureCollection, no relevance feature, or a feature that is
+            invalid (the message names it): no geometry, an unknown geometry type or role,
+            an invalid or self-intersecting polygon, a missing or bad ``relevance``,
+            ``radius`` or ``width``, a second boundary, a zone with holes.
     """
     if not isinstance(data, Mapping) or data.get("type") != "FeatureCollection":
         kind = data.get("type") if isinstance(data, Mapping) else type(data).__name__
         raise ValueError(f"{name} must be a GeoJSON FeatureCollection, got {kind!r}")
-    features = data.get("features")
-    if not isinstance(features, list) or not features:
+    items = data.get("features")
+    if not isinstance(items, list) or not items:
         raise ValueError(f"{name} has no features: a site needs at least one weighted feature")
-    parsed = [_feature(item, f"{name}, {_label(item, i)}") for i, item in enumerate(features)]
-    return parsed, _bbox(data, name), _crs_name(data, name)
+    out = Collection([], None, [], _bbox(data, name), _crs_name(data, name))
+    for i, item in enumerate(items):
+        label = f"{name}, {_label(item, i)}"
+        role = _role(item, label)
+        if role == "relevance":
+            out.features.append(_feature(item, label))
+            continue
+        for polygon in _area_polygons(item, label, role):
+            if role == "no_fly":
+                out.zones.append(polygon)
+            elif out.boundary is not None:
+                raise ValueError(f"{label}: a second boundary (a site has one)")
+            else:
+                out.boundary = polygon
+    if not out.features:
+        raise ValueError(f"{name} has no relevance feature: a site needs at least one")
+    return out
+
+
+def _role(item: Any, label: str) -> str:
+    """The feature's ``role`` property (default "relevance")."""
+    props = item.get("properties") if isinstance(item, Mapping) else None
+    role = props.get("role", "relevance") if isinstance(props, Mapping) else "relevance"
+    if role not in ROLES:
+        raise ValueError(f"{label}: role must be one of {ROLES}, got {role!r}")
+    return role
+
+
+def _area_polygons(item: Any, label: str, role: str) -> list[BaseGeometry]:
+    """A boundary's or zone's polygons, each without holes."""
+    geometry = _geometry(item.get("geometry"), label)
+    allowed = ("Polygon",) if role == "boundary" else POLYGONS
+    if geometry.geom_type not in allowed:
+        raise ValueError(f"{label}: a {role} must be a {' or '.join(allowed)}")
+    parts = list(getattr(geometry, "geoms", [geometry]))
+    if any(len(p.interiors) for p in parts):
+        raise ValueError(f"{label}: a {role} with holes; give its parts as separate polygons")
+    return parts
 
 
 def _label(item: Any, index: int) -> str:
@@ -187,11 +246,9 @@ def is_lonlat(crs_name: str | None, bounds: Bounds) -> bool:
     return inside and max(x1 - x0, y1 - y0) < 1.0
 
 
-def project_lonlat(
-    features: list[Feature], bbox: Bounds | None, crs_name: str | None, name: str
-) -> tuple[list[Feature], Bounds | None, str]:
-    """Features (and bbox) in lon/lat moved onto a local azimuthal equidistant frame in
-    metres centred on them, and that frame's definition.
+def project_lonlat(collection: Collection, name: str) -> Collection:
+    """A collection in lon/lat moved onto a local azimuthal equidistant frame in metres
+    centred on it (its ``crs`` that frame's PROJ string).
 
     Raises:
         ValueError: pyproj is missing (the message says how to install it or reproject).
@@ -204,7 +261,8 @@ def project_lonlat(
             "(pip install 'swarm_patrol[geo]') to project it onto a local metric frame, or "
             "reproject it to a projected CRS in metres (its UTM zone, say) first"
         ) from None
-    x0, y0, x1, y1 = bbox or geometry_bounds([f.geometry for f in features])
+    bbox, crs_name = collection.bbox, collection.crs
+    x0, y0, x1, y1 = bbox or geometry_bounds(collection.geometries())
     local = f"+proj=aeqd +lat_0={(y0 + y1) / 2} +lon_0={(x0 + x1) / 2} +datum=WGS84 +units=m"
     source = pyproj.CRS.from_user_input(crs_name or "OGC:CRS84")
     move = pyproj.Transformer.from_crs(source, local, always_xy=True)
@@ -212,9 +270,13 @@ def project_lonlat(
     def metres(geometry: BaseGeometry) -> BaseGeometry:
         return shapely.transform(geometry, lambda xy: np.column_stack(move.transform(*xy.T)))
 
-    moved = [Feature(metres(f.geometry), f.width, f.weight) for f in features]
-    moved_bbox = None if bbox is None else geometry_bounds([metres(shapely.box(*bbox))])
-    return moved, moved_bbox, local
+    return Collection(
+        [Feature(metres(f.geometry), f.width, f.weight) for f in collection.features],
+        None if collection.boundary is None else metres(collection.boundary),
+        [metres(z) for z in collection.zones],
+        None if bbox is None else geometry_bounds([metres(shapely.box(*bbox))]),
+        local,
+    )
 
 
 def geometry_bounds(geometries: list[BaseGeometry]) -> Bounds:

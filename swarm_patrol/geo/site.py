@@ -2,9 +2,11 @@
 
 :func:`load_site` reads a GeoJSON FeatureCollection (a mapping or a ``.geojson`` /
 ``.json`` file) or a georeferenced GeoTIFF (the ``geo`` extra). The area is the
-collection's ``bbox`` if it has one, else the bounds of its features' areas; for a GeoTIFF,
+collection's ``bbox`` if it has one, else the boundary's bounds, else the bounds of its
+features' areas; for a GeoTIFF,
 the raster's own extent. ``relevance_map=`` of the env takes any of them and sets the env's
-``width``, ``height`` and ``map_shape`` from the site.
+``width``, ``height`` and ``map_shape`` from the site, and its ``boundary`` and ``no_fly``
+where the site has them (features with ``"role": "boundary"`` or ``"no_fly"``).
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ class Site:
         origin: The area's (x, y) low corner in the source's metric frame; env
             coordinates are the source's minus it.
         crs: The source's frame (a CRS name or a PROJ string), if known.
+        boundary: The operating area's boundary in env coordinates, if the source has one.
+        no_fly: The no-fly zones in env coordinates.
     """
 
     relevance: np.ndarray
@@ -54,6 +58,8 @@ class Site:
     height: float
     origin: tuple[float, float] = (0.0, 0.0)
     crs: str | None = None
+    boundary: tuple[tuple[float, float], ...] | None = None
+    no_fly: tuple[tuple[tuple[float, float], ...], ...] = ()
 
 
 def is_site_source(source: object) -> bool:
@@ -118,10 +124,12 @@ def geojson_site(data: Any, name: str, cell_size: float) -> Site:
     """The site of a parsed FeatureCollection on cells of ``cell_size`` metres."""
     if not (isinstance(cell_size, (int, float)) and np.isfinite(cell_size) and cell_size > 0):
         raise ValueError(f"cell_size must be a finite number of metres > 0, got {cell_size!r}")
-    features, bbox, crs = geojson.collection_features(data, name)
-    if geojson.is_lonlat(crs, bbox or geojson.geometry_bounds([f.geometry for f in features])):
-        features, bbox, crs = geojson.project_lonlat(features, bbox, crs, name)
-    x0, y0, x1, y1 = bbox or geojson.geometry_bounds([f.area for f in features])
+    parsed = geojson.read_collection(data, name)
+    if geojson.is_lonlat(parsed.crs, parsed.bbox or geojson.geometry_bounds(parsed.geometries())):
+        parsed = geojson.project_lonlat(parsed, name)
+    features, crs = parsed.features, parsed.crs
+    around = [f.area for f in features] if parsed.boundary is None else [parsed.boundary]
+    x0, y0, x1, y1 = parsed.bbox or geojson.geometry_bounds(around)
     width, height = x1 - x0, y1 - y0
     if not (width > 0 and height > 0):
         raise ValueError(f"{name} spans {width:g} x {height:g} m: a site needs an area (a bbox)")
@@ -139,4 +147,13 @@ def geojson_site(data: Any, name: str, cell_size: float) -> Site:
             f"cell ({cell_size:g} m), or all of relevance 0"
         )
     relevance = normalise_relevance(values, f"relevance of {name}")
-    return Site(relevance, float(width), float(height), (float(x0), float(y0)), crs)
+    return Site(
+        relevance, float(width), float(height), (float(x0), float(y0)), crs,
+        boundary=None if parsed.boundary is None else _env_ring(parsed.boundary, x0, y0),
+        no_fly=tuple(_env_ring(zone, x0, y0) for zone in parsed.zones),
+    )  # fmt: skip
+
+
+def _env_ring(polygon: Any, x0: float, y0: float) -> tuple[tuple[float, float], ...]:
+    """A polygon's exterior in env coordinates (the site's low corner at 0, 0), open."""
+    return tuple((float(x - x0), float(y - y0)) for x, y in polygon.exterior.coords[:-1])

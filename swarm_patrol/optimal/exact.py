@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.airspace import bound_relevance
 from swarm_patrol.core.camera import footprint, polygon_area
 from swarm_patrol.core.coverage import TIE_TOLERANCE, cell_centres, penalty
 from swarm_patrol.core.kinematics import Lattice
@@ -221,6 +222,18 @@ def _branch_and_bound(
     return np.concatenate(found_values), np.concatenate(found_where), n_exact
 
 
+def _allowed_positions(cfg: EnvConfig) -> np.ndarray:
+    """``(K, K)`` uint8: 1 where the lattice position (x_i, y_j) is in the airspace."""
+    k = cfg.lattice_size
+    allowed = np.zeros((k, k), dtype=np.uint8)
+    if cfg.airspace is None:
+        allowed[:] = 1
+    else:
+        cells = cfg.airspace.start_cells(cfg.width, cfg.height, k)
+        allowed[cells[:, 0], cells[:, 1]] = 1
+    return allowed
+
+
 def _search_lattice(
     relevance: np.ndarray, cfg: EnvConfig, lattice: Lattice, top: int
 ) -> tuple[list[np.ndarray], int]:
@@ -237,8 +250,8 @@ def _search_lattice(
     rel_x, rel_y, kval, px, py = shapes.rel_x, shapes.rel_y, shapes.kval, lattice.x, lattice.y
     band_y, band_lx, band_hx = band_extents(rel_x, rel_y, N_BANDS)
     bounds = shape_bounds(rel_x, rel_y, kval, px, py, table, cw, ch)
-    fixed = (rel_x, rel_y, kval, band_y, band_lx, band_hx, px, py, xs, ys, prefix, table, cw,
-             ch, tol)  # fmt: skip
+    fixed = (rel_x, rel_y, kval, band_y, band_lx, band_hx, px, py, _allowed_positions(cfg),
+             xs, ys, prefix, table, cw, ch, tol)  # fmt: skip
     values, where, n_exact = _branch_and_bound(fixed, bounds, top)
     keep = where[:, 0] >= 0
     best = where[keep][np.argsort(-values[keep], kind="stable")][:top]
@@ -271,13 +284,16 @@ def exact_optimum(
 
     Returns:
         The optimum; ``top[0]`` and ``state``/``ctor`` agree. Lattice x values are
-        ``linspace(0, W, K)``, y likewise, psi ``k 2 pi / K`` (:class:`Lattice`).
+        ``linspace(0, W, K)``, y likewise, psi ``k 2 pi / K`` (:class:`Lattice`). With a
+        ``boundary`` or ``no_fly`` zones, only the positions a drone may hold count, and
+        the map's relevance outside the boundary is 0, as in the env.
     """
     if not isinstance(top, int) or top < 1:
         raise ValueError(f"top must be an int >= 1, got {top!r}")
     start = time.perf_counter()
     relevance = load_relevance_map(relevance_map)
     cfg = _resolve_config(relevance, K, config, options)
+    relevance = bound_relevance(cfg, relevance, "relevance map")
     lattice = Lattice.from_config(cfg)
     previous = _set_threads(threads)
     try:

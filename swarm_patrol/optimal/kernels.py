@@ -205,6 +205,7 @@ def search_shapes(
     band_hx,
     px,
     py,
+    allowed,
     xs,
     ys,
     prefix,
@@ -220,6 +221,7 @@ def search_shapes(
 
     Returns, per chunk, the best ``top_n`` values and their (shape, i, j), and the count
     of exact evaluations. ``threshold`` is a known lower bound on the ``top_n``-th value.
+    Positions (px[i], py[j]) with ``allowed[i, j] == 0`` (outside the airspace) are skipped.
     """
     rows = prefix.shape[0]
     cols = prefix.shape[1] - 1
@@ -243,6 +245,8 @@ def search_shapes(
                 y = py[j]
                 r0, r1 = _cell_range(y + ly, y + hy, ch, rows)
                 for i in range(px.shape[0]):
+                    if allowed[i, j] == 0:
+                        continue
                     x = px[i]
                     bar = max(threshold, vals[top_n - 1])
                     c0, c1 = _cell_range(x + lx, x + hx, cw, cols)

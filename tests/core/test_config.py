@@ -218,7 +218,8 @@ def test_from_dict_validates() -> None:
             k_corners=(10.0, 20.0, 300.0, 900.0), reward_scale=2.5, reward="difference",
             temporal_update="paper", mask_floor=0.2, mask_recovery=0.05, obs_size=32,
             obs_pixel=1.5, observe_others=True, observe_base=True, observe_camera=True,
-            min_separation=3.0, map_family=("roads", "rasters"),
+            min_separation=3.0, map_family=("roads", "rasters"), observe_zones=True,
+            boundary=((0, 0), (120, 0), (60, 80)), no_fly=[[(50, 10), (70, 10), (60, 30)]],
         ),
         EnvConfig(reward="best", observe_best=True),
     ],
@@ -252,7 +253,9 @@ def test_every_field_changed_case_covers_every_field() -> None:
                 "mask_floor": 0.2, "mask_recovery": 0.05, "obs_size": 32, "obs_pixel": 1.5,
                 "observe_others": True, "observe_base": True, "observe_camera": True,
                 "min_separation": 3.0, "map_family": ["terrain"],
-                "backend": "numpy",
+                "backend": "numpy", "observe_zones": True,
+                "boundary": [[0, 0], [120, 0], [60, 80]],
+                "no_fly": [[[50, 10], [70, 10], [60, 30]]],
             }
         )
     )  # fmt: skip

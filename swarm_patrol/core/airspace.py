@@ -1,0 +1,211 @@
+"""The airspace: an optional boundary polygon and no-fly zones (docs/sites.md).
+
+A drone's (x, y) is allowed when it lies inside or on the boundary (if there is one) and
+not strictly inside any no-fly zone. A point within ``EDGE_TOLERANCE`` times the area's
+larger side of a polygon's edge counts as on it, so that a lattice move that lands on an
+edge up to rounding is allowed whatever the last bit. A move to a position that is not
+allowed is blocked, as a move out of the area is (:func:`swarm_patrol.core.kinematics.propose`).
+The compiled kernels (:mod:`swarm_patrol.fast.kernels`) run the same test on
+:meth:`Airspace.packed`, in the same order of operations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+
+from swarm_patrol.core.kinematics import EDGE_TOLERANCE
+
+#: Polygon kinds of :meth:`Airspace.packed`.
+BOUNDARY, NO_FLY = 0, 1
+
+#: ``infos["blocked_by"]`` of each :meth:`Airspace.refusal` code (0: not refused).
+REFUSALS = (None, "boundary", "no_fly")
+
+Polygon = tuple[tuple[float, float], ...]
+
+
+def check_polygon(vertices: object, name: str) -> Polygon:
+    """``vertices`` as a tuple of (x, y) floats, if they make a simple polygon.
+
+    A closing vertex equal to the first is dropped.
+
+    Raises:
+        ValueError: fewer than 3 vertices, non-finite values, zero area, or edges that cross
+            (the message says which, with shapely's reason).
+    """
+    import shapely
+    from shapely.geometry import Polygon as ShapelyPolygon
+
+    try:
+        array = np.asarray(vertices, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a list of (x, y) vertices, got {vertices!r}") from exc
+    if array.ndim != 2 or array.shape[1] != 2:
+        raise ValueError(f"{name} must be a list of (x, y) vertices, got shape {array.shape}")
+    if len(array) > 1 and np.array_equal(array[0], array[-1]):
+        array = array[:-1]
+    if len(array) < 3:
+        raise ValueError(f"{name} needs at least 3 vertices, got {len(array)}")
+    if not np.isfinite(array).all():
+        raise ValueError(f"{name} has NaN or infinite coordinates")
+    polygon = ShapelyPolygon(array)
+    if not polygon.is_valid:
+        reason = shapely.is_valid_reason(polygon)
+        raise ValueError(f"{name} is not a simple polygon ({reason}): its edges must not cross")
+    if not polygon.area > 0:
+        raise ValueError(f"{name} has zero area")
+    return tuple((float(x), float(y)) for x, y in array)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Airspace:
+    """The polygons that limit where drones fly, in env metres.
+
+    Attributes:
+        polygons: ``(V, 2)`` vertex arrays, each ring open (its last vertex is not the first).
+        kinds: :data:`BOUNDARY` or :data:`NO_FLY` per polygon.
+        tol: The on-edge distance, metres.
+    """
+
+    polygons: tuple[np.ndarray, ...]
+    kinds: tuple[int, ...]
+    tol: float
+
+    def allowed(self, xy: np.ndarray) -> np.ndarray:
+        """``(...)`` bool: whether each ``xy (..., 2)`` position may hold a drone."""
+        return self.refusal(xy) == 0
+
+    def refusal(self, xy: np.ndarray) -> np.ndarray:
+        """``(...)`` int8: 0 where ``xy`` is allowed, else 1 + the kind of the first polygon
+        that refuses it (1: outside the boundary, 2: inside a no-fly zone)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        out = np.zeros(xy.shape[:-1], dtype=np.int8)
+        for polygon, kind in zip(self.polygons, self.kinds, strict=True):
+            inside, near = _inside_near(xy, polygon, self.tol)
+            refused = ~(inside | near) if kind == BOUNDARY else (inside & ~near)
+            out = np.where((out == 0) & refused, np.int8(kind + 1), out)
+        return out
+
+    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The polygons for the kernels: ``vertices (V, 2)``, ``starts (P + 1,)`` (polygon p
+        is ``vertices[starts[p]:starts[p + 1]]``) and ``kinds (P,)``."""
+        vertices = np.concatenate([np.zeros((0, 2)), *self.polygons])
+        starts = np.cumsum([0, *(len(p) for p in self.polygons)]).astype(np.int64)
+        return np.ascontiguousarray(vertices), starts, np.asarray(self.kinds, dtype=np.int64)
+
+    @functools.cache  # noqa: B019 - one airspace per distinct config, kept by airspace_of
+    def start_cells(self, width: float, height: float, k: int) -> np.ndarray:
+        """``(P, 2)`` int: the (x, y) index pairs of the K x K lattice positions over
+        ``width`` x ``height`` where a drone may start (read-only)."""
+        xs, ys = np.linspace(0.0, width, k), np.linspace(0.0, height, k)
+        i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+        ok = self.allowed(np.stack([xs[i], ys[j]], axis=-1))
+        cells = np.stack([i[ok], j[ok]], axis=1).astype(np.int64)
+        cells.flags.writeable = False
+        return cells
+
+    @functools.cache  # noqa: B019 - as start_cells
+    def inside_boundary(self, width: float, height: float, shape: tuple[int, int]) -> np.ndarray:
+        """``(m, n)`` bool: the cells whose centres lie inside or on the boundary (every cell
+        without one), read-only."""
+        from swarm_patrol.core.coverage import cell_centres
+
+        grid = np.stack(np.meshgrid(*cell_centres(width, height, shape)), axis=-1)
+        inside = np.ones(shape, dtype=bool)
+        if BOUNDARY in self.kinds:
+            ring, near = _inside_near(grid, self.polygons[self.kinds.index(BOUNDARY)], self.tol)
+            inside = ring | near
+        inside.flags.writeable = False
+        return inside
+
+    @functools.cache  # noqa: B019 - as start_cells
+    def forbidden_cells(self, width: float, height: float, shape: tuple[int, int]) -> np.ndarray:
+        """``(m, n)`` float32: 1 where a cell's centre is not allowed (``observe_zones``)."""
+        from swarm_patrol.core.coverage import cell_centres
+
+        grid = np.stack(np.meshgrid(*cell_centres(width, height, shape)), axis=-1)
+        cells = (~self.allowed(grid)).astype(np.float32)
+        cells.flags.writeable = False
+        return cells
+
+
+def _inside_near(xy: np.ndarray, polygon: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Crossing-number inside test and the within-``tol``-of-an-edge test of ``xy (..., 2)``."""
+    x, y = xy[..., 0], xy[..., 1]
+    inside = np.zeros(x.shape, dtype=bool)
+    near = np.zeros(x.shape, dtype=bool)
+    count = len(polygon)
+    for v in range(count):
+        ax, ay = polygon[v]
+        bx, by = polygon[(v + 1) % count]
+        ex, ey = bx - ax, by - ay
+        t = np.clip(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+        dx, dy = x - (ax + t * ex), y - (ay + t * ey)
+        near |= dx * dx + dy * dy <= tol * tol
+        straddles = (ay > y) != (by > y)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            cross = ax + (y - ay) * ex / ey
+        inside ^= straddles & (x < cross)
+    return inside, near
+
+
+@functools.lru_cache(maxsize=64)
+def airspace_of(
+    width: float, height: float, boundary: Polygon | None, no_fly: tuple[Polygon, ...]
+) -> Airspace | None:
+    """The airspace of a config's ``boundary`` and ``no_fly``, or None if it has neither."""
+    if boundary is None and not no_fly:
+        return None
+    polygons = ([] if boundary is None else [boundary]) + list(no_fly)
+    kinds = ([] if boundary is None else [BOUNDARY]) + [NO_FLY] * len(no_fly)
+    arrays = tuple(np.asarray(p, dtype=np.float64) for p in polygons)
+    for array in arrays:
+        array.flags.writeable = False
+    return Airspace(arrays, tuple(kinds), EDGE_TOLERANCE * max(width, height))
+
+
+def random_zones(
+    width: float, height: float, count: int, rng: np.random.Generator, size: float = 0.1
+) -> tuple[Polygon, ...]:
+    """``count`` no-fly zones: rectangles with uniform centres over the area, sides of
+    ``size`` to 2 ``size`` of the smaller side and a uniform rotation (seeded by ``rng``)."""
+    zones = []
+    side = min(width, height)
+    for _ in range(count):
+        cx, cy = rng.uniform(0, width), rng.uniform(0, height)
+        half = rng.uniform(size, 2 * size, 2) * side / 2
+        angle = rng.uniform(0, np.pi)
+        turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * half @ turn.T
+        zones.append(tuple((float(cx + x), float(cy + y)) for x, y in corners))
+    return tuple(zones)
+
+
+def forbidden_cells(config: object) -> np.ndarray:
+    """``(m, n)`` float32 of ``config``'s map grid: 1 where a cell's centre is not allowed
+    (what ``observe_zones`` shows), all 0 without an airspace."""
+    space = config.airspace  # type: ignore[attr-defined]
+    shape = config.map_shape  # type: ignore[attr-defined]
+    if space is None:
+        return np.zeros(shape, dtype=np.float32)
+    return space.forbidden_cells(config.width, config.height, shape)  # type: ignore[attr-defined]
+
+
+def bound_relevance(config: object, relevance: np.ndarray, name: str) -> np.ndarray:
+    """``relevance`` with the cells outside ``config``'s boundary set to 0, renormalised.
+
+    Raises:
+        ValueError: the boundary leaves no relevance.
+    """
+    space = config.airspace  # type: ignore[attr-defined]
+    if space is None or BOUNDARY not in space.kinds:
+        return relevance
+    inside = space.inside_boundary(config.width, config.height, relevance.shape)  # type: ignore[attr-defined]
+    kept = np.where(inside, relevance, 0.0)
+    total = kept.sum()
+    if not total > 0:
+        raise ValueError(f"the boundary excludes all of the {name}'s relevance")
+    return kept / total
