@@ -212,6 +212,8 @@ class SwarmPatrolEnv(ParallelEnv):
         states = episode_states(self.config, self.lattice, self.np_random, options.get("states"))
         self.agents = list(self.possible_agents)
         self.num_steps = 0
+        if self._renderer is not None:
+            self._renderer.reset()  # a new episode's trails and S curve
         if self._world is not None:
             observations, infos = self._reset_fast(states)
         else:
@@ -466,6 +468,7 @@ class SwarmPatrolEnv(ParallelEnv):
         """``infos[agent]`` of every drone (both backends): row i of ``states``, ``corners``
         and ``masks``, ``scalars[i]`` = (footprint area, k, observed relevance, CTOR)."""
         names = ("footprint_area", "k", "observed_relevance", "ctor")
+        self._heads_up = (score, tuple(row[3] for row in scalars))  # what render() shows
         return {
             agent: {
                 "state": states[i],
@@ -497,14 +500,16 @@ class SwarmPatrolEnv(ParallelEnv):
             gymnasium.logger.warn("render() called without a render_mode; nothing to draw")
             return None
         self._require_reset()
-        from swarm_patrol.render import Renderer
+        from swarm_patrol.render import HeadsUp, Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(self.config, fps=self.metadata["render_fps"])
+        score = self._heads_up[0] if self.config.mode == "dynamic" else None
         frame = self._renderer.frame(
             self._relevance * self._mask / self._max_relevance,
             self._footprints,
             self._state_array,
+            HeadsUp(self.num_steps, score, self._heads_up[1]),
         )
         if self.render_mode == "rgb_array":
             return frame
