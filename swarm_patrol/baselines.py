@@ -271,6 +271,15 @@ class _Routes:
             self._fields[goal] = field
         return self._fields[goal]
 
+    def snap(self, point: tuple[float, float]) -> tuple[float, float] | None:
+        """The allowed node nearest ``point`` on its row (its lane), None if the row has none."""
+        i, j = self._node(*point)
+        free = np.flatnonzero(self.allowed[:, j])
+        if not len(free):
+            return None
+        nearest = int(free[np.abs(free - i).argmin()])
+        return float(self.xs[nearest]), float(self.ys[j])
+
     def step(self, xy: np.ndarray, goal: tuple[float, float]) -> int | None:
         """The move that starts a shortest route from ``xy`` to ``goal``; None at the goal
         or where no route reaches it (the caller moves on to its next waypoint)."""
@@ -366,6 +375,9 @@ class ZigZagPolicy:
             gy = _reachable(float(xy[1]), delta, cfg.height)
             grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1)
             routes = _Routes(gx, gy, cfg.airspace.allowed(grid))
+            # Each lane's ends move in to its first and last allowed positions.
+            snapped = [routes.snap(p) for p in first]
+            first = [p for p in snapped if p is not None] or [(float(xy[0]), float(xy[1]))]
         return _Plan(first, routes=routes)
 
     @staticmethod
@@ -408,6 +420,8 @@ class ZigZagPolicy:
                 plan.sweeps += 1
                 plan.waypoints = plan.waypoints[::-1]
                 plan.index = 1 if len(plan.waypoints) > 1 else 0
+        if plan.routes is not None:  # nothing reachable: hover (turn, then back to heading 0)
+            return int(Action.ROTATE_LEFT)
         return int(Action.MOVE_FORWARD)  # a one-point plan: shuttle around it
 
     def __call__(

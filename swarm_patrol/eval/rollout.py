@@ -44,10 +44,13 @@ class Episode:
 
 
 def start_states(seed: int, map_seed: int, run: int, config: EnvConfig) -> np.ndarray:
-    """``(N, 6)`` uniform lattice start states, the same for every policy."""
+    """``(N, 6)`` uniform lattice start states, the same for every policy (drawn from the
+    positions the airspace allows, where the config has one)."""
     lattice = Lattice.from_config(config)
     rng = np.random.default_rng([seed, map_seed, run])
-    return DroneStates.random(config.n_drones, lattice, rng).as_array(lattice)
+    space = config.airspace
+    starts = None if space is None else space.start_cells(config.width, config.height, lattice.size)
+    return DroneStates.random(config.n_drones, lattice, rng, starts).as_array(lattice)
 
 
 def _reset_policy(policy: Any, seed: int) -> None:

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_patrol.core.airspace import airspace_of, check_polygon
 from swarm_patrol.core.maps import normalise_relevance
 from swarm_patrol.geo import geojson
 from swarm_patrol.geo.features import rasterise
@@ -146,11 +147,16 @@ def geojson_site(data: Any, name: str, cell_size: float) -> Site:
             f"{shape[0]} x {shape[1]} grid: features outside the bbox, thinner than a "
             f"cell ({cell_size:g} m), or all of relevance 0"
         )
+    boundary = None if parsed.boundary is None else _env_ring(parsed.boundary, x0, y0)
+    if boundary is not None:  # relevance outside the boundary is 0, as in the env
+        inside = airspace_of(width, height, check_polygon(boundary, f"{name}, boundary"), ())
+        values = np.where(inside.inside_boundary(width, height, shape), values, 0.0)
+        if not values.any():
+            raise ValueError(f"the boundary of {name} excludes all of its relevance")
     relevance = normalise_relevance(values, f"relevance of {name}")
     return Site(
         relevance, float(width), float(height), (float(x0), float(y0)), crs,
-        boundary=None if parsed.boundary is None else _env_ring(parsed.boundary, x0, y0),
-        no_fly=tuple(_env_ring(zone, x0, y0) for zone in parsed.zones),
+        boundary=boundary, no_fly=tuple(_env_ring(zone, x0, y0) for zone in parsed.zones),
     )  # fmt: skip
 
 

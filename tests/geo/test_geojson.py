@@ -161,6 +161,28 @@ LINE = {"type": "LineString", "coordinates": [[0, 0], [10, 10]]}
             "the Polygon is empty",
         ),
         (_collection(_feature(POINT, relevance=1, radius=1), bbox=[0, 0, 0, 5]), "bbox must be"),
+        (
+            _collection(
+                _feature(POINT, relevance=1, radius=2),
+                _feature(_square(20, 20, 40, 40), role="boundary"),
+                bbox=[0, 0, 50, 50],
+            ),
+            "boundary of .* excludes all of its relevance",
+        ),
+        (_collection(_feature(POINT, role="zone")), "role must be one of"),
+        (
+            _collection(_feature(POINT, relevance=1, radius=2), _feature(POINT, role="no_fly")),
+            "a no_fly must be a Polygon or MultiPolygon",
+        ),
+        (
+            _collection(
+                _feature(POINT, relevance=1, radius=2),
+                _feature(_square(0, 0, 9, 9), role="boundary"),
+                _feature(_square(0, 0, 8, 8), role="boundary"),
+            ),
+            "a second boundary",
+        ),
+        (_collection(_feature(_square(0, 0, 9, 9), role="no_fly")), "no relevance feature"),
         (_collection(_feature(POINT, relevance=0, radius=2)), "no feature .* covers a cell centre"),
         (
             _collection(_feature(POINT, relevance=1, radius=1), bbox=[20, 20, 30, 30]),
