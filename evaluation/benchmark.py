@@ -164,43 +164,40 @@ def api_figure(n: int, args: Args) -> dict[str, list[float]]:
     )
 
 
-def batched_figure(args: Args) -> dict[str, list[float]]:
+def batched_rates(batches: dict[str, BatchedSwarmPatrol], args: Args) -> dict[str, list[float]]:
+    """Agent-steps/s of each batched env, in interleaved windows of the same random actions."""
     e, n = args.batch_envs, args.batch_drones
     actions = np.random.default_rng(args.seed).integers(0, 12, (64, e, n))
+    for batch in batches.values():
+        batch.reset(seed=args.seed)
+        batch_window(batch, actions, 0.1)
+    rates = interleaved(
+        {k: (lambda b=b: batch_window(b, actions, args.seconds)) for k, b in batches.items()},
+        args.rounds,
+        args.max_rounds,
+    )
+    return {k: [r * e * n for r in v] for k, v in rates.items()}
+
+
+def batched_figure(args: Args) -> dict[str, list[float]]:
+    e, n = args.batch_envs, args.batch_drones
     batches = {
         "numpy": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, backend="numpy"),
         "threads": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=2),
         "serial": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1),
     }
-    for batch in batches.values():
-        batch.reset(seed=args.seed)
-        batch_window(batch, actions, 0.1)
-    rates = interleaved(
-        {k: (lambda b=b: batch_window(b, actions, args.seconds)) for k, b in batches.items()},
-        args.rounds,
-        args.max_rounds,
-    )
-    return {k: [r * e * n for r in v] for k, v in rates.items()}
+    return batched_rates(batches, args)
 
 
 def zones_figure(args: Args, count: int = 20) -> dict[str, list[float]]:
     """The batched env (one thread) without and with ``count`` random no-fly zones."""
     e, n = args.batch_envs, args.batch_drones
-    actions = np.random.default_rng(args.seed).integers(0, 12, (64, e, n))
     zones = random_zones(100.0, 100.0, count, np.random.default_rng(args.seed), size=0.05)
     batches = {
         "none": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1),
         "zones": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1, no_fly=zones),
     }
-    for batch in batches.values():
-        batch.reset(seed=args.seed)
-        batch_window(batch, actions, 0.1)
-    rates = interleaved(
-        {k: (lambda b=b: batch_window(b, actions, args.seconds)) for k, b in batches.items()},
-        args.rounds,
-        args.max_rounds,
-    )
-    return {k: [r * e * n for r in v] for k, v in rates.items()}
+    return batched_rates(batches, args)
 
 
 STARTUP = """
