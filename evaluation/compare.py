@@ -35,6 +35,10 @@ COMMANDS = {
     "swarm_n4": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
     "--independent models/dynamic_n4_independent/policy.pt --maps 100 --n-drones 4 "
     "--compare zigzag greedy --workers 2 --out results/swarm_n4",
+    "swarm_families": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
+    "--independent models/dynamic_n4_independent/policy.pt --maps 50 --n-drones 4 "
+    "--compare zigzag greedy --families blobs roads parcels points outlines terrain mixture "
+    "rasters --workers 2 --out results/swarm_families",
     "gzip": "gzip -9 -kf results/static/runs.csv  # the per-run table, kept as runs.csv.gz",
     "gif": "python -m evaluation.compare --results results --gif  # a four-drone patrol",
     "page": "python -m evaluation.compare --results results",
@@ -175,6 +179,45 @@ def _families(results: Path) -> list[str]:
     ]
 
 
+#: Issue 27's four-drone target per side of the protocol: shared weights vs greedy drones.
+SWARM_FAMILY_TARGETS = {"training": 0.15, "held-out": 0.12}
+
+
+def _swarm_family_row(table: list[dict[str, str]], family: str) -> list[object]:
+    """One family's line of the four-drone table: S of each, both learned vs greedy."""
+    s = {r["policy"]: float(r["mean_S"]) for r in table if r["family"] == family}
+    side = next(r["protocol"] for r in table if r["family"] == family)
+    shared, independent = 1 - s["shared"] / s["greedy"], 1 - s["independent"] / s["greedy"]
+    verdict = _verdict(shared, SWARM_FAMILY_TARGETS[side], True)
+    return [family, side, s["shared"], s["independent"], s["greedy"], s["zigzag"], shared,
+            independent, verdict]  # fmt: skip
+
+
+def _swarm_families(results: Path) -> list[str]:
+    table = _rows(results / "swarm_families" / "families.csv")
+    rows = [_swarm_family_row(table, f) for f in dict.fromkeys(r["family"] for r in table)]
+    rows.sort(key=lambda r: r[1] != "training")
+    means = []
+    for side in ("training", "held-out"):
+        mine = [r for r in rows if r[1] == side]
+        shared, independent = (sum(r[i] for r in mine) / len(mine) for i in (6, 7))
+        means.append(f"{side}: shared {shared:.1%} and independent {independent:.1%} below greedy")
+    headers = ["family", "side", "shared S", "independent S", "greedy S", "zig-zag S",
+               "shared vs greedy", "independent vs greedy", "target (shared)"]  # fmt: skip
+    return [
+        "## Four drones by map family\n",
+        "50 test maps per family, four drones, one 1,000-step episode each; independent "
+        "greedy drones and the zig-zag split into one strip per drone as baselines. Both "
+        "policies were trained and chosen on the training families only. Target per "
+        "family: shared weights 15% below greedy on a training family, 12% on a held-out "
+        "one.\n",
+        markdown_table(headers, rows),
+        f"\nMeans over the families, {'; '.join(means)}.\n",
+        "![four drones by family](swarm_families/families.png)\n",
+        f"[swarm_families/report.md](swarm_families/report.md) · `{COMMANDS['swarm_families']}`\n",
+    ]
+
+
 def _swarm(results: Path) -> list[str]:
     four = _rows(results / "swarm_n4" / "summary.csv")
     s = {p: float(_pick(four, p, n_drones="4")["mean_S"]) for p in
@@ -255,6 +298,7 @@ def main(args: Args) -> Path:
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
         *_families(results),
         *_swarm(results),
+        *_swarm_families(results),
         HOW,
         "## Regenerate\n",
         "```bash\n" + "\n".join(COMMANDS.values()) + "\n```\n",

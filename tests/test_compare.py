@@ -42,6 +42,11 @@ def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
         {"n_drones": 4, "policy": p, "mean_S": s}
         for p, s in (("shared", shared_s), ("independent", 0.38), ("zigzag", 0.6), ("greedy", 0.4))
     ])  # fmt: skip
+    _write(root / "swarm_families" / "families.csv", [
+        {"n_drones": 4, "family": f, "policy": p, "mean_S": v, "protocol": side}
+        for f, side, shared in (("blobs", "training", 0.34), ("terrain", "held-out", 0.36))
+        for p, v in (("shared", shared), ("independent", 0.38), ("zigzag", 0.6), ("greedy", 0.4))
+    ])  # fmt: skip
     _write(root / "swarm" / "summary.csv", [
         {"n_drones": n, "policy": p, "mean_S": s / n}
         for n in (1, 2, 4, 8) for p, s in (("policy", 0.8), ("greedy", 0.9))
@@ -68,6 +73,14 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     assert "| rasters | held-out | 0.6300 | 0.7000 | 0.8000 | 0.1000 | 0.2125 | missed by 0.050" \
         " / missed by 0.037 |" in text  # fmt: skip
     assert "training: 21.4% below greedy" in text and "held-out: 10.0% below greedy" in text
+    # Four drones by family: blobs 1 - 0.34/0.4 = 15% (met); terrain (held out) 1 - 0.36/0.4
+    # = 10%, 2 short of 12%; independent 1 - 0.38/0.4 = 5% on both.
+    assert (
+        "| blobs | training | 0.3400 | 0.3800 | 0.4000 | 0.6000 | 0.1500 | 0.0500 | met |" in text
+    )
+    assert "| terrain | held-out | 0.3600 | 0.3800 | 0.4000 | 0.6000 | 0.1000 | 0.0500 | " \
+        "missed by 0.020 |" in text  # fmt: skip
+    assert "training: shared 15.0% and independent 5.0% below greedy" in text
 
 
 def test_a_missed_patrol_target_says_by_how_much(tmp_path: Path) -> None:

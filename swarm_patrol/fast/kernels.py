@@ -37,6 +37,8 @@ import math
 import numba
 import numpy as np
 
+from swarm_patrol.fast.airspace import allowed as _allowed
+
 # Layout of the float parameter vector ``par``.
 WIDTH, HEIGHT, CELL_W, CELL_H, TOL, DELTA, EDGE_X, EDGE_Y = range(8)
 A0, A1, A2, A3, FLOOR, RECOVERY, SEPARATION, SCALE_C, SCALE_R, NUDGE, REWARD_SCALE = range(8, 19)
@@ -226,39 +228,6 @@ def _rho_alone(e, i, lo, hi, count, relevance, mask):
             if count[r, c] == 1:
                 total += relevance[e, r, c] * mask[e, r, c]
     return total
-
-
-@_jit
-def _inside_near(x, y, vertices, first, last, tol):
-    """airspace._inside_near of one point and polygon ``vertices[first:last]``."""
-    inside = False
-    near = False
-    count = last - first
-    for v in range(count):
-        ax, ay = vertices[first + v, 0], vertices[first + v, 1]
-        w = first + (v + 1) % count
-        bx, by = vertices[w, 0], vertices[w, 1]
-        ex, ey = bx - ax, by - ay
-        t = min(max(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
-        dx, dy = x - (ax + t * ex), y - (ay + t * ey)
-        if dx * dx + dy * dy <= tol * tol:
-            near = True
-        if (ay > y) != (by > y) and x < ax + (y - ay) * ex / ey:
-            inside = not inside
-    return inside, near
-
-
-@_jit
-def _allowed(x, y, air, tol):
-    """Airspace.allowed of one point; ``air`` is Airspace.packed (no polygons: allowed)."""
-    vertices, starts, kinds = air
-    for p in range(kinds.shape[0]):
-        inside, near = _inside_near(x, y, vertices, starts[p], starts[p + 1], tol)
-        if kinds[p] == 0 and not (inside or near):
-            return False
-        if kinds[p] == 1 and inside and not near:
-            return False
-    return True
 
 
 @_jit
