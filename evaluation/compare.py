@@ -272,7 +272,9 @@ The static policy is two networks of the `static` recipe (the optimum teacher's 
 a 200 m view, the best-so-far reward, advantage learning, action masks) trained side by
 side, acting on the mean of their Q-values. The patrol policy is a four-drone network of
 the `patrol_families` recipe (PQN on the coverage-score reward, on four map families),
-flown alone over the actions its mask allows. What was tried on the way is in
+flown alone over the actions its mask allows. The four-drone policies are the
+`swarm_families` recipe: the same learner, each drone seeing the others' footprints, with
+shared or independent weights. What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """

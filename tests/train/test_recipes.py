@@ -26,7 +26,7 @@ def _recorded(model: str) -> dict:
 def test_every_named_recipe_loads_and_records_its_name() -> None:
     assert recipe_names() == [
         "paper", "patrol", "patrol_families", "patrol_pqn", "static", "static_families",
-        "static_pqn", "swarm",
+        "static_pqn", "swarm", "swarm_families",
     ]  # fmt: skip
     for name in recipe_names():
         config = read_recipe(name)
@@ -35,18 +35,21 @@ def test_every_named_recipe_loads_and_records_its_name() -> None:
 
 
 @pytest.mark.parametrize(
-    ("recipe", "model"),
+    ("recipe", "flags", "model"),
     [
-        ("static", "static_n1"),
-        ("patrol_families", "dynamic_n1"),
-        ("swarm", "dynamic_n4_shared"),
+        ("static", [], "static_n1"),
+        ("patrol_families", [], "dynamic_n1"),
+        ("swarm_families", [], "dynamic_n4_shared"),
+        ("swarm_families", ["--weights", "independent"], "dynamic_n4_independent"),
     ],
 )
-def test_a_recipe_is_how_its_shipped_model_was_trained(recipe: str, model: str) -> None:
-    """The recipe with the model's seed gives the model's recorded config, up to where it
-    was written and the recipe's own name."""
+def test_a_recipe_is_how_its_shipped_model_was_trained(
+    recipe: str, flags: list[str], model: str
+) -> None:
+    """The recipe (and the flags its model's README gives) with the model's seed gives the
+    model's recorded config, up to where it was written and the recipe's own name."""
     recorded = TrainConfig.from_dict(_recorded(model))
-    config = parse(["--recipe", recipe, "--seed", str(recorded.seed)])
+    config = parse(["--recipe", recipe, *flags, "--seed", str(recorded.seed)])
     same_place = {
         "out": recorded.run.out, "run_name": recorded.run.run_name, "recipe": recorded.run.recipe,
         "progress": recorded.run.progress,
