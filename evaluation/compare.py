@@ -14,6 +14,7 @@ import dataclasses
 import itertools
 import sys
 from pathlib import Path
+from typing import Any
 
 import tyro
 
@@ -153,15 +154,25 @@ def _family_row(table: list[dict[str, str]], family: str) -> list[object]:
     return [family, side, s[policy["policy"]], s["greedy"], s["zigzag"], vs_g, vs_z, verdict]
 
 
-def _families(results: Path) -> list[str]:
-    table = _rows(results / "patrol_families" / "families.csv")
-    rows = [_family_row(table, f) for f in dict.fromkeys(r["family"] for r in table)]
+def _family_table(
+    table: list[dict[str, str]], make_row: Any, columns: tuple[int, int]
+) -> tuple[list[list[Any]], dict[str, list[float]]]:
+    """Each family's row (``make_row(table, family)``; training families first) and, per
+    side of the protocol, the mean of the two ``columns`` over its families."""
+    rows = [make_row(table, f) for f in dict.fromkeys(r["family"] for r in table)]
     rows.sort(key=lambda r: r[1] != "training")
-    means = []
+    means = {}
     for side in ("training", "held-out"):
         mine = [r for r in rows if r[1] == side]
-        means.append(f"{side}: {sum(r[5] for r in mine) / len(mine):.1%} below greedy and "
-                     f"{sum(r[6] for r in mine) / len(mine):.1%} below zig-zag")  # fmt: skip
+        means[side] = [sum(r[i] for r in mine) / len(mine) for i in columns]
+    return rows, means
+
+
+def _families(results: Path) -> list[str]:
+    table = _rows(results / "patrol_families" / "families.csv")
+    rows, by_side = _family_table(table, _family_row, (5, 6))
+    means = [f"{side}: {g:.1%} below greedy and {z:.1%} below zig-zag"
+             for side, (g, z) in by_side.items()]  # fmt: skip
     headers = ["family", "side", "policy S", "greedy S", "zig-zag S", "vs greedy",
                "vs zig-zag", "targets (greedy / zig-zag)"]  # fmt: skip
     return [
@@ -195,13 +206,9 @@ def _swarm_family_row(table: list[dict[str, str]], family: str) -> list[object]:
 
 def _swarm_families(results: Path) -> list[str]:
     table = _rows(results / "swarm_families" / "families.csv")
-    rows = [_swarm_family_row(table, f) for f in dict.fromkeys(r["family"] for r in table)]
-    rows.sort(key=lambda r: r[1] != "training")
-    means = []
-    for side in ("training", "held-out"):
-        mine = [r for r in rows if r[1] == side]
-        shared, independent = (sum(r[i] for r in mine) / len(mine) for i in (6, 7))
-        means.append(f"{side}: shared {shared:.1%} and independent {independent:.1%} below greedy")
+    rows, by_side = _family_table(table, _swarm_family_row, (6, 7))
+    means = [f"{side}: shared {shared:.1%} and independent {independent:.1%} below greedy"
+             for side, (shared, independent) in by_side.items()]  # fmt: skip
     headers = ["family", "side", "shared S", "independent S", "greedy S", "zig-zag S",
                "shared vs greedy", "independent vs greedy", "target (shared)"]  # fmt: skip
     return [
