@@ -370,7 +370,8 @@ class SwarmPatrolEnv(ParallelEnv):
     def _explain_blocked(
         self, before: DroneStates, chosen: list[int], infos: dict[str, dict[str, Any]]
     ) -> None:
-        """``infos[agent]["blocked_by"]`` of the drones whose action was blocked."""
+        """``infos[agent]["blocked_by"]`` of the drones whose action was blocked (an index
+        into ``swarm_patrol.core.kinematics.BLOCKED_BY``)."""
         blocked = np.array([infos[a]["blocked"] for a in self.possible_agents])
         if blocked.any():
             reasons = blocked_by(before, np.array(chosen), blocked, self.lattice, self.config)
@@ -475,7 +476,7 @@ class SwarmPatrolEnv(ParallelEnv):
                 "footprint": corners[i],
                 **dict(zip(names, scalars[i], strict=True)),
                 "blocked": blocked[i],
-                "blocked_by": None,
+                "blocked_by": 0,
                 "action_mask": masks[i],
                 "coverage_score": score,
             }

@@ -13,7 +13,7 @@ from shapely.geometry import Point, Polygon
 from swarm_patrol import SwarmPatrolEnv
 from swarm_patrol.baselines import make_baseline
 from swarm_patrol.core.airspace import random_zones
-from swarm_patrol.core.kinematics import DroneStates, neighbours
+from swarm_patrol.core.kinematics import BLOCKED_BY, DroneStates, neighbours
 from swarm_patrol.geo import load_site
 from swarm_patrol.vector import BatchedSwarmPatrol
 
@@ -79,14 +79,14 @@ def test_blocked_by_says_why(backend) -> None:
               [70, 10, z, 0, phi, f]]  # fmt: skip
     env.reset(seed=0, options={"states": states})
     _, _, _, _, infos = env.step({"drone_0": 0, "drone_1": 0, "drone_2": 2, "drone_3": 0})
-    assert [infos[a]["blocked_by"] for a in env.possible_agents] == [
-        "no_fly", "range", "boundary", None
+    assert [BLOCKED_BY[infos[a]["blocked_by"]] for a in env.possible_agents] == [
+        "no_fly", "range", "boundary", ""
     ]  # fmt: skip
     assert [infos[a]["action_mask"][0] for a in env.possible_agents] == [0, 0, 1, 1]
     env.step({"drone_0": 6, "drone_1": 6, "drone_2": 6, "drone_3": 0})  # drone_3 to (90, 10)
     _, _, _, _, infos = env.step({"drone_0": 6, "drone_1": 6, "drone_2": 6, "drone_3": 0})
-    assert infos["drone_3"]["blocked_by"] == "separation"  # (100, 10) holds drone_1
-    assert [infos[a]["blocked_by"] for a in env.possible_agents[:3]] == [None] * 3
+    assert BLOCKED_BY[infos["drone_3"]["blocked_by"]] == "separation"  # (100, 10): drone_1
+    assert [infos[a]["blocked_by"] for a in env.possible_agents[:3]] == [0] * 3
 
 
 def test_starts_avoid_the_zones_and_given_starts_inside_are_refused() -> None:
@@ -182,7 +182,8 @@ def test_the_baselines_fly_around_the_zones(seed) -> None:
         for _ in range(700):
             obs, _, _, _, infos = env.step(policy(obs, infos))
             blocked += sum(
-                infos[a]["blocked_by"] in ("no_fly", "range") for a in env.possible_agents
+                BLOCKED_BY[infos[a]["blocked_by"]] in ("no_fly", "range")
+                for a in env.possible_agents
             )
             for xy in env.drone_states[:, :2]:
                 assert not any(_inside(z, xy) for z in shapes), (name, xy)

@@ -21,16 +21,14 @@ from swarm_patrol.core.kinematics import EDGE_TOLERANCE
 #: Polygon kinds of :meth:`Airspace.packed`.
 BOUNDARY, NO_FLY = 0, 1
 
-#: ``infos["blocked_by"]`` of each :meth:`Airspace.refusal` code (0: not refused).
-REFUSALS = (None, "boundary", "no_fly")
-
 Polygon = tuple[tuple[float, float], ...]
 
 
 def check_polygon(vertices: object, name: str) -> Polygon:
     """``vertices`` as a tuple of (x, y) floats, if they make a simple polygon.
 
-    A closing vertex equal to the first is dropped.
+    A vertex equal to the one before it (the closing vertex, equal to the first, included)
+    is dropped.
 
     Raises:
         ValueError: fewer than 3 vertices, non-finite values, zero area, or edges that cross
@@ -45,6 +43,9 @@ def check_polygon(vertices: object, name: str) -> Polygon:
         raise ValueError(f"{name} must be a list of (x, y) vertices, got {vertices!r}") from exc
     if array.ndim != 2 or array.shape[1] != 2:
         raise ValueError(f"{name} must be a list of (x, y) vertices, got shape {array.shape}")
+    # Repeated vertices (a closing one included) would make zero-length edges.
+    if len(array) > 1:
+        array = array[np.r_[True, np.any(array[1:] != array[:-1], axis=1)]]
     if len(array) > 1 and np.array_equal(array[0], array[-1]):
         array = array[:-1]
     if len(array) < 3:

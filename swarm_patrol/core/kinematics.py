@@ -243,17 +243,18 @@ def action_masks(
     return out
 
 
-#: What ``infos["blocked_by"]`` says of a blocked action, besides "boundary" and "no_fly".
-RANGE, SEPARATION = "range", "separation"
+#: ``infos["blocked_by"]`` is an index into this: why an action was blocked ("" where it
+#: was not). A number, so that libraries that turn infos into tensors (TorchRL) take it.
+BLOCKED_BY = ("", "range", "boundary", "no_fly", "separation")
 
 
 def blocked_by(
     states: DroneStates, actions: np.ndarray, blocked: np.ndarray, lattice: Lattice,
     config: EnvConfig,
-) -> list[str | None]:  # fmt: skip
-    """Why each drone's action from ``states`` was blocked: "range", "boundary", "no_fly",
-    "separation", or None where it was not."""
-    reasons: list[str | None] = [None] * len(blocked)
+) -> list[int]:  # fmt: skip
+    """Why each drone's action from ``states`` was blocked, as an index into
+    :data:`BLOCKED_BY` (0 where it was not)."""
+    reasons = [0] * len(blocked)
     rows = np.flatnonzero(blocked)
     if len(rows) == 0:
         return reasons
@@ -261,15 +262,12 @@ def blocked_by(
     moved, out_of_range = propose(alone, np.asarray(actions)[rows], lattice, config.replace(
         boundary=None, no_fly=()
     ))  # fmt: skip
-    from swarm_patrol.core.airspace import REFUSALS
-
     space = config.airspace
     for j, i in enumerate(rows):
-        if out_of_range[j]:
-            reasons[i] = RANGE
-            continue
-        code = 0 if space is None else int(space.refusal(moved.xy[j]))
-        reasons[i] = REFUSALS[code] or SEPARATION
+        # Airspace.refusal: 1 outside the boundary, 2 inside a no-fly zone, 0 allowed.
+        code = 0 if space is None or out_of_range[j] else int(space.refusal(moved.xy[j]))
+        name = "range" if out_of_range[j] else ("separation", "boundary", "no_fly")[code]
+        reasons[i] = BLOCKED_BY.index(name)
     return reasons
 
 

@@ -90,6 +90,8 @@ def test_bad_polygons_are_refused_with_a_reason(vertices, message) -> None:
 
 def test_a_closing_vertex_is_dropped_and_the_config_round_trips() -> None:
     assert check_polygon([*SQUARE, SQUARE[0]], "z") == SQUARE
+    repeated = [SQUARE[0], SQUARE[0], SQUARE[1], SQUARE[2], SQUARE[2], SQUARE[3]]
+    assert check_polygon(repeated, "z") == SQUARE  # no zero-length edge left
     config = EnvConfig(boundary=TRIANGLE, no_fly=[list(SQUARE)])
     assert config.no_fly == (SQUARE,) and config.boundary == TRIANGLE
     assert EnvConfig.from_json(config.to_json()) == config
