@@ -1,10 +1,11 @@
 """Our figures beside the paper's: ``python -m evaluation.compare --results results``.
 
 Reads the summaries that the evaluation suites wrote under ``--results`` (``static/``,
-``patrol/``, ``patrol_paper/``, ``swarm/``, ``swarm_n4/``, made by the commands in
-:data:`COMMANDS`) and writes ``--results/README.md``: one table per claim with the
-paper's figure, the target, our policy's figure, the baselines' and whether the target
-holds, each number as the suite measured it, and the commands that regenerate each.
+``patrol/``, ``patrol_paper/``, ``swarm/``, ``swarm_n4/``, ``zones_n1/`` and more, made
+by the commands in :data:`COMMANDS`) and writes ``--results/README.md``: one table per
+claim with the paper's figure, the target, our policy's figure, the baselines' and
+whether the target holds, each number as the suite measured it, and the commands that
+regenerate each.
 """
 
 from __future__ import annotations
@@ -40,6 +41,12 @@ COMMANDS = {
     "--independent models/dynamic_n4_independent/policy.pt --maps 50 --n-drones 4 "
     "--compare zigzag greedy --families blobs roads parcels points outlines terrain mixture "
     "rasters --workers 2 --out results/swarm_families",
+    "zones_n1": "python -m evaluation.patrol --policy models/zones_n1/policy.pt --maps 50 "
+    "--no-fly 3 --families blobs roads parcels points outlines terrain mixture rasters "
+    "--workers 2 --out results/zones_n1",
+    "zones_n4": "python -m evaluation.swarm --policy models/zones_n4/policy.pt --maps 50 "
+    "--n-drones 4 --no-fly 3 --compare zigzag greedy --families blobs roads parcels points "
+    "outlines terrain mixture rasters --workers 2 --out results/zones_n4",
     "gzip": "gzip -9 -kf results/static/runs.csv  # the per-run table, kept as runs.csv.gz",
     "gif": "python -m evaluation.compare --results results --gif  # a four-drone patrol",
     "page": "python -m evaluation.compare --results results",
@@ -268,6 +275,55 @@ def _swarm(results: Path) -> list[str]:
     return lines
 
 
+#: Issue 29's target for the policies trained with random zones: below greedy by this much.
+ZONES_TARGET = 0.15
+
+
+def _zones_rows(results: Path, name: str, drones: int) -> list[list[object]]:
+    """Per side of the protocol: the mean S over its families, the mean and the worst
+    family's margin below greedy, the policy's states inside a zone and the verdict (on
+    the worst family)."""
+    table = _rows(results / name / "families.csv")
+    policy = table[0]["policy"]
+    episodes = _rows(results / name / "episodes.csv")
+    inside = sum(int(r["in_no_fly"]) for r in episodes if r["policy"] == policy)
+    out = []
+    for side in ("training", "held-out"):
+        s = {(r["family"], r["policy"]): float(r["mean_S"]) for r in table
+             if r["protocol"] == side}  # fmt: skip
+        families = list(dict.fromkeys(f for f, _ in s))
+        margins = {f: 1 - s[f, policy] / s[f, "greedy"] for f in families}
+        worst = min(margins, key=margins.get)
+        verdict = _verdict(margins[worst], ZONES_TARGET, True)
+        if inside:  # the other half of the target, whatever the margin
+            verdict = f"missed: {inside} states inside a zone"
+        mean = {p: sum(s[f, p] for f in families) / len(families)
+                for p in (policy, "greedy", "zigzag")}  # fmt: skip
+        out.append([drones, side, mean[policy], mean["greedy"], mean["zigzag"],
+                    sum(margins.values()) / len(margins), f"{worst} {margins[worst]:.1%}",
+                    inside, verdict])  # fmt: skip
+    return out
+
+
+def _zones(results: Path) -> list[str]:
+    table = [*_zones_rows(results, "zones_n1", 1), *_zones_rows(results, "zones_n4", 4)]
+    headers = ["drones", "families", "policy S", "greedy S", "zig-zag S", "vs greedy",
+               "worst family", "states inside a zone", "target holds"]  # fmt: skip
+    return [
+        "## Around no-fly zones drawn anew on every map\n",
+        "50 test maps per family, each map with three random no-fly zones drawn from its "
+        "seed (rotated rectangles, sides 10-20% of the area's smaller side; docs/sites.md), "
+        "the same for every policy; one 1,000-step episode each. The policies trained with "
+        "three zones per episode on the four training map families, seeing the zones in an "
+        "observation channel. The means are over each side's families. Target: 15% below "
+        "greedy on every family, and no drone ever inside a zone.\n",
+        markdown_table(headers, table),
+        "\n![one drone around the zones, by family](zones_n1/families.png)\n",
+        f"[zones_n1/report.md](zones_n1/report.md) · `{COMMANDS['zones_n1']}`\n",
+        f"[zones_n4/report.md](zones_n4/report.md) · `{COMMANDS['zones_n4']}`\n",
+    ]
+
+
 PATROL_TITLE = "Patrolling, one drone (paper Fig. 7), resolution-aware update (default)"
 GIF_NAME = "patrol_4_drones_shared.gif"
 
@@ -281,7 +337,9 @@ side, acting on the mean of their Q-values. The patrol policy is a four-drone ne
 the `patrol_families` recipe (PQN on the coverage-score reward, on four map families),
 flown alone over the actions its mask allows. The four-drone policies are the
 `swarm_families` recipe: the same learner, each drone seeing the others' footprints, with
-shared or independent weights. What was tried on the way is in
+shared or independent weights. The zone policies are the `patrol_zones` and
+`swarm_zones` recipes: those two with three random no-fly zones per episode and the zones
+channel. What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """
@@ -308,6 +366,7 @@ def main(args: Args) -> Path:
         *_families(results),
         *_swarm(results),
         *_swarm_families(results),
+        *_zones(results),
         HOW,
         "## Regenerate\n",
         "```bash\n" + "\n".join(COMMANDS.values()) + "\n```\n",

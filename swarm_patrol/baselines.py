@@ -65,7 +65,7 @@ class Policy(Protocol):
 
 def _drone_states(infos: Mapping[str, Mapping[str, Any]], agents: list[str], env: Any):
     states = np.array([infos[a]["state"] for a in agents], dtype=np.float64)
-    return DroneStates.from_array(states, env.lattice, env.config)
+    return DroneStates.from_array(states, env.lattice, env.episode_config)
 
 
 class RandomPolicy:
@@ -114,7 +114,7 @@ class GreedyPolicy:
 
         A blocked action leaves the state unchanged (its reward is 0).
         """
-        cfg: EnvConfig = self.env.config
+        cfg: EnvConfig = self.env.episode_config
         n = len(states.xy)
         new, _ = neighbours(states, self.env.lattice, cfg)
         corners = footprint(new.as_array(self.env.lattice), cfg.sensor_width, cfg.sensor_height)
@@ -137,7 +137,7 @@ class GreedyPolicy:
         if not self.coordinate or len(agents) == 1:
             values = self.candidate_ctor(states, relevance)
             return {a: self._pick(values[i]) for i, a in enumerate(agents)}
-        cfg: EnvConfig = self.env.config
+        cfg: EnvConfig = self.env.episode_config
         chosen: dict[str, int] = {}
         for i, agent in enumerate(agents):
             one = DroneStates(states.xy[i : i + 1], states.index[i : i + 1])
@@ -311,7 +311,7 @@ class ZigZagPolicy:
     """Lawnmower sweep at a fixed altitude, tilt and zoom; one strip per drone for N > 1.
 
     Args:
-        env: the environment (its config and lattice set the pattern).
+        env: the environment (its episode_config and lattice set the pattern).
         partition: give each drone its own strip (default); False: every drone sweeps
             the whole area.
         z_index, phi_index, f_index: fixed camera lattice indices (default: see
@@ -348,7 +348,7 @@ class ZigZagPolicy:
         return {a: p.sweeps for a, p in self._plans.items()}
 
     def _plan(self, agent: str, xy: np.ndarray) -> _Plan:
-        cfg: EnvConfig = self.env.config
+        cfg: EnvConfig = self.env.episode_config
         delta = self.env.lattice.delta
         agents = list(self.env.possible_agents)
         n = len(agents) if self.partition else 1

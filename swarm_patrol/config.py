@@ -104,6 +104,10 @@ class EnvConfig:
     """No-fly zones, each a simple polygon of (x, y) vertices in metres: a move whose new
     position is strictly inside one is blocked, as a move out of the area is, and no start
     lies inside one. Cameras still see into them."""
+    random_no_fly: int = 0
+    """How many more no-fly zones each episode draws from its generator, beside ``no_fly``:
+    rotated rectangles with sides of 10-20% of the area's smaller side
+    (:func:`swarm_patrol.episodes.draw_zones`), redrawn until a start remains. 0: none."""
 
     z_min: float = 2.0
     """Lowest altitude, metres (> 0)."""
@@ -283,6 +287,7 @@ class EnvConfig:
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
         _choice("backend", self.backend, BACKENDS)
+        _integer("random_no_fly", self.random_no_fly, 0)
         self._validate_airspace()
 
     def _validate_map_family(self) -> None:

@@ -31,7 +31,14 @@ from swarm_patrol.core.kinematics import (
 )
 from swarm_patrol.core.observation import camera_values, crop_indices, crop_offsets, gather
 from swarm_patrol.core.temporal import coverage_score, temporal_update
-from swarm_patrol.episodes import MapLike, episode_map, episode_states, fixed_map, read_only
+from swarm_patrol.episodes import (
+    MapLike,
+    episode_config,
+    episode_map,
+    episode_states,
+    fixed_map,
+    read_only,
+)
 from swarm_patrol.fast import resolve_backend
 
 
@@ -62,7 +69,8 @@ class SwarmPatrolEnv(ParallelEnv):
     ``Discrete(12)``: 0 MoveForward, 1 MoveBackward, 2 MoveLeft, 3 MoveRight, 4 MoveUp,
     5 MoveDown, 6 RotateLeft, 7 RotateRight, 8 TiltDown (towards nadir), 9 TiltUp,
     10 ZoomIn, 11 ZoomOut. Steps come from a lattice of K values per parameter. An action
-    that would leave a range does nothing (``infos[agent]["blocked"]``);
+    that would leave a range or enter forbidden airspace (outside ``boundary``, inside a
+    ``no_fly`` zone) does nothing (``infos[agent]["blocked"]``);
     ``infos[agent]["action_mask"]`` says beforehand which actions no range blocks.
 
     ## Rewards
@@ -91,7 +99,9 @@ class SwarmPatrolEnv(ParallelEnv):
     rounding; :attr:`backend` says which one runs (numpy if numba is missing).
 
     ``reset(seed, options)`` accepts ``options={"relevance_map": ..., "map_seed": int,
-    "states": (N, 6) array}``, each for that episode only.
+    "map_family": str, "states": (N, 6) array, "no_fly": [polygon, ...]}``, each for that
+    episode only; ``no_fly`` zones join ``config.no_fly`` in place of the
+    ``random_no_fly`` draw, and :attr:`episode_config` is the config with them.
 
     ``infos[agent]``: ``state`` (x, y, z, psi, phi, f), ``footprint`` ((4, 2) ground
     corners, m), ``footprint_area`` (m^2), ``k``, ``observed_relevance`` and ``ctor`` of
@@ -130,6 +140,9 @@ class SwarmPatrolEnv(ParallelEnv):
         if relevance_map is not None:
             self._fixed_map, config = fixed_map(config, relevance_map)
         self.config = config
+        #: The config of the episode under way: ``config`` with the episode's no-fly zones
+        #: (``random_no_fly`` or ``options["no_fly"]``) added to its own.
+        self.episode_config = config
         self.render_mode = render_mode
         self.lattice = Lattice.from_config(config)
         self.possible_agents = [f"drone_{i}" for i in range(config.n_drones)]
@@ -204,16 +217,17 @@ class SwarmPatrolEnv(ParallelEnv):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None:
             self.np_random, self._np_random_seed = seeding.np_random(seed)
-        # Keys other than relevance_map, map_seed, map_family and states are ignored, as Gymnasium
-        # and PettingZoo expect of env-specific options.
+        # Keys other than relevance_map, map_seed, map_family, states and no_fly are ignored,
+        # as Gymnasium and PettingZoo expect of env-specific options.
         options = dict(options or {})
-        self._relevance = episode_map(self.config, self._fixed_map, self.np_random, options)
+        cfg = self.episode_config = episode_config(self.config, self.np_random, options)
+        self._relevance = episode_map(cfg, self._fixed_map, self.np_random, options)
         self._max_relevance = float(self._relevance.max())
-        states = episode_states(self.config, self.lattice, self.np_random, options.get("states"))
+        states = episode_states(cfg, self.lattice, self.np_random, options.get("states"))
         self.agents = list(self.possible_agents)
         self.num_steps = 0
         if self._renderer is not None:
-            self._renderer.reset()  # a new episode's trails and S curve
+            self._renderer.reset(cfg)  # a new episode's trails, S curve and zones
         if self._world is not None:
             observations, infos = self._reset_fast(states)
         else:
@@ -222,7 +236,7 @@ class SwarmPatrolEnv(ParallelEnv):
             self._compute_views()
             rho = observed_relevance(self._masks, self._relevance)
             self._best = self._k * rho  # reward="best", observe_best: the start counts
-            blocked = np.zeros(self.config.n_drones, bool)
+            blocked = np.zeros(self.episode_config.n_drones, bool)
             observations = self._observations()
             infos = self._infos(rho, self._k * rho, blocked, 1.0)
         if self.render_mode == "human":
@@ -248,7 +262,7 @@ class SwarmPatrolEnv(ParallelEnv):
             observations, rewards, infos = self._step_numpy(chosen)
         self._explain_blocked(before, chosen, infos)
         self.num_steps += 1
-        truncated = self.num_steps >= self.config.episode_length
+        truncated = self.num_steps >= self.episode_config.episode_length
         agents = self.agents
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
@@ -262,7 +276,7 @@ class SwarmPatrolEnv(ParallelEnv):
         self, chosen: list[int]
     ) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, dict[str, Any]]]:
         """The reference step on the numpy core."""
-        cfg = self.config
+        cfg = self.episode_config
         current_map = self._relevance * self._mask  # M_t
         old_mask = self._mask
         old_masks, old_k = self._masks, self._k
@@ -311,6 +325,7 @@ class SwarmPatrolEnv(ParallelEnv):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         world = self._world
         world.mask = np.ones_like(world.mask)  # views of the old episode's mask stay as they were
+        world.set_airspaces([0], [self.episode_config.airspace])
         obs = world.new_observations()
         world.load([0], [self._relevance], [states.xy], [states.index], obs)
         self._mask = world.mask[0]
@@ -374,7 +389,8 @@ class SwarmPatrolEnv(ParallelEnv):
         into ``swarm_patrol.core.kinematics.BLOCKED_BY``)."""
         blocked = np.array([infos[a]["blocked"] for a in self.possible_agents])
         if blocked.any():
-            reasons = blocked_by(before, np.array(chosen), blocked, self.lattice, self.config)
+            cfg = self.episode_config
+            reasons = blocked_by(before, np.array(chosen), blocked, self.lattice, cfg)
             for agent, reason in zip(self.possible_agents, reasons, strict=True):
                 infos[agent]["blocked_by"] = reason
 
@@ -396,7 +412,7 @@ class SwarmPatrolEnv(ParallelEnv):
 
     def _compute_views(self) -> None:
         """Footprints, areas, k and cell masks of the current states (numpy backend)."""
-        cfg = self.config
+        cfg = self.episode_config
         self._state_array = self._states.as_array(self.lattice)
         self._footprints = footprint(self._state_array, cfg.sensor_width, cfg.sensor_height)
         self._areas = polygon_area(self._footprints)
@@ -415,7 +431,7 @@ class SwarmPatrolEnv(ParallelEnv):
         return k * observed_relevance(alone, relevance)
 
     def _observations(self) -> dict[str, np.ndarray]:
-        cfg = self.config
+        cfg = self.episode_config
         index, inside = crop_indices(
             self._states.xy,
             self._state_array[:, 3],
@@ -450,7 +466,7 @@ class SwarmPatrolEnv(ParallelEnv):
         self, rho: np.ndarray, ctor: np.ndarray, blocked: np.ndarray, score: float
     ) -> dict[str, dict[str, Any]]:
         """The numpy backend's infos of the current states."""
-        masks = action_masks(self._states.xy, self._states.index, self.lattice, self.config)
+        masks = action_masks(self._states.xy, self._states.index, self.lattice, self.episode_config)
         scalars = np.stack([self._areas, self._k, rho, ctor], axis=1).tolist()
         return self._agent_infos(
             self._state_array.copy(), self._footprints.copy(), scalars,
@@ -504,8 +520,8 @@ class SwarmPatrolEnv(ParallelEnv):
         from swarm_patrol.render import HeadsUp, Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self.config, fps=self.metadata["render_fps"])
-        score = self._heads_up[0] if self.config.mode == "dynamic" else None
+            self._renderer = Renderer(self.episode_config, fps=self.metadata["render_fps"])
+        score = self._heads_up[0] if self.episode_config.mode == "dynamic" else None
         frame = self._renderer.frame(
             self._relevance * self._mask / self._max_relevance,
             self._footprints,

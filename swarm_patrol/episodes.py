@@ -2,19 +2,20 @@
 
 One rule for :class:`swarm_patrol.SwarmPatrolEnv` and every copy of
 :class:`swarm_patrol.vector.BatchedSwarmPatrol`: ``reset`` options first, then the env's
-fixed map, then draws from the episode's generator.
+fixed map, then draws from the episode's generator. An episode's no-fly zones come first
+(:func:`episode_config`), since the start states avoid them.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.core.airspace import bound_relevance
+from swarm_patrol.core.airspace import Polygon, bound_relevance, check_polygon, random_zones
 from swarm_patrol.core.families import check_family
 from swarm_patrol.core.kinematics import DroneStates, Lattice, positions
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
@@ -56,6 +57,74 @@ def _episode_source(config: EnvConfig, source: MapLike) -> np.ndarray:
             "on it): make a new env with relevance_map= the site"
         )
     return site.relevance
+
+
+#: Attempts at drawing ``random_no_fly`` zones that leave a start before giving up.
+ZONE_ATTEMPTS = 100
+
+#: The stream of a map seed's generator that draws its zones (:func:`map_zones`); the
+#: maps themselves draw from the seed alone.
+ZONE_STREAM = 29
+
+
+def draw_zones(config: EnvConfig, rng: np.random.Generator) -> tuple[Polygon, ...]:
+    """``config.random_no_fly`` no-fly zones (:func:`~swarm_patrol.core.airspace.random_zones`),
+    redrawn until the lattice keeps a start outside them and ``config.no_fly``.
+
+    Raises:
+        ValueError: no draw in :data:`ZONE_ATTEMPTS` left a start.
+    """
+    count = config.random_no_fly
+    for _ in range(ZONE_ATTEMPTS):
+        zones = random_zones(config.width, config.height, count, rng)
+        try:
+            with_zones(config, zones)
+        except ValueError:
+            continue
+        return zones
+    raise ValueError(
+        f"random_no_fly={count} zones left no start in {ZONE_ATTEMPTS} draws: use fewer zones "
+        "or a larger area"
+    )
+
+
+def map_zones(config: EnvConfig, map_seed: int) -> tuple[Polygon, ...]:
+    """The random no-fly zones that go with test or validation map ``map_seed`` (none
+    without ``random_no_fly``): every policy meets the same zones on the same map."""
+    if not config.random_no_fly:
+        return ()
+    return draw_zones(config, np.random.default_rng([int(map_seed), ZONE_STREAM]))
+
+
+def episode_config(
+    config: EnvConfig, rng: np.random.Generator, options: Mapping[str, Any]
+) -> EnvConfig:
+    """The config a new episode runs under: ``config`` with the episode's no-fly zones
+    added to its own, ``options["no_fly"]`` (a list of polygons) if given, else
+    ``random_no_fly`` zones drawn from ``rng`` (the only case that draws).
+
+    Raises:
+        ValueError: a given zone is not a simple polygon, or the zones leave no start.
+    """
+    given = options.get("no_fly")
+    if given is None and not config.random_no_fly:
+        return config
+    if given is None:
+        zones = draw_zones(config, rng)
+    elif isinstance(given, (str, bytes)) or not isinstance(given, Sequence | np.ndarray):
+        raise TypeError(f"options['no_fly'] must be a list of polygons, got {given!r}")
+    else:
+        zones = tuple(check_polygon(z, f"options['no_fly'][{i}]") for i, z in enumerate(given))
+    return with_zones(config, zones)
+
+
+def with_zones(config: EnvConfig, zones: Sequence[Polygon]) -> EnvConfig:
+    """``config`` with ``zones`` added to its ``no_fly`` and nothing more to draw.
+
+    Raises:
+        ValueError: the zones leave no start.
+    """
+    return config.replace(no_fly=config.no_fly + tuple(zones), random_no_fly=0)
 
 
 def read_only(array: np.ndarray) -> np.ndarray:

@@ -20,10 +20,11 @@ import numpy as np
 from swarm_patrol.atomic import atomic_write
 from swarm_patrol.config import EnvConfig
 
-#: Drone colours (matplotlib's tab10), cycled for N > 10.
+#: Drone colours (matplotlib's tab10 without its red, which the no-fly zones have),
+#: cycled for N > 9.
 DRONE_COLOURS = (
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
+    (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
 )  # fmt: skip
 
 
@@ -78,8 +79,11 @@ class Renderer:
         self._image = None
         self.reset()
 
-    def reset(self) -> None:
-        """Forget the trails and the S curve (a new episode)."""
+    def reset(self, config: EnvConfig | None = None) -> None:
+        """Forget the trails and the S curve (a new episode), and draw the airspace of
+        ``config`` (the episode's zones) from now on, if given."""
+        if config is not None:
+            self.config = config
         self._trails: list[list[tuple[float, float]]] = []
         self._scores: list[tuple[int, float]] = []  # (step, S) of the frames drawn
 

@@ -23,7 +23,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.kinematics import N_ACTIONS, Lattice
 from swarm_patrol.env import SwarmPatrolEnv
-from swarm_patrol.episodes import MapLike, episode_map, episode_states, fixed_map, read_only
+from swarm_patrol.episodes import (
+    MapLike,
+    episode_config,
+    episode_map,
+    episode_states,
+    fixed_map,
+    read_only,
+)
 from swarm_patrol.fast import resolve_backend
 
 #: Keys of the batched infos, each an array with leading axes (E, N) (``coverage_score``:
@@ -51,6 +58,17 @@ def _per_copy(value: Any, num_envs: int, name: str, per_copy_ndim: int) -> list[
         return [value] * num_envs
     if len(value) != num_envs:
         raise ValueError(f"{name} must give one value per env copy ({num_envs}), got {len(value)}")
+    return list(value)
+
+
+def _zones_per_copy(value: Any, num_envs: int) -> list[Any]:
+    """``options["no_fly"]`` for every copy: None, or E lists of polygons."""
+    if value is None:
+        return [None] * num_envs
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != num_envs:
+        raise ValueError(
+            f"options['no_fly'] must give one list of polygons per env copy ({num_envs})"
+        )
     return list(value)
 
 
@@ -88,7 +106,8 @@ class BatchedSwarmPatrol:
 
     ``reset(seed, options)``: ``seed`` an int (copy ``e`` gets ``seed + e``) or a sequence
     of E ints; ``options`` as for ``SwarmPatrolEnv`` (``relevance_map``, ``map_seed``,
-    ``map_family``, ``states``), each one value for every copy or a sequence of E values.
+    ``map_family``, ``states``), each one value for every copy or a sequence of E values,
+    and ``no_fly``, a sequence of E lists of polygons.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -147,6 +166,7 @@ class BatchedSwarmPatrol:
                 raise ValueError(f"threads must be None or an int >= 1, got {threads!r}")
             self._world = FastWorld(config, self.lattice, num_envs, threads=threads)
             self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
+            self._episode_configs = [config] * num_envs
             self._obs = self._world.new_observations()
         else:
             self._world = None
@@ -172,6 +192,15 @@ class BatchedSwarmPatrol:
         if self._world is not None:
             return read_only(self._world.mask)
         return read_only(np.stack([env.temporal_mask for env in self._envs]))
+
+    @property
+    def episode_configs(self) -> list[EnvConfig]:
+        """Each copy's :attr:`SwarmPatrolEnv.episode_config`: ``config`` with the zones of
+        the episode under way (auto-resets change it)."""
+        self._require_reset()
+        if self._world is not None:
+            return list(self._episode_configs)
+        return [env.episode_config for env in self._envs]
 
     @property
     def drone_states(self) -> np.ndarray:
@@ -205,12 +234,14 @@ class BatchedSwarmPatrol:
                 "map_seed": s,
                 "map_family": f,
                 "states": st,
+                "no_fly": z,
             }
-            for m, s, f, st in zip(
+            for m, s, f, st, z in zip(
                 _per_copy(options.get("relevance_map"), e, "options['relevance_map']", 2),
                 _per_copy(options.get("map_seed"), e, "options['map_seed']", -1),
                 _per_copy(options.get("map_family"), e, "options['map_family']", -1),
                 _per_copy(options.get("states"), e, "options['states']", 2),
+                _zones_per_copy(options.get("no_fly"), e),
                 strict=True,
             )
         ]
@@ -291,11 +322,13 @@ class BatchedSwarmPatrol:
         """New episodes in ``copies`` from their generators (or ``options``), into ``obs``."""
         maps, xy, index = [], [], []
         for c, o in zip(copies, options, strict=True):
-            relevance = episode_map(self.config, self._fixed_map, self._rngs[c], o)
-            states = episode_states(self.config, self.lattice, self._rngs[c], o.get("states"))
+            cfg = self._episode_configs[c] = episode_config(self.config, self._rngs[c], o)
+            relevance = episode_map(cfg, self._fixed_map, self._rngs[c], o)
+            states = episode_states(cfg, self.lattice, self._rngs[c], o.get("states"))
             maps.append(relevance)
             xy.append(states.xy)
             index.append(states.index)
+        self._world.set_airspaces(copies, [self._episode_configs[c].airspace for c in copies])
         self._world.load(copies, maps, xy, index, obs)
 
     def _infos(self) -> dict[str, np.ndarray]:

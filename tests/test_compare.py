@@ -47,6 +47,17 @@ def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
         for f, side, shared in (("blobs", "training", 0.34), ("terrain", "held-out", 0.36))
         for p, v in (("shared", shared), ("independent", 0.38), ("zigzag", 0.6), ("greedy", 0.4))
     ])  # fmt: skip
+    for name, drones, inside in (("zones_n1", 1, 0), ("zones_n4", 4, 2)):
+        _write(root / name / "families.csv", [
+            {"n_drones": drones, "family": f, "policy": p, "mean_S": v, "protocol": side}
+            for f, side, mine in (("roads", "training", 0.5), ("blobs", "training", 0.54),
+                                  ("terrain", "held-out", 0.35))
+            for p, v in (("policy (policy.pt)", mine), ("zigzag", 0.8), ("greedy", 0.6))
+        ])  # fmt: skip
+        _write(root / name / "episodes.csv", [
+            {"policy": "policy (policy.pt)", "in_no_fly": inside},
+            {"policy": "greedy", "in_no_fly": 5},
+        ])  # fmt: skip
     _write(root / "swarm" / "summary.csv", [
         {"n_drones": n, "policy": p, "mean_S": s / n}
         for n in (1, 2, 4, 8) for p, s in (("policy", 0.8), ("greedy", 0.9))
@@ -81,6 +92,14 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     assert "| terrain | held-out | 0.3600 | 0.3800 | 0.4000 | 0.6000 | 0.1000 | 0.0500 | " \
         "missed by 0.020 |" in text  # fmt: skip
     assert "training: shared 15.0% and independent 5.0% below greedy" in text
+    # Zones, training side: roads 1 - 0.5/0.6 = 16.7%, blobs 1 - 0.54/0.6 = 10% (the worst,
+    # 5 short of 15%), mean 13.3%; held out: terrain 1 - 0.35/0.6 = 41.7%. Four drones
+    # have 2 states inside a zone (greedy's 5 are not counted).
+    assert "| 1 | training | 0.5200 | 0.6000 | 0.8000 | 0.1333 | blobs 10.0% | 0 | " \
+        "missed by 0.050 |" in text  # fmt: skip
+    assert "| 1 | held-out | 0.3500 | 0.6000 | 0.8000 | 0.4167 | terrain 41.7% | 0 | met |" in text
+    assert "| 4 | held-out | 0.3500 | 0.6000 | 0.8000 | 0.4167 | terrain 41.7% | 2 | missed: " \
+        "2 states inside a zone |" in text  # fmt: skip
 
 
 def test_a_missed_patrol_target_says_by_how_much(tmp_path: Path) -> None:

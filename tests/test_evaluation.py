@@ -117,6 +117,33 @@ def test_patrol_flies_one_drone_with_a_policy_trained_for_four(tmp_path: Path) -
     assert float(row["mean_S"]) == pytest.approx(float(np.mean(episode.score[31:])), abs=1e-9)
 
 
+def test_patrol_with_random_zones_flies_each_map_with_its_own(tmp_path: Path) -> None:
+    """--no-fly draws each map's zones from its seed: the suite's episode is a direct run
+    with map_zones, and no drone state lies inside a zone."""
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.core.maps import random_relevance_map
+    from swarm_patrol.episodes import map_zones
+    from swarm_patrol.eval.rollout import run_episodes, start_states
+
+    out = tmp_path / "zones"
+    argv = ["--quick", "--maps", "1", "--no-fly", "4", "--compare", "zigzag", "--out", str(out)]
+    assert patrol.main(argv) == 0
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert {r["in_no_fly"] for r in rows} == {"0"}
+    assert "4 random no-fly zones" in (out / "report.md").read_text()
+    config = EnvConfig(mode="dynamic", n_drones=1, max_cycles=150, random_no_fly=4)
+    seed = int(rows[0]["map_seed"])
+    relevance = random_relevance_map(config.map_shape, seed)
+    start = start_states(0, seed, 0, config)
+    (episode,) = run_episodes(
+        config, "greedy", [relevance], [start], [0], zones=[map_zones(config, seed)]
+    )
+    greedy = next(r for r in rows if r["policy"] == "greedy")
+    assert float(greedy["mean_S"]) == pytest.approx(float(np.mean(episode.score[31:])), abs=1e-9)
+    (free,) = run_episodes(config.replace(random_no_fly=0), "greedy", [relevance], [start], [0])
+    assert not np.array_equal(free.states, episode.states)  # the zones changed the flight
+
+
 def test_swarm_quick(tmp_path: Path) -> None:
     out = tmp_path / "swarm"
     assert swarm.main(["--quick", "--out", str(out), "--temporal-update", "paper"]) == 0

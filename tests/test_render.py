@@ -137,3 +137,9 @@ def test_a_gif_of_an_episode_with_zones(tmp_path, mode) -> None:
     path = record_episode(env, None, tmp_path / "episode.gif", seed=0, steps=12)
     with Image.open(path) as gif:
         assert gif.n_frames == 13
+
+
+def test_no_drone_wears_the_zones_colour() -> None:
+    """A drone over a zone stays told apart: every drone colour is far from the zones'."""
+    distances = np.linalg.norm(np.array(DRONE_COLOURS) - np.array(ZONE_COLOUR), axis=1)
+    assert distances.min() > 90  # tab10 red was 28 away

@@ -539,7 +539,17 @@ def test_keep_top_keeps_the_best_validated_networks_and_select_ranks_them(
     assert policy.in_channels == 2
     # Exported, a kept network reports its own step and score, not the run's best.
     second_score, second_step = scores[1]
-    readme = (export_run(run, tmp_path / "second", f"top/{expected[1]}") / "README.md").read_text()
+    # The shipped files agree on where the run was, as its config.json says (moved runs
+    # have it edited before export).
+    original = (run / "config.json").read_text()
+    recorded = json.loads(original)
+    recorded["train"]["run"]["out"] = "runs/moved"
+    (run / "config.json").write_text(json.dumps(recorded))
+    shipped = export_run(run, tmp_path / "second", f"top/{expected[1]}")
+    (run / "config.json").write_text(original)
+    train_config = load_checkpoint(shipped / "policy.pt")["extra"]["train_config"]
+    assert train_config["run"]["out"] == "runs/moved"
+    readme = (shipped / "README.md").read_text()
     assert f"`top/{expected[1]}` at step {second_step:,}, validation best CTOR" in readme
     assert f"{second_score:.4f} (1 validation maps" in readme
     # An orphan (a file from after the resumed checkpoint) is removed on resume.

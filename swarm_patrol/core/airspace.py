@@ -5,14 +5,15 @@ not strictly inside any no-fly zone. A point within ``EDGE_TOLERANCE`` times the
 larger side of a polygon's edge counts as on it, so that a lattice move that lands on an
 edge up to rounding is allowed whatever the last bit. A move to a position that is not
 allowed is blocked, as a move out of the area is (:func:`swarm_patrol.core.kinematics.propose`).
-The compiled kernels (:mod:`swarm_patrol.fast.kernels`) run the same test on
-:meth:`Airspace.packed`, in the same order of operations.
+The compiled kernels (:mod:`swarm_patrol.fast.airspace`) run the same test, in the same
+order of operations.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable
 
 import numpy as np
 
@@ -74,6 +75,17 @@ class Airspace:
     polygons: tuple[np.ndarray, ...]
     kinds: tuple[int, ...]
     tol: float
+    # Grids derived from the airspace, kept with it (not in a module-wide cache, which
+    # would keep every episode's random zones alive).
+    _grids: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    def _grid(self, key: tuple, make: Callable[[], np.ndarray]) -> np.ndarray:
+        """``make()``, computed once per ``key`` and read-only."""
+        if key not in self._grids:
+            grid = make()
+            grid.flags.writeable = False
+            self._grids[key] = grid
+        return self._grids[key]
 
     def allowed(self, xy: np.ndarray) -> np.ndarray:
         """``(...)`` bool: whether each ``xy (..., 2)`` position may hold a drone."""
@@ -90,47 +102,46 @@ class Airspace:
             out = np.where((out == 0) & refused, np.int8(kind + 1), out)
         return out
 
-    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The polygons for the kernels: ``vertices (V, 2)``, ``starts (P + 1,)`` (polygon p
-        is ``vertices[starts[p]:starts[p + 1]]``) and ``kinds (P,)``."""
-        vertices = np.concatenate([np.zeros((0, 2)), *self.polygons])
-        starts = np.cumsum([0, *(len(p) for p in self.polygons)]).astype(np.int64)
-        return np.ascontiguousarray(vertices), starts, np.asarray(self.kinds, dtype=np.int64)
-
-    @functools.cache  # noqa: B019 - one airspace per distinct config, kept by airspace_of
     def start_cells(self, width: float, height: float, k: int) -> np.ndarray:
         """``(P, 2)`` int: the (x, y) index pairs of the K x K lattice positions over
         ``width`` x ``height`` where a drone may start (read-only)."""
-        xs, ys = np.linspace(0.0, width, k), np.linspace(0.0, height, k)
-        i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
-        ok = self.allowed(np.stack([xs[i], ys[j]], axis=-1))
-        cells = np.stack([i[ok], j[ok]], axis=1).astype(np.int64)
-        cells.flags.writeable = False
-        return cells
 
-    @functools.cache  # noqa: B019 - as start_cells
+        def make() -> np.ndarray:
+            xs, ys = np.linspace(0.0, width, k), np.linspace(0.0, height, k)
+            i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+            ok = self.allowed(np.stack([xs[i], ys[j]], axis=-1))
+            return np.stack([i[ok], j[ok]], axis=1).astype(np.int64)
+
+        return self._grid(("starts", width, height, k), make)
+
     def inside_boundary(self, width: float, height: float, shape: tuple[int, int]) -> np.ndarray:
         """``(m, n)`` bool: the cells whose centres lie inside or on the boundary (every cell
         without one), read-only."""
-        from swarm_patrol.core.coverage import cell_centres
 
-        grid = np.stack(np.meshgrid(*cell_centres(width, height, shape)), axis=-1)
-        inside = np.ones(shape, dtype=bool)
-        if BOUNDARY in self.kinds:
-            ring, near = _inside_near(grid, self.polygons[self.kinds.index(BOUNDARY)], self.tol)
-            inside = ring | near
-        inside.flags.writeable = False
-        return inside
+        def make() -> np.ndarray:
+            if BOUNDARY not in self.kinds:
+                return np.ones(shape, dtype=bool)
+            ring, near = _inside_near(
+                _centres(width, height, shape), self.polygons[self.kinds.index(BOUNDARY)], self.tol
+            )
+            return ring | near
 
-    @functools.cache  # noqa: B019 - as start_cells
+        return self._grid(("inside", width, height, shape), make)
+
     def forbidden_cells(self, width: float, height: float, shape: tuple[int, int]) -> np.ndarray:
         """``(m, n)`` float32: 1 where a cell's centre is not allowed (``observe_zones``)."""
-        from swarm_patrol.core.coverage import cell_centres
 
-        grid = np.stack(np.meshgrid(*cell_centres(width, height, shape)), axis=-1)
-        cells = (~self.allowed(grid)).astype(np.float32)
-        cells.flags.writeable = False
-        return cells
+        def make() -> np.ndarray:
+            return (~self.allowed(_centres(width, height, shape))).astype(np.float32)
+
+        return self._grid(("forbidden", width, height, shape), make)
+
+
+def _centres(width: float, height: float, shape: tuple[int, int]) -> np.ndarray:
+    """``(m, n, 2)``: the (x, y) of every cell's centre."""
+    from swarm_patrol.core.coverage import cell_centres
+
+    return np.stack(np.meshgrid(*cell_centres(width, height, shape)), axis=-1)
 
 
 def _inside_near(xy: np.ndarray, polygon: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
@@ -165,7 +176,12 @@ def airspace_of(
     arrays = tuple(np.asarray(p, dtype=np.float64) for p in polygons)
     for array in arrays:
         array.flags.writeable = False
-    return Airspace(arrays, tuple(kinds), EDGE_TOLERANCE * max(width, height))
+    return Airspace(arrays, tuple(kinds), edge_tolerance(width, height))
+
+
+def edge_tolerance(width: float, height: float) -> float:
+    """The on-edge distance of a ``width`` x ``height`` area's airspace, metres."""
+    return EDGE_TOLERANCE * max(width, height)
 
 
 def random_zones(

@@ -80,6 +80,9 @@ class PatrolArgs(CommonArgs):
     (eq. 21)."""
     compare: tuple[str, ...] = ("zigzag", "greedy")
     """Baselines on the same maps and starts."""
+    no_fly: int | None = None
+    """Random no-fly zones on each map, drawn from its seed (the same for every policy);
+    None: as many as the policy's own config draws (random_no_fly; 0 for a baseline)."""
 
 
 @dataclasses.dataclass
@@ -98,6 +101,9 @@ class SwarmArgs(CommonArgs):
     temporal_update: Literal["resolution", "paper"] = "resolution"
     compare: tuple[str, ...] = ("zigzag", "greedy", "random")
     """Baselines (zig-zag is partitioned into one strip per drone)."""
+    no_fly: int | None = None
+    """Random no-fly zones on each map, drawn from its seed (the same for every policy);
+    None: as many as the policy's own config draws (random_no_fly; 0 for a baseline)."""
 
 
 #: The sizes --quick sets, per suite, for the options left at their defaults.
@@ -119,6 +125,11 @@ def apply_quick(args: CommonArgs) -> CommonArgs:
         if getattr(args, name) == getattr(defaults, name)
     }
     return dataclasses.replace(args, **changes)
+
+
+def zone_options(args: PatrolArgs | SwarmArgs) -> dict[str, int]:
+    """The EnvConfig change that --no-fly asks for (none without it)."""
+    return {} if args.no_fly is None else {"random_no_fly": args.no_fly}
 
 
 def check_burn_in(args: PatrolArgs | SwarmArgs) -> None:

@@ -18,8 +18,10 @@ from typing import Any
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.airspace import NO_FLY
+from swarm_patrol.episodes import map_zones, with_zones
 from swarm_patrol.eval import by_family, figures, texts
-from swarm_patrol.eval.args import PatrolArgs, apply_quick, check_burn_in
+from swarm_patrol.eval.args import PatrolArgs, apply_quick, check_burn_in, zone_options
 from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.policies import (
     base_config,
@@ -79,12 +81,13 @@ def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
          "episodes": {spec: [] for spec in task.policies}}
         for m in task.maps
     ]  # fmt: skip
+    zones = [map_zones(cfg, task.maps[i].seed) for i, _ in keys]
     for spec in task.policies:
         episodes = run_episodes(
             cfg, spec, [maps[i] for i, _ in keys], starts, run_seeds, idleness=True,
-            action_mask=task.action_mask,
+            action_mask=task.action_mask, zones=zones,
         )  # fmt: skip
-        for (i, _), ep in zip(keys, episodes, strict=True):
+        for (i, _), ep, own in zip(keys, episodes, zones, strict=True):
             out[i]["episodes"][spec].append(
                 {
                     "score": ep.score,
@@ -92,9 +95,19 @@ def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
                     "idleness_worst": ep.idleness_worst,
                     "reward_per_drone": float(ep.rewards.sum(axis=0).mean()),
                     "ctor_per_drone": float(ep.ctor[1:].mean()),
+                    "in_no_fly": _in_no_fly(with_zones(cfg, own), ep.states),
                 }
             )
     return out
+
+
+def _in_no_fly(config: EnvConfig, states: np.ndarray) -> int:
+    """How many of the episode's drone states ``(T + 1, N, 6)`` lie inside a no-fly zone
+    (none may: the env blocks such moves; the suites count them as a check)."""
+    space = config.airspace
+    if space is None:
+        return 0
+    return int(np.sum(space.refusal(states[..., :2]) == 1 + NO_FLY))
 
 
 def run_dynamic_tasks(tasks: list[DynamicTask], args: Any, desc: str) -> list[dict[str, Any]]:
@@ -112,6 +125,7 @@ def episode_summary(ep: Mapping[str, Any], burn_in: int) -> dict[str, float]:
         "idleness_worst": float(ep["idleness_worst"][window].max()),
         "reward_per_drone": ep["reward_per_drone"],
         "ctor_per_drone": ep["ctor_per_drone"],
+        "in_no_fly": ep["in_no_fly"],
     }
 
 
@@ -184,7 +198,11 @@ def run_patrol(args: PatrolArgs) -> Path:
     # One drone (Fig. 7), whatever swarm size a checkpoint policy was trained with; N
     # drones are the swarm suite's.
     cfg = base_config(args).replace(
-        mode="dynamic", n_drones=1, max_cycles=args.steps, temporal_update=args.temporal_update
+        mode="dynamic",
+        n_drones=1,
+        max_cycles=args.steps,
+        temporal_update=args.temporal_update,
+        **zone_options(args),
     )
     tasks = dynamic_tasks(maps, args.seed, cfg, policies, args.runs, args.action_mask)
     results = run_dynamic_tasks(tasks, args, "patrol maps")
@@ -206,6 +224,7 @@ def run_patrol(args: PatrolArgs) -> Path:
         trained = training_families(args.policy)
         blocks += family_blocks(rows, policies, policy_label(args.policy), trained, out)
     seeds = sorted({m.seed for m in maps})
+    blocks += texts.zones_block(cfg, rows, policy_label)
     blocks += [texts.settings_block(args, cfg, seeds, seconds), texts.PATROL["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
     return out

@@ -16,7 +16,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.airspace import Polygon
 from swarm_patrol.core.kinematics import DroneStates, Lattice
+from swarm_patrol.episodes import map_zones, with_zones
 from swarm_patrol.eval.policies import is_baseline, make_policy, observed_as
 from swarm_patrol.metrics import IdlenessTracker, observed_cells
 
@@ -45,7 +47,10 @@ class Episode:
 
 def start_states(seed: int, map_seed: int, run: int, config: EnvConfig) -> np.ndarray:
     """``(N, 6)`` uniform lattice start states, the same for every policy (drawn from the
-    positions the airspace allows, where the config has one)."""
+    positions the airspace allows, where the config has one, with map ``map_seed``'s
+    random zones, :func:`~swarm_patrol.episodes.map_zones`)."""
+    if config.random_no_fly:
+        config = with_zones(config, map_zones(config, map_seed))
     lattice = Lattice.from_config(config)
     rng = np.random.default_rng([seed, map_seed, run])
     space = config.airspace
@@ -172,6 +177,7 @@ class _CopyView:
     def __init__(self, batch: Any, e: int) -> None:
         self._batch, self._e = batch, e
         self.config = batch.config
+        self.episode_config = batch.episode_configs[e]
         self.lattice = batch.lattice
         self.possible_agents = list(batch.possible_agents)
         self.agents = list(batch.possible_agents)
@@ -275,6 +281,7 @@ def run_episodes(
     idleness: bool = False,
     action_mask: bool = True,
     on_step: StepHook | None = None,
+    zones: Sequence[Sequence[Polygon]] | None = None,
 ) -> list[Episode]:
     """E episodes of ``config.episode_length`` steps stepped together, one per map/start.
 
@@ -296,6 +303,8 @@ def run_episodes(
             takes the argmax over every action.
         on_step: Called at every step with what the policy saw and chose
             (:data:`StepHook`), before the environment steps.
+        zones: One list of no-fly zones per copy, beside ``config.no_fly``
+            (:func:`~swarm_patrol.episodes.map_zones`); needed with ``random_no_fly``.
 
     Raises:
         ValueError: If the maps, starts and seeds differ in number or are empty.
@@ -304,7 +313,13 @@ def run_episodes(
     count = len(relevance_maps)
     if not (len(starts) == len(seeds) == count) or count == 0:
         raise ValueError("run_episodes needs one start and one seed per map, and a map")
-    batch, obs, infos, choose = _start(config, policy, relevance_maps, starts, seeds, action_mask)
+    if config.random_no_fly and zones is None:
+        raise ValueError(
+            "config.random_no_fly needs each episode's zones: zones=[map_zones(config, seed) "
+            "for each map seed] (swarm_patrol.episodes.map_zones)"
+        )
+    episodes = {"relevance_map": list(relevance_maps), "states": list(starts), "no_fly": zones}
+    batch, obs, infos, choose = _start(config, policy, episodes, seeds, action_mask)
     steps = batch.config.episode_length
     record = _Recorder(batch.config, count, steps, idleness)
     record.start(infos, batch.relevance_maps)
@@ -321,23 +336,21 @@ def run_episodes(
 def _start(
     config: EnvConfig,
     policy: str | Policy,
-    relevance_maps: Sequence[np.ndarray],
-    starts: Sequence[np.ndarray],
+    episodes: Mapping[str, Any],
     seeds: Sequence[int],
     action_mask: bool,
 ) -> tuple[Any, np.ndarray, dict[str, Any], _Chooser]:
-    """The reset batch (in the policy's view of ``config``), its first observations and
-    infos, and how the policy chooses the actions of every copy."""
+    """The batch reset with the ``episodes`` options (in the policy's view of ``config``),
+    its first observations and infos, and how the policy chooses the actions of every
+    copy."""
     from swarm_patrol.vector import BatchedSwarmPatrol
 
     network = _network_policy(policy, int(seeds[0]), config.n_drones)
     if network is not None:  # it sees what it was trained to see; the task is the suite's
         config = observed_as(config, network.env_config)
-    batch = BatchedSwarmPatrol(len(relevance_maps), config=config, threads=1)
-    obs, infos = batch.reset(
-        seed=[int(s) for s in seeds],
-        options={"relevance_map": list(relevance_maps), "states": list(starts)},
-    )
+    batch = BatchedSwarmPatrol(len(seeds), config=config, threads=1)
+    obs, infos = batch.reset(seed=[int(s) for s in seeds], options=episodes)
     if network is not None:
         return batch, obs, infos, _network_chooser(network, action_mask)
-    return batch, obs, infos, _copy_chooser(policy, batch, relevance_maps, seeds, action_mask)
+    maps = episodes["relevance_map"]
+    return batch, obs, infos, _copy_chooser(policy, batch, maps, seeds, action_mask)

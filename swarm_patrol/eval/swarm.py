@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm_patrol.eval import by_family, figures, texts
-from swarm_patrol.eval.args import SwarmArgs, apply_quick, check_burn_in
+from swarm_patrol.eval.args import SwarmArgs, apply_quick, check_burn_in, zone_options
 from swarm_patrol.eval.mapsets import suite_maps
 from swarm_patrol.eval.patrol import (
     dynamic_tasks,
@@ -87,7 +87,10 @@ def run_swarm(args: SwarmArgs) -> Path:
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
     base = base_config(args).replace(
-        mode="dynamic", max_cycles=args.steps, temporal_update=args.temporal_update
+        mode="dynamic",
+        max_cycles=args.steps,
+        temporal_update=args.temporal_update,
+        **zone_options(args),
     )
     specs = tuple(dict.fromkeys(entries.values()))
     tasks = [
@@ -121,6 +124,7 @@ def run_swarm(args: SwarmArgs) -> Path:
         trained = training_families(entries[main])
         blocks += family_blocks(rows, list(entries), main, trained, out, ("n_drones",), label=str)
     seeds = sorted({m.seed for m in maps})
+    blocks += texts.zones_block(base, rows, str)
     blocks += [texts.settings_block(args, base, seeds, seconds), t["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
     return out

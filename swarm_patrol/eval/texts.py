@@ -190,6 +190,24 @@ def protocol_block(
     return [text, by_family.table_block(rows)]
 
 
+def zones_block(config: EnvConfig, rows: list[dict], label: Any) -> list[str]:
+    """With random no-fly zones, a paragraph on them and on the drone states found inside
+    one (per policy, from the episode rows' ``in_no_fly``); nothing without."""
+    if not config.random_no_fly:
+        return []
+    counts = {}
+    for row in rows:
+        counts[row["policy"]] = counts.get(row["policy"], 0) + int(row["in_no_fly"])
+    found = ", ".join(f"{label(spec)} {count}" for spec, count in counts.items())
+    return [
+        "## No-fly zones\n\n"
+        f"Each map has {config.random_no_fly} random no-fly zones beside the config's own, "
+        "drawn from its seed (`swarm_patrol.episodes.map_zones`), the same for every policy; "
+        "the starts avoid them. Drone states inside a zone over all episodes (the env blocks "
+        f"every move into one): {found}.\n"
+    ]
+
+
 def settings_block(args: Any, config: EnvConfig, seeds: list[int], seconds: float) -> str:
     """The report's last section: the command, its options, the maps, the environment and
     the wall time."""

@@ -242,7 +242,7 @@ def _propose(e, i, action, par, lat, directions, steps, air, xy, idx):
         if px < -tx or px > w + tx or py < -ty or py > h + ty:
             return True
         px, py = min(max(px, 0.0), w), min(max(py, 0.0), h)
-        if not _allowed(px, py, air, par[AIR_TOL]):
+        if not _allowed(px, py, air, e, par[AIR_TOL]):
             return True
         xy[e, i, 0] = px
         xy[e, i, 1] = py
@@ -274,7 +274,7 @@ def _masks_copy(e, par, directions, steps, air, xy, idx, out):
             inside = not (px < -tx or px > w + tx or py < -ty or py > h + ty)
             if inside:
                 px, py = min(max(px, 0.0), w), min(max(py, 0.0), h)
-                inside = _allowed(px, py, air, par[AIR_TOL])
+                inside = _allowed(px, py, air, e, par[AIR_TOL])
             out[e, i, a] = 1 if inside else 0
         for a in range(4, steps.shape[0]):
             legal = 1

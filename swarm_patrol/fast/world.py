@@ -16,12 +16,13 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.core.airspace import forbidden_cells
+from swarm_patrol.core.airspace import Airspace, edge_tolerance
 from swarm_patrol.core.camera import CORNER_SIGNS
 from swarm_patrol.core.coverage import TIE_TOLERANCE, cell_centres
 from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, DroneStates, Lattice
 from swarm_patrol.core.observation import BORDER_NUDGE, camera_values, crop_offsets
 from swarm_patrol.fast import kernels as kn
+from swarm_patrol.fast.airspace import packed
 
 #: The columns of :attr:`FastWorld.values`.
 VALUE_NAMES = ("footprint_area", "k", "observed_relevance", "ctor", "reward")
@@ -42,7 +43,7 @@ def _parameters(config: EnvConfig, lattice: Lattice) -> tuple[np.ndarray, np.nda
     par[kn.SCALE_C], par[kn.SCALE_R] = cols / config.width, rows / config.height
     par[kn.NUDGE] = BORDER_NUDGE
     par[kn.REWARD_SCALE] = config.reward_scale
-    par[kn.AIR_TOL] = 0.0 if config.airspace is None else config.airspace.tol
+    par[kn.AIR_TOL] = edge_tolerance(config.width, config.height)
     flags = np.zeros(kn.N_FLAGS, dtype=np.int64)
     flags[kn.DYNAMIC] = config.mode == "dynamic"
     flags[kn.PAPER_RULE] = config.temporal_update == "paper"
@@ -75,53 +76,48 @@ class FastWorld:
     def __init__(
         self, config: EnvConfig, lattice: Lattice, num_envs: int, *, threads: int = 1
     ) -> None:
-        rows, cols = config.map_shape
-        e, n = num_envs, config.n_drones
         self.config = config
         self.num_envs = num_envs
         self.par, self.flags = _parameters(config, lattice)
-        self.lat = np.ascontiguousarray(
-            np.stack(
-                [
-                    lattice.z,
-                    lattice.psi,
-                    lattice.phi,
-                    lattice.f,
-                    np.cos(lattice.psi),
-                    np.sin(lattice.psi),
-                    np.cos(lattice.phi),
-                    np.sin(lattice.phi),
-                ]
-            )
-        )
+        self._set_constants(config, lattice)
+        size = config.obs_size
+        self.obs_shape = (num_envs, config.n_drones, config.n_channels, size, size)
+        self.camera_channel = config.camera_channel
+        self.best_channel = config.best_channel
+        self.best_reward = config.reward == "best"
+        self.coverage_reward = config.reward == "coverage"
+        self.lattice_size = lattice.size
+        self._allocate(config, num_envs)
+        self._spaces = [config.airspace] * num_envs
+        self.set_airspaces(range(num_envs), self._spaces)
+        self.threads = max(1, min(int(threads), num_envs))
+        bounds = np.linspace(0, num_envs, self.threads + 1).round().astype(int).tolist()
+        self._shares = list(itertools.pairwise(bounds))
+        self._pool = None
+        if self.threads > 1:
+            self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="swarm_patrol")
+
+    def _set_constants(self, config: EnvConfig, lattice: Lattice) -> None:
+        """The lattice, camera and crop tables the kernels read, the same for every copy."""
+        psi, phi = lattice.psi, lattice.phi
+        trig = [np.cos(psi), np.sin(psi), np.cos(phi), np.sin(phi)]
+        self.lat = np.ascontiguousarray(np.stack([lattice.z, psi, phi, lattice.f, *trig]))
         self.directions = np.ascontiguousarray(lattice.directions)
-        self.air = (
-            (np.zeros((0, 2)), np.zeros(1, np.int64), np.zeros(0, np.int64))
-            if config.airspace is None
-            else config.airspace.packed()
-        )
         self.steps = np.ascontiguousarray(INDEX_STEPS)
-        self.corner = np.ascontiguousarray(
-            np.stack(
-                [
-                    CORNER_SIGNS[:, 0] * (config.sensor_width / 2.0),
-                    CORNER_SIGNS[:, 1] * (config.sensor_height / 2.0),
-                ]
-            )
-        )
+        half = np.array([config.sensor_width, config.sensor_height])[:, None] / 2.0
+        self.corner = np.ascontiguousarray(CORNER_SIGNS.T * half)
         self.xs, self.ys = cell_centres(config.width, config.height, config.map_shape)
         size = config.obs_size
         forward, right = crop_offsets(size, config.pixel_size)
         self.fwd = forward.reshape(size, size)[:, 0].copy()
         self.right = right.reshape(size, size)[0, :].copy()
-        self.obs_shape = (e, n, config.n_channels, size, size)
-        self.camera_channel = config.camera_channel
-        self.best_channel = config.best_channel
-        self.best_reward = config.reward == "best"
-        self.coverage_reward = config.reward == "coverage"
+
+    def _allocate(self, config: EnvConfig, e: int) -> None:
+        """Every copy's world and per-drone buffers."""
+        rows, cols = config.map_shape
+        n = config.n_drones
         #: ``(E, N)``: each drone's best CTOR so far (reward="best", observe_best).
         self.best = np.zeros((e, n))
-        self.lattice_size = lattice.size
         self.relevance = np.zeros((e, rows, cols))
         self.mask = np.ones((e, rows, cols))
         self._spare_mask = np.ones((e, rows, cols))  # the temporal update writes here, then swaps
@@ -131,9 +127,6 @@ class FastWorld:
         # the forbidden cells, since no drone flies beyond the area either.
         planes = 2 + int(config.observe_base) + int(config.observe_zones)
         self.grids = np.zeros((e, planes, rows * cols + 1), dtype=np.float32)
-        if config.observe_zones:
-            self.grids[:, -1, :-1] = forbidden_cells(config).ravel()
-            self.grids[:, -1, -1] = 1.0
         self.max_rel = np.ones(e)
         self.sum_rel = np.ones(e)
         self.xy = np.zeros((e, n, 2))
@@ -147,12 +140,23 @@ class FastWorld:
         #: ``(E, N, 12)`` int8: the actions no range blocks from each drone's state.
         self.action_mask = np.ones((e, n, len(INDEX_STEPS)), dtype=np.int8)
         self.score = np.ones(e)
-        self.threads = max(1, min(int(threads), num_envs))
-        bounds = np.linspace(0, num_envs, self.threads + 1).round().astype(int).tolist()
-        self._shares = list(itertools.pairwise(bounds))
-        self._pool = None
-        if self.threads > 1:
-            self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="swarm_patrol")
+
+    def set_airspaces(self, copies: Sequence[int], spaces: Sequence[Airspace | None]) -> None:
+        """Give ``copies`` these airspaces (their episodes' no-fly zones): the moves and
+        masks respect them from the next :meth:`load` or :meth:`step` on, and with
+        ``observe_zones`` so does the zones plane."""
+        cfg = self.config
+        for e, space in zip(copies, spaces, strict=True):
+            self._spaces[e] = space
+            if cfg.observe_zones:
+                cells = (
+                    0.0
+                    if space is None
+                    else space.forbidden_cells(cfg.width, cfg.height, cfg.map_shape)
+                )
+                self.grids[e, -1, :-1] = np.ravel(cells)
+                self.grids[e, -1, -1] = 1.0  # beyond the area's edge: no drone flies there
+        self.air = packed(self._spaces)
 
     def new_observations(self) -> np.ndarray:
         """An uninitialised ``(E, N, C, S, S)`` float32 observation array."""

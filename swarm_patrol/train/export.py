@@ -70,9 +70,10 @@ def export_run(
     config = TrainConfig.from_dict(recorded["train"])
     command = command or train_command(config)
     data = load_checkpoint(source)
-    policy = export_policy(
-        source, out / "policy.pt", {"train_command": command, "checkpoint": checkpoint}
-    )
+    # The run's config.json, not the checkpoint's copy of it, so that both shipped
+    # files say the same (a run moved before export has its config.json's out changed).
+    extra = {"train_command": command, "checkpoint": checkpoint, "train_config": recorded["train"]}
+    policy = export_policy(source, out / "policy.pt", extra)
     for name in _RECORDS:
         if (run / name).is_file():
             write_text_atomic(out / name, (run / name).read_text())

@@ -23,6 +23,7 @@ from swarm_patrol import seeds
 from swarm_patrol.agents import MultiDroneDDQN, Policy
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import random_relevance_map
+from swarm_patrol.episodes import map_zones
 from swarm_patrol.eval.rollout import Episode, run_episodes, start_states
 from swarm_patrol.train.config import TrainConfig
 
@@ -78,6 +79,7 @@ class Validator:
         ]
         self.runs = [(m, r) for m in range(len(self.maps)) for r in range(config.eval.starts)]
         self.starts = [start_states(0, self.map_seeds[m], r, self.env_config) for m, r in self.runs]
+        self.zones = [map_zones(self.env_config, self.map_seeds[m]) for m, _ in self.runs]
         self.optima: list[float] | None = None
         if self.mode == "static":
             from swarm_patrol.optimal import exact_optimum
@@ -93,8 +95,9 @@ class Validator:
         maps = [self.maps[m] for m, _ in self.runs]
         seeds_ = [r for _, r in self.runs]
         return run_episodes(
-            self.env_config, policy, maps, self.starts, seeds_, action_mask=self.action_mask
-        )
+            self.env_config, policy, maps, self.starts, seeds_, action_mask=self.action_mask,
+            zones=self.zones,
+        )  # fmt: skip
 
     def reference(self) -> dict[str, Any]:
         """The greedy one-step baseline on the same runs (static mode), computed once."""
