@@ -41,6 +41,8 @@ def test_every_named_recipe_loads_and_records_its_name() -> None:
         ("patrol_families", [], "dynamic_n1"),
         ("swarm_families", [], "dynamic_n4_shared"),
         ("swarm_families", ["--weights", "independent"], "dynamic_n4_independent"),
+        ("patrol_zones", [], "zones_n1"),
+        ("swarm_zones", [], "zones_n4"),
     ],
 )
 def test_a_recipe_is_how_its_shipped_model_was_trained(
