@@ -140,6 +140,12 @@ def _episode_rows(results: list[dict], policies: Sequence[str], burn_in: int) ->
     ]
 
 
+def episode_columns(rows: list[dict], families: bool, config: EnvConfig) -> list[str]:
+    """episodes.csv's columns: ``family`` only by family, ``in_no_fly`` only with zones."""
+    zones = bool(config.no_fly or config.random_no_fly)
+    return [k for k in rows[0] if (families or k != "family") and (zones or k != "in_no_fly")]
+
+
 def _curve_rows(curves: Mapping[str, np.ndarray], policies: Sequence[str]) -> list[dict]:
     """curves.csv rows: per step the mean S_t of each policy and its first episode's."""
     return [
@@ -209,7 +215,7 @@ def run_patrol(args: PatrolArgs) -> Path:
     seconds = time.perf_counter() - started
     rows = _episode_rows(results, policies, args.burn_in)
     families = by_family.requested(args)
-    write_csv_atomic(out / "episodes.csv", rows, [k for k in rows[0] if families or k != "family"])
+    write_csv_atomic(out / "episodes.csv", rows, episode_columns(rows, families, cfg))
     curves = {
         spec: np.array([ep["score"] for res in results for ep in res["episodes"][spec]])
         for spec in policies

@@ -16,6 +16,7 @@ from swarm_patrol.eval.args import SwarmArgs, apply_quick, check_burn_in, zone_o
 from swarm_patrol.eval.mapsets import suite_maps
 from swarm_patrol.eval.patrol import (
     dynamic_tasks,
+    episode_columns,
     episode_summary,
     family_blocks,
     run_dynamic_tasks,
@@ -104,7 +105,7 @@ def run_swarm(args: SwarmArgs) -> Path:
     seconds = time.perf_counter() - started
     rows = _episode_rows(results, entries, args.burn_in)
     families = by_family.requested(args)
-    write_csv_atomic(out / "episodes.csv", rows, [k for k in rows[0] if families or k != "family"])
+    write_csv_atomic(out / "episodes.csv", rows, episode_columns(rows, families, base))
     summary = _summary_rows(rows, args.n_drones, list(entries))
     write_csv_atomic(out / "summary.csv", summary)
     figure = figures.swarm_figure(
