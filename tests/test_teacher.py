@@ -84,7 +84,7 @@ def test_at_the_goal_it_takes_the_largest_next_ctor_like_greedy() -> None:
     relevance = random_relevance_map((100, 100), 11)
     goal = lattice_state(40, 60, 12, 3, 25, 10)
     teacher = teacher_with_goal(goal, relevance)
-    env_like = type("E", (), {"config": CFG, "lattice": LAT})()
+    env_like = type("E", (), {"config": CFG, "episode_config": CFG, "lattice": LAT})()
     values = GreedyPolicy(env_like).candidate_ctor(
         DroneStates.from_array(goal[None], LAT, CFG), relevance / relevance.sum()
     )[0]
