@@ -220,6 +220,7 @@ def test_from_dict_validates() -> None:
             obs_pixel=1.5, observe_others=True, observe_base=True, observe_camera=True,
             min_separation=3.0, map_family=("roads", "rasters"), observe_zones=True,
             boundary=((0, 0), (120, 0), (60, 80)), no_fly=[[(50, 10), (70, 10), (60, 30)]],
+            random_no_fly=2,
         ),
         EnvConfig(reward="best", observe_best=True),
     ],
@@ -255,7 +256,7 @@ def test_every_field_changed_case_covers_every_field() -> None:
                 "min_separation": 3.0, "map_family": ["terrain"],
                 "backend": "numpy", "observe_zones": True,
                 "boundary": [[0, 0], [120, 0], [60, 80]],
-                "no_fly": [[[50, 10], [70, 10], [60, 30]]],
+                "no_fly": [[[50, 10], [70, 10], [60, 30]]], "random_no_fly": 2,
             }
         )
     )  # fmt: skip
