@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.core.airspace import NO_FLY
+from swarm_patrol.core.airspace import NO_FLY, Airspace
 from swarm_patrol.episodes import map_zones, with_zones
 from swarm_patrol.eval import by_family, figures, texts
 from swarm_patrol.eval.args import PatrolArgs, apply_quick, check_burn_in, zone_options
@@ -81,13 +81,16 @@ def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
          "episodes": {spec: [] for spec in task.policies}}
         for m in task.maps
     ]  # fmt: skip
-    zones = [map_zones(cfg, task.maps[i].seed) for i, _ in keys]
+    # Each map's zones and airspace once, for all its runs and policies.
+    per_map = [map_zones(cfg, m.seed) for m in task.maps]
+    spaces = [with_zones(cfg, z).airspace for z in per_map]
+    zones = [per_map[i] for i, _ in keys]
     for spec in task.policies:
         episodes = run_episodes(
             cfg, spec, [maps[i] for i, _ in keys], starts, run_seeds, idleness=True,
             action_mask=task.action_mask, zones=zones,
         )  # fmt: skip
-        for (i, _), ep, own in zip(keys, episodes, zones, strict=True):
+        for (i, _), ep in zip(keys, episodes, strict=True):
             out[i]["episodes"][spec].append(
                 {
                     "score": ep.score,
@@ -95,16 +98,15 @@ def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
                     "idleness_worst": ep.idleness_worst,
                     "reward_per_drone": float(ep.rewards.sum(axis=0).mean()),
                     "ctor_per_drone": float(ep.ctor[1:].mean()),
-                    "in_no_fly": _in_no_fly(with_zones(cfg, own), ep.states),
+                    "in_no_fly": _in_no_fly(spaces[i], ep.states),
                 }
             )
     return out
 
 
-def _in_no_fly(config: EnvConfig, states: np.ndarray) -> int:
+def _in_no_fly(space: Airspace | None, states: np.ndarray) -> int:
     """How many of the episode's drone states ``(T + 1, N, 6)`` lie inside a no-fly zone
-    (none may: the env blocks such moves; the suites count them as a check)."""
-    space = config.airspace
+    of ``space`` (none may: the env blocks such moves; the suites count them as a check)."""
     if space is None:
         return 0
     return int(np.sum(space.refusal(states[..., :2]) == 1 + NO_FLY))
