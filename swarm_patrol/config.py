@@ -25,6 +25,8 @@ MODES = ("static", "dynamic")
 REWARDS = ("individual", "difference", "best", "coverage")
 TEMPORAL_UPDATES = ("resolution", "paper")
 BACKENDS = ("numba", "numpy")
+#: Observation channels a battery adds: the level and the home plane.
+BATTERY_CHANNELS = 2
 
 
 def _python_number(value: Any) -> Any:
@@ -171,6 +173,11 @@ class EnvConfig:
     """Add an observation channel after the base map with the airspace a drone may not
     enter: 1 at the cells whose centres lie outside the boundary or strictly inside a
     no-fly zone, else 0 (and 1 beyond the area's edge, where no drone flies either)."""
+    observe_battery: bool = False
+    """With ``battery``: add two observation channels after the camera's: the battery level
+    (one value over the plane) and the home plane, each cell's distance to the nearest
+    base over the area's diagonal (1 beyond the area's edge), whose downhill direction in
+    the crop is the way home."""
     observe_best: bool = False
     """Static mode only: add one constant observation channel after the others with the
     drone's best CTOR so far this episode (start included) over ``max(R) x best_scale``
@@ -179,6 +186,11 @@ class EnvConfig:
     min_separation: float = 0.0
     """Minimum 3-D distance between drones, metres; moves that would break it are blocked.
     0 disables the check."""
+    battery: Battery | None = None  # noqa: F821 - imported in __post_init__
+    """Batteries and charging bases (:class:`~swarm_patrol.core.battery.Battery`, or a
+    mapping of its settings; docs/batteries.md): each step drains a drone's battery, a
+    drone at a base at the lowest altitude charges and observes nothing, one whose battery
+    runs out elsewhere is lost (see ``observe_battery``). None: drones fly forever."""
     backend: str = "numba"
     """"numba" (compiled kernels, :mod:`swarm_patrol.fast`) or "numpy" (the reference
     core). Both give the same masks, states and observations bit for bit and the same
@@ -196,6 +208,9 @@ class EnvConfig:
                 )
             object.__setattr__(self, name, tuple(_python_number(v) for v in value))
         self._normalise_airspace()
+        from swarm_patrol.core.battery import Battery
+
+        object.__setattr__(self, "battery", Battery.from_value(self.battery))
         if isinstance(self.map_family, Sequence | np.ndarray) and not isinstance(
             self.map_family, (str, bytes)
         ):
@@ -289,6 +304,26 @@ class EnvConfig:
         _choice("backend", self.backend, BACKENDS)
         _integer("random_no_fly", self.random_no_fly, 0)
         self._validate_airspace()
+        self._validate_bases()
+
+    def _validate_bases(self) -> None:
+        """Every charging base inside the area, where a drone may fly."""
+        if self.battery is None:
+            return
+        bases = np.array(self.battery.bases)
+        space = self.airspace
+        for i, (x, y) in enumerate(self.battery.bases):
+            if not (0.0 <= x <= self.width and 0.0 <= y <= self.height):
+                raise ValueError(
+                    f"battery.bases[{i}] = ({x!r}, {y!r}) lies outside the "
+                    f"{self.width!r} x {self.height!r} m area"
+                )
+        if space is not None and not space.allowed(bases).all():
+            i = int(np.flatnonzero(~space.allowed(bases))[0])
+            raise ValueError(
+                f"battery.bases[{i}] = {self.battery.bases[i]} lies outside the boundary or "
+                "inside a no-fly zone, where no drone may fly"
+            )
 
     def _validate_map_family(self) -> None:
         """``map_family``: a family name or a non-empty tuple of them."""
@@ -318,6 +353,7 @@ class EnvConfig:
             "observe_camera",
             "observe_base",
             "observe_zones",
+            "observe_battery",
             "observe_best",
         ):
             if not isinstance(getattr(self, name), bool):
@@ -331,6 +367,8 @@ class EnvConfig:
                     f"{name} needs mode='static' (the best CTOR so far is of a fixed map), "
                     f"got mode={self.mode!r}"
                 )
+        if self.observe_battery and self.battery is None:
+            raise ValueError("observe_battery needs a battery (EnvConfig.battery), got None")
         if self.reward == "coverage" and self.mode != "dynamic":
             raise ValueError(
                 "reward='coverage' needs mode='dynamic' (it shares out the drop of the "
@@ -369,7 +407,8 @@ class EnvConfig:
         """Observation channels: map, own footprint, optionally the others' footprints, the
         base map, the camera's altitude, tilt and focal length, and the best CTOR so far."""
         extra = int(self.observe_base) + int(self.observe_zones) + 3 * int(self.observe_camera)
-        return 2 + int(self.observe_others) + extra + int(self.observe_best)
+        battery = BATTERY_CHANNELS if self.observe_battery else 0
+        return 2 + int(self.observe_others) + extra + battery + int(self.observe_best)
 
     @property
     def base_channel(self) -> int | None:
@@ -387,6 +426,17 @@ class EnvConfig:
         if not self.observe_camera:
             return None
         return 2 + int(self.observe_others) + int(self.observe_base) + int(self.observe_zones)
+
+    @property
+    def battery_channel(self) -> int | None:
+        """Index of the battery-level channel (``observe_battery``; the home plane follows
+        it), else None."""
+        if not self.observe_battery:
+            return None
+        camera = 3 * int(self.observe_camera)
+        return (
+            2 + int(self.observe_others) + int(self.observe_base) + int(self.observe_zones) + camera
+        )
 
     @property
     def best_channel(self) -> int | None:
@@ -407,9 +457,11 @@ class EnvConfig:
 
     @property
     def constant_channels(self) -> tuple[int, ...]:
-        """The channels that are one value over the plane: camera and best-so-far."""
+        """The channels that are one value over the plane: camera, battery and best-so-far."""
         camera = self.camera_channel
         out = () if camera is None else (camera, camera + 1, camera + 2)
+        if self.battery_channel is not None:
+            out += (self.battery_channel,)
         return out + (() if self.best_channel is None else (self.best_channel,))
 
     @property
@@ -457,6 +509,7 @@ class EnvConfig:
         if self.boundary is not None:
             out["boundary"] = [list(v) for v in self.boundary]
         out["no_fly"] = [[list(v) for v in zone] for zone in self.no_fly]
+        out["battery"] = None if self.battery is None else self.battery.to_dict()
         return out
 
     def to_json(self, **kwargs: Any) -> str:

@@ -18,6 +18,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import forbidden_cells
+from swarm_patrol.core.battery import at_base, check_levels, drain, home_distances
 from swarm_patrol.core.camera import footprint, polygon_area
 from swarm_patrol.core.coverage import footprint_masks, observed_relevance, penalty
 from swarm_patrol.core.kinematics import (
@@ -27,10 +28,11 @@ from swarm_patrol.core.kinematics import (
     action_masks,
     blocked_by,
     enforce_separation,
+    parse_actions,
     propose,
 )
 from swarm_patrol.core.observation import camera_values, crop_indices, crop_offsets, gather
-from swarm_patrol.core.temporal import coverage_score, temporal_update
+from swarm_patrol.core.temporal import coverage_score, coverage_shares, temporal_update
 from swarm_patrol.episodes import (
     MapLike,
     episode_config,
@@ -143,6 +145,9 @@ class SwarmPatrolEnv(ParallelEnv):
         #: The config of the episode under way: ``config`` with the episode's no-fly zones
         #: (``random_no_fly`` or ``options["no_fly"]``) added to its own.
         self.episode_config = config
+        #: The last reset's or step's infos of every drone, lost ones included (a step's
+        #: ``infos`` hold only the drones that were still flying).
+        self.all_infos: dict[str, dict[str, Any]] = {}
         self.render_mode = render_mode
         self.lattice = Lattice.from_config(config)
         self.possible_agents = [f"drone_{i}" for i in range(config.n_drones)]
@@ -163,6 +168,10 @@ class SwarmPatrolEnv(ParallelEnv):
         self._mask: np.ndarray | None = None
         #: The backend in use: config.backend, or "numpy" where numba is missing.
         self.backend = resolve_backend(config.backend)
+        if config.battery is not None:
+            self._base_radius = config.battery.radius(self.lattice.delta)
+            shape, bases = config.map_shape, config.battery.bases
+            self._home = home_distances(config.width, config.height, shape, bases)
         self._world = None
         if self.backend == "numba":
             from swarm_patrol.fast.world import FastWorld
@@ -224,24 +233,36 @@ class SwarmPatrolEnv(ParallelEnv):
         self._relevance = episode_map(cfg, self._fixed_map, self.np_random, options)
         self._max_relevance = float(self._relevance.max())
         states = episode_states(cfg, self.lattice, self.np_random, options.get("states"))
+        levels = self._start_levels(options)
         self.agents = list(self.possible_agents)
         self.num_steps = 0
         if self._renderer is not None:
             self._renderer.reset(cfg)  # a new episode's trails, S curve and zones
         if self._world is not None:
-            observations, infos = self._reset_fast(states)
+            observations, infos = self._reset_fast(states, levels)
         else:
             self._mask = np.ones_like(self._relevance)
             self._states = states
+            self._level, self._lost = levels, np.zeros(cfg.n_drones, bool)
             self._compute_views()
             rho = observed_relevance(self._masks, self._relevance)
             self._best = self._k * rho  # reward="best", observe_best: the start counts
             blocked = np.zeros(self.episode_config.n_drones, bool)
             observations = self._observations()
             infos = self._infos(rho, self._k * rho, blocked, 1.0)
+        self.all_infos = infos
         if self.render_mode == "human":
             self.render()
         return observations, infos
+
+    def _start_levels(self, options: Mapping[str, Any]) -> np.ndarray | None:
+        """The episode's battery levels: ``options["battery"]`` or drawn (None: no battery)."""
+        battery, n = self.config.battery, self.config.n_drones
+        if battery is None:
+            return None
+        if options.get("battery") is not None:
+            return check_levels(options["battery"], n)
+        return battery.start_levels(n, self.np_random)
 
     def step(
         self, actions: Mapping[str, Any]
@@ -254,7 +275,11 @@ class SwarmPatrolEnv(ParallelEnv):
     ]:
         if not self.agents:
             raise RuntimeError("the episode is over: call reset() before step()")
-        chosen = self._parse_actions(actions)
+        return self._advance(parse_actions(actions, self.possible_agents, self.agents))
+
+    def _advance(self, chosen: np.ndarray) -> tuple[dict, dict, dict, dict, dict]:
+        """:meth:`step` with validated actions, one per drone. With every drone lost before
+        the time limit, BatchedSwarmPatrol calls it (empty dicts back) to run the map on."""
         before = self._states if self._world is None else self._world.drone_states(0)
         if self._world is not None:
             observations, rewards, infos = self._step_fast(chosen)
@@ -264,23 +289,32 @@ class SwarmPatrolEnv(ParallelEnv):
         self.num_steps += 1
         truncated = self.num_steps >= self.episode_config.episode_length
         agents = self.agents
-        terminations = dict.fromkeys(agents, False)
+        lost = self._battery_state()[2] if self.config.battery is not None else None
+        terminations = {a: lost is not None and bool(lost[self._agent_index[a]]) for a in agents}
         truncations = dict.fromkeys(agents, truncated)
-        if truncated:
-            self.agents = []
+        self.all_infos = infos
+        infos = {a: infos[a] for a in agents}
+        self.agents = [] if truncated else [a for a in agents if not terminations[a]]
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
 
     def _step_numpy(
-        self, chosen: list[int]
+        self, chosen: np.ndarray
     ) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, dict[str, Any]]]:
         """The reference step on the numpy core."""
         cfg = self.episode_config
         current_map = self._relevance * self._mask  # M_t
         old_mask = self._mask
         old_masks, old_k = self._masks, self._k
-        new_states, blocked = propose(self._states, np.array(chosen), self.lattice, cfg)
+        new_states, blocked = propose(self._states, chosen, self.lattice, cfg)
+        if cfg.battery is not None and self._lost.any():  # a lost drone never moves again
+            lost = self._lost
+            new_states.xy[lost], new_states.index[lost] = (
+                self._states.xy[lost],
+                self._states.index[lost],
+            )
+            blocked = blocked & ~lost
         new_states, blocked = enforce_separation(
             self._states, new_states, blocked, self.lattice, cfg.min_separation
         )
@@ -313,6 +347,12 @@ class SwarmPatrolEnv(ParallelEnv):
                 rewards = cfg.reward_scale * coverage_shares(
                     self._relevance, old_mask, self._mask, self._masks
                 )
+        if cfg.battery is not None:
+            self._level, newly_lost = drain(
+                self._level, self._lost, self._charging, chosen, blocked, cfg.battery
+            )
+            rewards = rewards - cfg.reward_scale * cfg.battery.lost_penalty * newly_lost
+            self._lost = self._lost | newly_lost
         observations = self._observations()
         infos = self._infos(rho, ctor, blocked, score)
         reward_dict = {a: float(rewards[self._agent_index[a]]) for a in self.agents}
@@ -321,18 +361,19 @@ class SwarmPatrolEnv(ParallelEnv):
     # The numba backend --------------------------------------------------------------------
 
     def _reset_fast(
-        self, states: DroneStates
+        self, states: DroneStates, levels: np.ndarray | None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         world = self._world
         world.mask = np.ones_like(world.mask)  # views of the old episode's mask stay as they were
         world.set_airspaces([0], [self.episode_config.airspace])
         obs = world.new_observations()
-        world.load([0], [self._relevance], [states.xy], [states.index], obs)
+        levels = None if levels is None else [levels]
+        world.load([0], [self._relevance], [states.xy], [states.index], obs, levels)
         self._mask = world.mask[0]
         return self._fast_outputs(obs, world.values[0].tolist())
 
     def _step_fast(
-        self, chosen: list[int]
+        self, chosen: np.ndarray
     ) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, dict[str, Any]]]:
         world = self._world
         self._actions[0] = chosen
@@ -341,7 +382,8 @@ class SwarmPatrolEnv(ParallelEnv):
         self._mask = world.mask[0]
         values = world.values[0].tolist()
         observations, infos = self._fast_outputs(obs, values)
-        return observations, {a: v[4] for a, v in zip(self.agents, values, strict=True)}, infos
+        rewards = {a: values[self._agent_index[a]][4] for a in self.agents}
+        return observations, rewards, infos
 
     def _fast_outputs(
         self, obs: np.ndarray, values: list[list[float]]
@@ -357,58 +399,21 @@ class SwarmPatrolEnv(ParallelEnv):
         score = float(world.score[0])
         infos = self._agent_infos(states, corners, scalars, blocked, masks, score)
         obs = obs[0]
-        return {agent: obs[i] for i, agent in enumerate(self.agents)}, infos
+        return {agent: obs[self._agent_index[agent]] for agent in self.agents}, infos
 
     # Helpers ----------------------------------------------------------------------------
 
-    def _parse_actions(self, actions: Mapping[str, Any]) -> list[int]:
-        """The actions in agent order, validated."""
-        if not isinstance(actions, Mapping):
-            raise TypeError(
-                f"actions must be a dict {{agent: action}}, got {type(actions).__name__}"
-            )
-        agents = self.agents
-        if len(actions) != len(agents) or any(a not in actions for a in agents):
-            missing = [a for a in agents if a not in actions]
-            extra = [a for a in actions if a not in self._agent_index or a not in agents]
-            raise ValueError(
-                f"actions must have one entry per live agent {agents}: "
-                f"missing {missing}, unexpected {extra}"
-            )
-        # Every agent is live until the episode ends, so agent order is drone order.
-        chosen = [actions[a] for a in agents]
-        for i, value in enumerate(chosen):
-            if type(value) is not int or not 0 <= value < N_ACTIONS:  # else the common case
-                chosen[i] = self._check_action(agents[i], value)
-        return chosen
-
     def _explain_blocked(
-        self, before: DroneStates, chosen: list[int], infos: dict[str, dict[str, Any]]
+        self, before: DroneStates, chosen: np.ndarray, infos: dict[str, dict[str, Any]]
     ) -> None:
         """``infos[agent]["blocked_by"]`` of the drones whose action was blocked (an index
         into ``swarm_patrol.core.kinematics.BLOCKED_BY``)."""
         blocked = np.array([infos[a]["blocked"] for a in self.possible_agents])
         if blocked.any():
             cfg = self.episode_config
-            reasons = blocked_by(before, np.array(chosen), blocked, self.lattice, cfg)
+            reasons = blocked_by(before, chosen, blocked, self.lattice, cfg)
             for agent, reason in zip(self.possible_agents, reasons, strict=True):
                 infos[agent]["blocked_by"] = reason
-
-    @staticmethod
-    def _check_action(agent: str, value: Any) -> int:
-        if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
-            value = value.reshape(())[()]  # a one-element array counts as its element
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            raise TypeError(
-                f"action of {agent} must be an int in [0, {N_ACTIONS}), got "
-                f"{type(value).__name__} {value!r}"
-            )
-        if not 0 <= value < N_ACTIONS:
-            raise ValueError(
-                f"action of {agent} must be in [0, {N_ACTIONS}) (Discrete({N_ACTIONS})), "
-                f"got {value!r}"
-            )
-        return int(value)
 
     def _compute_views(self) -> None:
         """Footprints, areas, k and cell masks of the current states (numpy backend)."""
@@ -418,6 +423,18 @@ class SwarmPatrolEnv(ParallelEnv):
         self._areas = polygon_area(self._footprints)
         self._k = penalty(self._areas, cfg.k_corners)
         self._masks = footprint_masks(self._footprints, cfg.width, cfg.height, cfg.map_shape)
+        if cfg.battery is not None:  # charging and lost drones observe no cell
+            bases = np.array(cfg.battery.bases)
+            near = at_base(self._states.xy, self._states.index[:, 0], bases, self._base_radius)
+            self._charging = near & ~self._lost
+            self._masks[near | self._lost] = False
+
+    def _battery_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(level, charging, lost)``, each ``(N,)``, of either backend (with a battery)."""
+        if self._world is None:
+            return self._level, self._charging, self._lost
+        world = self._world
+        return world.level[0], world.charging[0], world.lost[0]
 
     def _observed_masks(self) -> np.ndarray:
         """``(N, m, n)`` bool: the cells each drone observes now."""
@@ -459,6 +476,11 @@ class SwarmPatrolEnv(ParallelEnv):
         if cfg.best_channel is not None:
             scale = self._max_relevance * cfg.best_scale
             obs[:, cfg.best_channel] = np.minimum(self._best / scale, 1.0)[:, None]
+        if cfg.battery_channel is not None:  # the home plane is 1 beyond the area's edge
+            obs[:, cfg.battery_channel] = self._level[:, None]
+            obs[:, cfg.battery_channel + 1] = np.where(inside, self._home.ravel()[index], 1.0)
+        if cfg.battery is not None:
+            obs[self._lost] = 0.0  # a lost drone observes nothing
         obs = obs.reshape(n, cfg.n_channels, size, size)
         return {a: obs[self._agent_index[a]] for a in self.agents}
 
@@ -486,7 +508,7 @@ class SwarmPatrolEnv(ParallelEnv):
         and ``masks``, ``scalars[i]`` = (footprint area, k, observed relevance, CTOR)."""
         names = ("footprint_area", "k", "observed_relevance", "ctor")
         self._heads_up = (score, tuple(row[3] for row in scalars))  # what render() shows
-        return {
+        infos = {
             agent: {
                 "state": states[i],
                 "footprint": corners[i],
@@ -498,6 +520,11 @@ class SwarmPatrolEnv(ParallelEnv):
             }
             for i, agent in enumerate(self.possible_agents)
         }
+        if self.config.battery is not None:
+            level, charging, lost = (a.tolist() for a in self._battery_state())
+            for i, agent in enumerate(self.possible_agents):
+                infos[agent].update(battery=level[i], charging=charging[i], lost=lost[i])
+        return infos
 
     def state(self) -> np.ndarray:
         """Global view for centralised critics: ``(1 + N, m, n)`` float32.
@@ -537,24 +564,6 @@ class SwarmPatrolEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def coverage_shares(
-    relevance: np.ndarray, mask_before: np.ndarray, mask_after: np.ndarray, masks: np.ndarray
-) -> np.ndarray:
-    """Each drone's share of one step's drop of the coverage score (``reward="coverage"``).
-
-    The drop of cell c is ``R(c) (S_t(c) - S_{t+1}(c)) / sum(R)``; an observed cell's drop
-    goes in equal parts to the drones whose footprints (``masks (N, m, n)``, bool) hold it,
-    the rest (the unobserved cells' recovery, a negative drop) in equal parts to all N
-    drones. The shares sum to ``S_t - S_{t+1}``.
-    """
-    drop = relevance * (mask_before - mask_after) / relevance.sum()
-    count = masks.sum(axis=0)
-    shared = np.where(count > 0, drop / np.maximum(count, 1), 0.0)
-    own = (masks * shared).sum(axis=(1, 2))
-    rest = drop[count == 0].sum()
-    return own + rest / masks.shape[0]
 
 
 def parallel_env(**kwargs: Any) -> SwarmPatrolEnv:

@@ -21,6 +21,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.battery import check_levels
 from swarm_patrol.core.kinematics import N_ACTIONS, Lattice
 from swarm_patrol.env import SwarmPatrolEnv
 from swarm_patrol.episodes import (
@@ -46,6 +47,8 @@ INFO_KEYS = (
     "action_mask",
     "coverage_score",
 )
+#: More keys with a battery, each ``(E, N)``.
+BATTERY_KEYS = ("battery", "charging", "lost")
 
 
 def _per_copy(value: Any, num_envs: int, name: str, per_copy_ndim: int) -> list[Any]:
@@ -96,6 +99,14 @@ class BatchedSwarmPatrol:
     The new episode draws its map and states from the copy's generator, as
     ``SwarmPatrolEnv.reset()`` without a seed does.
 
+    ## Batteries
+    With ``battery``, infos also hold ``battery``, ``charging`` and ``lost`` ``(E, N)``.
+    A lost drone's row stays terminated until its copy resets, with observation 0 and
+    reward 0 after the step that lost it, and it never moves. A copy whose drones are all
+    lost runs on (no drone observes; the map recovers) until the time limit, so that every
+    episode lasts ``max_cycles`` steps; ``reset_all_lost=True`` resets it instead, as
+    :class:`SwarmPatrolVectorEnv` does.
+
     ## Arguments
     ``num_envs`` (E), ``relevance_map`` and every :class:`~swarm_patrol.EnvConfig` field
     as for ``SwarmPatrolEnv`` (or ``config=``); ``threads`` (``"numba"`` backend) steps the
@@ -123,6 +134,7 @@ class BatchedSwarmPatrol:
         *,
         threads: int | None = None,
         copy: bool = True,
+        reset_all_lost: bool = False,
         **options: Any,
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
@@ -152,6 +164,7 @@ class BatchedSwarmPatrol:
         )
         self.backend = resolve_backend(config.backend)
         self._copy = copy
+        self._reset_all_lost = reset_all_lost
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._started = False
         if self.backend == "numba":
@@ -235,13 +248,15 @@ class BatchedSwarmPatrol:
                 "map_family": f,
                 "states": st,
                 "no_fly": z,
+                "battery": b,
             }
-            for m, s, f, st, z in zip(
+            for m, s, f, st, z, b in zip(
                 _per_copy(options.get("relevance_map"), e, "options['relevance_map']", 2),
                 _per_copy(options.get("map_seed"), e, "options['map_seed']", -1),
                 _per_copy(options.get("map_family"), e, "options['map_family']", -1),
                 _per_copy(options.get("states"), e, "options['states']", 2),
                 _zones_per_copy(options.get("no_fly"), e),
+                _per_copy(options.get("battery"), e, "options['battery']", 1),
                 strict=True,
             )
         ]
@@ -279,9 +294,10 @@ class BatchedSwarmPatrol:
         world.step(actions, obs)
         rewards = world.values[..., 4].copy()
         self._steps += 1
-        ended = self._steps >= self.config.episode_length
-        truncations = np.repeat(ended[:, None], self.n_drones, axis=1)
-        terminations = np.zeros_like(truncations)
+        timed_out = self._steps >= self.config.episode_length
+        truncations = np.repeat(timed_out[:, None], self.n_drones, axis=1)
+        terminations = world.lost.copy()
+        ended = timed_out | (self._reset_all_lost & terminations.all(axis=1))
         infos = self._infos()
         if ended.any():
             copies = np.flatnonzero(ended).tolist()
@@ -320,7 +336,8 @@ class BatchedSwarmPatrol:
 
     def _load(self, copies: list[int], options: list[Mapping[str, Any]], obs: np.ndarray) -> None:
         """New episodes in ``copies`` from their generators (or ``options``), into ``obs``."""
-        maps, xy, index = [], [], []
+        maps, xy, index, levels = [], [], [], []
+        battery = self.config.battery
         for c, o in zip(copies, options, strict=True):
             cfg = self._episode_configs[c] = episode_config(self.config, self._rngs[c], o)
             relevance = episode_map(cfg, self._fixed_map, self._rngs[c], o)
@@ -328,8 +345,15 @@ class BatchedSwarmPatrol:
             maps.append(relevance)
             xy.append(states.xy)
             index.append(states.index)
+            if battery is not None:  # as SwarmPatrolEnv.reset draws them, after the states
+                given = o.get("battery")
+                n = self.n_drones
+                levels.append(
+                    battery.start_levels(n, self._rngs[c]) if given is None
+                    else check_levels(given, n)
+                )  # fmt: skip
         self._world.set_airspaces(copies, [self._episode_configs[c].airspace for c in copies])
-        self._world.load(copies, maps, xy, index, obs)
+        self._world.load(copies, maps, xy, index, obs, levels if battery is not None else None)
 
     def _infos(self) -> dict[str, np.ndarray]:
         world = self._world
@@ -344,7 +368,15 @@ class BatchedSwarmPatrol:
             "blocked": world.blocked.copy(),
             "action_mask": world.action_mask.copy(),
             "coverage_score": world.score.copy(),
+            **self._battery_infos(),
         }
+
+    def _battery_infos(self) -> dict[str, np.ndarray]:
+        if self.config.battery is None:
+            return {}
+        world = self._world
+        return {"battery": world.level.copy(), "charging": world.charging.copy(),
+                "lost": world.lost.copy()}  # fmt: skip
 
     def _step_reference(
         self, actions: np.ndarray
@@ -354,16 +386,25 @@ class BatchedSwarmPatrol:
         obs, infos, finals = [], [], {}
         rewards = np.zeros((self.num_envs, self.n_drones))
         ended = np.zeros(self.num_envs, dtype=bool)
+        lost = np.zeros((self.num_envs, self.n_drones), dtype=bool)
+        timed_out = np.zeros(self.num_envs, dtype=bool)
         for c, env in enumerate(self._envs):
-            o, r, _, trunc, info = env.step(dict(zip(agents, actions[c].tolist(), strict=True)))
-            rewards[c] = [r[a] for a in agents]
-            if trunc[agents[0]]:
+            chosen = dict(zip(agents, actions[c].tolist(), strict=True))
+            if env.agents:
+                o, r, _, _, _ = env.step({a: chosen[a] for a in env.agents})
+            else:  # every drone lost: the map goes on until the time limit
+                o, r, _, _, _ = env._advance(actions[c])
+            info = env.all_infos
+            rewards[c] = [r.get(a, 0.0) for a in agents]
+            lost[c] = [info[a].get("lost", False) for a in agents]
+            timed_out[c] = env.num_steps >= self.config.episode_length
+            if timed_out[c] or (self._reset_all_lost and lost[c].all()):
                 ended[c] = True
                 finals[c] = (o, info)
                 o, info = env.reset()
             obs.append(o)
             infos.append(info)
-        truncations = np.repeat(ended[:, None], self.n_drones, axis=1)
+        truncations = np.repeat(timed_out[:, None], self.n_drones, axis=1)
         batch_obs, batch_infos = self._stack_obs(obs), self._stack_infos(infos)
         if ended.any():
             final_obs = [finals[c][0] if c in finals else o for c, o in enumerate(obs)]
@@ -371,16 +412,19 @@ class BatchedSwarmPatrol:
             batch_infos["final_obs"] = self._stack_obs(final_obs)
             batch_infos["final_info"] = self._stack_infos(final_info)
             batch_infos["_final_obs"] = ended
-        return batch_obs, rewards, np.zeros_like(truncations), truncations, batch_infos
+        return batch_obs, rewards, lost, truncations, batch_infos
 
     def _stack_obs(self, obs: list[dict[str, np.ndarray]]) -> np.ndarray:
-        return np.stack([np.stack([o[a] for a in self.possible_agents]) for o in obs])
+        """Every drone's observation, 0 for a drone lost before the step."""
+        space = self.single_observation_space
+        zero = np.zeros(space.shape, space.dtype)
+        return np.stack([np.stack([o.get(a, zero) for a in self.possible_agents]) for o in obs])
 
     def _stack_infos(self, infos: list[dict[str, dict[str, Any]]]) -> dict[str, np.ndarray]:
         agents = self.possible_agents
         out = {
             key: np.array([[info[a][key] for a in agents] for info in infos])
-            for key in INFO_KEYS[:-1]
+            for key in INFO_KEYS[:-1] + (BATTERY_KEYS if self.config.battery is not None else ())
         }
         out["coverage_score"] = np.array([info[agents[0]]["coverage_score"] for info in infos])
         return out
@@ -409,7 +453,8 @@ class SwarmPatrolVectorEnv(VectorEnv):
                 f"{options['n_drones']!r} (use BatchedSwarmPatrol for swarms)"
             )
         options.pop("n_drones", None)
-        self.batch = BatchedSwarmPatrol(num_envs, relevance_map, **options)
+        # A lost drone ends its copy's episode, as Gymnasium expects of a termination.
+        self.batch = BatchedSwarmPatrol(num_envs, relevance_map, reset_all_lost=True, **options)
         self.num_envs = num_envs
         self.single_observation_space = self.batch.single_observation_space
         self.single_action_space = self.batch.single_action_space

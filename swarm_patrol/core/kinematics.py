@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
@@ -315,3 +317,40 @@ def enforce_separation(
         else:
             final[i] = proposed[i]
     return result, blocked
+
+
+def parse_actions(actions: Mapping[str, Any], agents: list[str], live: list[str]) -> np.ndarray:
+    """``(len(agents),)`` int64: a PettingZoo actions dict validated, one action for each
+    live agent; an agent out of the episode (a lost drone) gets 0, which nothing reads."""
+    if not isinstance(actions, Mapping):
+        raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+    if len(actions) != len(live) or any(a not in actions for a in live):
+        missing = [a for a in live if a not in actions]
+        extra = [a for a in actions if a not in live]
+        raise ValueError(
+            f"actions must have one entry per live agent {live}: "
+            f"missing {missing}, unexpected {extra}"
+        )
+    chosen = np.zeros(len(agents), dtype=np.int64)
+    for i, agent in enumerate(agents):
+        if agent in actions:
+            value = actions[agent]
+            if type(value) is not int or not 0 <= value < N_ACTIONS:  # else the common case
+                value = _check_action(agent, value)
+            chosen[i] = value
+    return chosen
+
+
+def _check_action(agent: str, value: Any) -> int:
+    if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
+        value = value.reshape(())[()]  # a one-element array counts as its element
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(
+            f"action of {agent} must be an int in [0, {N_ACTIONS}), got "
+            f"{type(value).__name__} {value!r}"
+        )
+    if not 0 <= value < N_ACTIONS:
+        raise ValueError(
+            f"action of {agent} must be in [0, {N_ACTIONS}) (Discrete({N_ACTIONS})), got {value!r}"
+        )
+    return int(value)

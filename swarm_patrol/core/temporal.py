@@ -53,3 +53,21 @@ def temporal_update(
 def coverage_score(dynamic_map: np.ndarray, relevance: np.ndarray) -> float:
     """S_t = sum(M_t) / sum(R): 1 when nothing is covered, lower is better (paper sec. 4)."""
     return float(np.sum(dynamic_map) / np.sum(relevance))
+
+
+def coverage_shares(
+    relevance: np.ndarray, mask_before: np.ndarray, mask_after: np.ndarray, masks: np.ndarray
+) -> np.ndarray:
+    """Each drone's share of one step's drop of the coverage score (``reward="coverage"``).
+
+    The drop of cell c is ``R(c) (S_t(c) - S_{t+1}(c)) / sum(R)``; an observed cell's drop
+    goes in equal parts to the drones whose footprints (``masks (N, m, n)``, bool) hold it,
+    the rest (the unobserved cells' recovery, a negative drop) in equal parts to all N
+    drones. The shares sum to ``S_t - S_{t+1}``.
+    """
+    drop = relevance * (mask_before - mask_after) / relevance.sum()
+    count = masks.sum(axis=0)
+    shared = np.where(count > 0, drop / np.maximum(count, 1), 0.0)
+    own = (masks * shared).sum(axis=(1, 2))
+    rest = drop[count == 0].sum()
+    return own + rest / masks.shape[0]

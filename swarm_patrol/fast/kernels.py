@@ -42,11 +42,12 @@ from swarm_patrol.fast.airspace import allowed as _allowed
 # Layout of the float parameter vector ``par``.
 WIDTH, HEIGHT, CELL_W, CELL_H, TOL, DELTA, EDGE_X, EDGE_Y = range(8)
 A0, A1, A2, A3, FLOOR, RECOVERY, SEPARATION, SCALE_C, SCALE_R, NUDGE, REWARD_SCALE = range(8, 19)
-AIR_TOL = 19
-N_PAR = 20
+AIR_TOL, BASE_R2, HOVER, CHARGE = 19, 20, 21, 22
+N_PAR = 23
 # Layout of the integer flag vector ``flags``.
-DYNAMIC, PAPER_RULE, DIFFERENCE, OTHERS, BASE, ZONES = range(6)
-N_FLAGS = 6
+# BATTERY_OBS: the battery-level channel (the home plane follows it); 0 without.
+DYNAMIC, PAPER_RULE, DIFFERENCE, OTHERS, BASE, ZONES, BATTERY, BATTERY_OBS = range(8)
+N_FLAGS = 8
 # Columns of the per-drone results ``values (E, N, 5)``.
 AREA, K_PEN, RHO, CTOR, REWARD = range(5)
 N_VALUES = 5
@@ -261,6 +262,39 @@ def _propose(e, i, action, par, lat, directions, steps, air, xy, idx):
 
 
 @_jit
+def _dark(e, i, par, bases, xy, idx, lost, charging, lo, hi):
+    """battery.at_base for drone ``i`` of copy ``e`` into ``charging``; a charging or lost
+    drone's spans are emptied, so that its camera observes no cell. Returns whether."""
+    near = False
+    if idx[e, i, 0] == 0:
+        for b in range(bases.shape[0]):
+            dx = xy[e, i, 0] - bases[b, 0]
+            dy = xy[e, i, 1] - bases[b, 1]
+            if dx * dx + dy * dy <= par[BASE_R2]:
+                near = True
+    charging[e, i] = near and not lost[e, i]
+    if near or lost[e, i]:
+        for r in range(lo.shape[2]):
+            hi[e, i, r] = lo[e, i, r]
+        return True
+    return False
+
+
+@_jit
+def _drain(e, i, action, par, costs, blocked, charging, level, lost):
+    """battery.drain for drone ``i`` of copy ``e``, in place (``lost`` marks a new loss)."""
+    if lost[e, i]:
+        return
+    if charging[e, i]:
+        level[e, i] = min(level[e, i] + par[CHARGE], 1.0)
+        return
+    after = level[e, i] - (par[HOVER] if blocked[e, i] else costs[action])
+    if after <= 0.0:
+        lost[e, i] = True
+    level[e, i] = max(after, 0.0)
+
+
+@_jit
 def _masks_copy(e, par, directions, steps, air, xy, idx, out):
     """kinematics.action_masks of copy ``e``'s drones into ``out[e] (N, A)`` int8: 1 where
     :func:`_propose` would not block the action (the same tests, not applied)."""
@@ -376,10 +410,15 @@ def _sample_row(ax, ay, right_sin, right_cos, scale_c, scale_r, nudge, rows, col
 
 
 @_jit
-def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, zones, obs):
+def _crop(
+    e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, zones, battery,
+    level, obs,
+):  # fmt: skip
     """observation.crop_indices and gather: drone ``i``'s channels into ``obs[e, i]``;
     ``base``: the base map's channel (grids plane 2), -1 for none; ``zones``: the
-    forbidden airspace's channel (the last grids plane, whose outside cell is 1), -1 for none."""
+    forbidden airspace's channel (the last grids plane, whose outside cell is 1), -1 for
+    none; ``battery``: the battery-level channel, whose value is ``level``, followed by the
+    home plane's (the grids plane before the zones', outside cell 1), -1 for none."""
     rows = lo.shape[2]
     cols = (grids.shape[2] - 1) // rows
     size = fwd.shape[0]
@@ -416,16 +455,23 @@ def _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, bas
             out_zones, zone_map = obs[e, i, zones, a], grids[e, grids.shape[1] - 1]
             for b in range(size):
                 out_zones[b] = zone_map[cell[b]]
+        if battery >= 0:
+            out_level, out_home = obs[e, i, battery, a], obs[e, i, battery + 1, a]
+            home_map = grids[e, 2 + int(base >= 0)]
+            for b in range(size):
+                out_level[b] = level
+                out_home[b] = home_map[cell[b]]
     for r in range(rows):
         own[r * cols + lo_i[r] : r * cols + hi_i[r]] = 0.0
 
 
 @_jit
-def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs):
+def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs, level):
     """Every drone's observation of copy ``e``."""
     others = flags[OTHERS] != 0
     base = 2 + int(others) if flags[BASE] != 0 else -1
     zones = 2 + int(others) + int(flags[BASE] != 0) if flags[ZONES] != 0 else -1
+    battery = flags[BATTERY_OBS] if flags[BATTERY_OBS] != 0 else -1
     rows = lo.shape[2]
     if others:
         count = np.zeros(grids.shape[2], np.float32)  # drones per cell, flat, zero cell last
@@ -433,13 +479,16 @@ def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs):
     else:
         count = np.empty(1, np.float32)
     for i in range(xy.shape[1]):
-        _crop(e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, zones, obs)
+        _crop(
+            e, i, par, lat, fwd, right, xy, idx, lo, hi, grids, count, others, base, zones,
+            battery, level[e, i], obs,
+        )  # fmt: skip
 
 
 @_jit
 def _load_copy(
     e, par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids, max_rel,
-    xy, idx, lo, hi, corners, values, states, obs,
+    xy, idx, lo, hi, corners, values, states, obs, bases, lost, charging, level,
 ):  # fmt: skip
     """Start an episode in copy ``e`` from its map and states: mask 1, views, observations."""
     rows, cols = relevance.shape[1], relevance.shape[2]
@@ -452,19 +501,23 @@ def _load_copy(
     edge = np.empty((3, 4))
     for i in range(xy.shape[1]):
         _views(e, i, par, lat, corner, xs, ys, xy, idx, edge, corners, values, states, lo, hi)
+        if flags[BATTERY] != 0:
+            _dark(e, i, par, bases, xy, idx, lost, charging, lo, hi)
         rho = _rho(e, i, lo, hi, relevance, mask)
         values[e, i, RHO] = rho
         values[e, i, CTOR] = values[e, i, K_PEN] * rho
-    _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs)
+    _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs, level)
 
 
 @_jit
 def _step_copy(
     e, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
     relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
-    corners, values, states, blocked, score, obs,
+    corners, values, states, blocked, score, obs, bases, lost, charging, level, costs,
 ):  # fmt: skip
-    """One env step of copy ``e``: SwarmPatrolEnv.step of the reference, in one pass."""
+    """One env step of copy ``e``: SwarmPatrolEnv.step of the reference, in one pass.
+    With a battery, lost drones stay where they are, charging and lost drones observe
+    no cell (:func:`_dark`), and the levels drain or charge (:func:`_drain`)."""
     n = xy.shape[1]
     difference = flags[DIFFERENCE] != 0 and n > 1
     count = np.empty((relevance.shape[1], relevance.shape[2]) if difference else (1, 1), np.int32)
@@ -480,17 +533,26 @@ def _step_copy(
     # Kinematics.
     old_xy = xy[e].copy()
     old_idx = idx[e].copy()
+    battery = flags[BATTERY] != 0
     for i in range(n):
-        blocked[e, i] = _propose(e, i, actions[e, i], par, lat, directions, steps, air, xy, idx)
+        if battery and lost[e, i]:
+            blocked[e, i] = False
+        else:
+            blocked[e, i] = _propose(e, i, actions[e, i], par, lat, directions, steps, air, xy, idx)
     if par[SEPARATION] > 0.0 and n >= 2:
         _separate(e, old_xy, old_idx, lat, par[SEPARATION], xy, idx, blocked)
     # New footprints, CTOR and rewards (eq. 20), all on M_t.
     edge = np.empty((3, 4))
     for i in range(n):
         _views(e, i, par, lat, corner, xs, ys, xy, idx, edge, corners, values, states, lo, hi)
+        if battery:
+            _dark(e, i, par, bases, xy, idx, lost, charging, lo, hi)
         rho = _rho(e, i, lo, hi, relevance, mask_in)
         values[e, i, RHO] = rho
         values[e, i, CTOR] = values[e, i, K_PEN] * rho
+    if battery:
+        for i in range(n):
+            _drain(e, i, actions[e, i], par, costs, blocked, charging, level, lost)
     if difference:
         _count(e, lo, hi, count)
         for i in range(n):
@@ -507,19 +569,20 @@ def _step_copy(
         )  # fmt: skip
     else:
         score[e] = 1.0
-    _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs)
+    _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs, level)
 
 
 @_jit
 def load_copies(
     copies, par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids, max_rel,
-    xy, idx, lo, hi, corners, values, states, obs,
+    xy, idx, lo, hi, corners, values, states, obs, bases, lost, charging, level,
 ):  # fmt: skip
     """Start new episodes in the given copies (their maps, states and max(R) already set)."""
     for j in range(copies.shape[0]):
         _load_copy(
             copies[j], par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids,
-            max_rel, xy, idx, lo, hi, corners, values, states, obs,
+            max_rel, xy, idx, lo, hi, corners, values, states, obs, bases, lost, charging,
+            level,
         )  # fmt: skip
 
 
@@ -527,7 +590,8 @@ def load_copies(
 def step_copies(
     first, last, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
     relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
-    corners, values, states, blocked, score, obs, action_mask,
+    corners, values, states, blocked, score, obs, action_mask, bases, lost, charging, level,
+    costs,
 ):  # fmt: skip
     """Step copies ``first <= e < last``. It holds no GIL, so threads can share the copies.
     ``action_mask (E, N, A)`` receives the new states' :func:`action_masks`."""
@@ -535,7 +599,7 @@ def step_copies(
         _step_copy(
             e, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
             relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
-            corners, values, states, blocked, score, obs,
+            corners, values, states, blocked, score, obs, bases, lost, charging, level, costs,
         )  # fmt: skip
         _masks_copy(e, par, directions, steps, air, xy, idx, action_mask)
 

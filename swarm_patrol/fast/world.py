@@ -17,6 +17,7 @@ import numpy as np
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import Airspace, edge_tolerance
+from swarm_patrol.core.battery import home_distances
 from swarm_patrol.core.camera import CORNER_SIGNS
 from swarm_patrol.core.coverage import TIE_TOLERANCE, cell_centres
 from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, DroneStates, Lattice
@@ -44,6 +45,11 @@ def _parameters(config: EnvConfig, lattice: Lattice) -> tuple[np.ndarray, np.nda
     par[kn.NUDGE] = BORDER_NUDGE
     par[kn.REWARD_SCALE] = config.reward_scale
     par[kn.AIR_TOL] = edge_tolerance(config.width, config.height)
+    battery = config.battery
+    if battery is not None:  # each as the reference computes it
+        radius = battery.radius(lattice.delta)
+        par[kn.BASE_R2] = radius * radius
+        par[kn.HOVER], par[kn.CHARGE] = 1.0 / battery.endurance_steps, 1.0 / battery.charge_steps
     flags = np.zeros(kn.N_FLAGS, dtype=np.int64)
     flags[kn.DYNAMIC] = config.mode == "dynamic"
     flags[kn.PAPER_RULE] = config.temporal_update == "paper"
@@ -51,6 +57,8 @@ def _parameters(config: EnvConfig, lattice: Lattice) -> tuple[np.ndarray, np.nda
     flags[kn.OTHERS] = config.observe_others
     flags[kn.BASE] = config.observe_base
     flags[kn.ZONES] = config.observe_zones
+    flags[kn.BATTERY] = battery is not None
+    flags[kn.BATTERY_OBS] = config.battery_channel or 0
     return par, flags
 
 
@@ -61,8 +69,10 @@ class FastWorld:
     ``corners (E, N, 4, 2)``, ``values (E, N, 5)`` (columns :data:`VALUE_NAMES`: footprint
     area, k, observed relevance and CTOR of the new state on M_t, and the step's reward),
     ``blocked (E, N)``, ``action_mask (E, N, 12)`` and ``score (E,)`` describe the new
-    states; the next call overwrites
-    them. ``relevance``, ``mask`` and the spans ``lo``, ``hi`` are the world itself.
+    states; the next call overwrites them. With a battery, ``level``, ``charging`` and
+    ``lost`` ``(E, N)`` hold each drone's battery (:mod:`swarm_patrol.core.battery`), and
+    a lost drone's observation is 0. ``relevance``, ``mask`` and the spans ``lo``, ``hi``
+    are the world itself.
 
     Args:
         config: the configuration every copy shares.
@@ -122,11 +132,18 @@ class FastWorld:
         self.mask = np.ones((e, rows, cols))
         self._spare_mask = np.ones((e, rows, cols))  # the temporal update writes here, then swaps
         # Per copy: the flat map M / max(R) of channel 0, a footprint scratch grid, (with
-        # observe_base) the flat R / max(R) and (with observe_zones, last) the forbidden
-        # cells, each with one more cell that the samples outside the map read: 0, or 1 for
-        # the forbidden cells, since no drone flies beyond the area either.
-        planes = 2 + int(config.observe_base) + int(config.observe_zones)
+        # observe_base) the flat R / max(R), (with observe_battery) the home plane and (with
+        # observe_zones, last) the forbidden cells, each with one more cell that the samples
+        # outside the map read: 0, or 1 for the home plane and the forbidden cells, since no
+        # drone flies beyond the area either.
+        home = int(config.observe_battery)
+        planes = 2 + int(config.observe_base) + home + int(config.observe_zones)
         self.grids = np.zeros((e, planes, rows * cols + 1), dtype=np.float32)
+        if home:
+            plane = 2 + int(config.observe_base)
+            cells = home_distances(config.width, config.height, (rows, cols), config.battery.bases)
+            self.grids[:, plane, :-1] = cells.ravel()
+            self.grids[:, plane, -1] = 1.0
         self.max_rel = np.ones(e)
         self.sum_rel = np.ones(e)
         self.xy = np.zeros((e, n, 2))
@@ -140,6 +157,16 @@ class FastWorld:
         #: ``(E, N, 12)`` int8: the actions no range blocks from each drone's state.
         self.action_mask = np.ones((e, n, len(INDEX_STEPS)), dtype=np.int8)
         self.score = np.ones(e)
+        battery = config.battery
+        bases = np.zeros((0, 2)) if battery is None else np.array(battery.bases, dtype=float)
+        self.bases = np.ascontiguousarray(bases)
+        self.costs = np.ones(12) if battery is None else battery.action_costs()
+        #: ``(E, N)``: each drone's battery level in [0, 1] (1 without a battery).
+        self.level = np.ones((e, n))
+        #: ``(E, N)``: which drones ended the last step charging at a base.
+        self.charging = np.zeros((e, n), dtype=bool)
+        #: ``(E, N)``: which drones ran out of battery away from a base this episode.
+        self.lost = np.zeros((e, n), dtype=bool)
 
     def set_airspaces(self, copies: Sequence[int], spaces: Sequence[Airspace | None]) -> None:
         """Give ``copies`` these airspaces (their episodes' no-fly zones): the moves and
@@ -169,11 +196,16 @@ class FastWorld:
         xy: Sequence[np.ndarray],
         index: Sequence[np.ndarray],
         obs: np.ndarray,
+        levels: Sequence[np.ndarray] | None = None,
     ) -> None:
-        """Start new episodes in ``copies``: their maps, drone positions and lattice indices.
+        """Start new episodes in ``copies``: their maps, drone positions and lattice indices
+        (and, with a battery, their drones' levels; None: full).
 
         Writes those copies' observations into ``obs`` and their views into the buffers.
         """
+        for j, e in enumerate(copies):
+            self.lost[e] = False
+            self.level[e] = 1.0 if levels is None else levels[j]
         for e, r, p, i in zip(copies, relevance, xy, index, strict=True):
             self.relevance[e] = r
             self.max_rel[e] = float(r.max())
@@ -186,7 +218,7 @@ class FastWorld:
             np.asarray(copies, dtype=np.int64), self.par, self.flags, self.lat, self.corner,
             self.xs, self.ys, self.fwd, self.right, self.relevance, self.mask, self.grids,
             self.max_rel, self.xy, self.idx, self.lo, self.hi, self.corners, self.values,
-            self.states, obs,
+            self.states, obs, self.bases, self.lost, self.charging, self.level,
         )  # fmt: skip
         copies = np.asarray(copies, dtype=np.int64)
         self.best[copies] = self.values[copies, :, 3]  # the start counts
@@ -227,6 +259,7 @@ class FastWorld:
                 the spare buffer (the one before the last), so that views of earlier
                 masks stay as they were.
         """
+        lost_before = self.lost.copy()
         mask_in = mask_out = self.mask
         if self.flags[kn.DYNAMIC]:
             # Never in place: the update loop vectorises only on distinct arrays, so the
@@ -238,7 +271,7 @@ class FastWorld:
             self.xs, self.ys, self.fwd, self.right, self.relevance, self.max_rel,
             self.sum_rel, mask_in, mask_out, self.grids, self.xy, self.idx, self.lo,
             self.hi, self.corners, self.values, self.states, self.blocked, self.score, obs,
-            self.action_mask,
+            self.action_mask, self.bases, self.lost, self.charging, self.level, self.costs,
         )  # fmt: skip
         if self._pool is None:
             kn.step_copies(0, self.num_envs, *args)
@@ -256,12 +289,24 @@ class FastWorld:
                 self.lo, self.hi, self.relevance, self.sum_rel, mask_in, mask_out,
                 self.config.reward_scale, self.values,
             )  # fmt: skip
+        self._penalise(lost_before)
         self._camera(obs)
         self._best_plane(obs)
+        if self.config.battery is not None and self.lost.any():
+            obs[self.lost] = 0.0  # a lost drone observes nothing
         if mask_out is not mask_in:
             self.mask = mask_out
             if not new_mask:
                 self._spare_mask = mask_in
+
+    def _penalise(self, lost_before: np.ndarray) -> None:
+        """Each newly lost drone's penalty; no reward for a drone lost before the step."""
+        battery = self.config.battery
+        if battery is None:
+            return
+        reward = self.values[..., 4]
+        reward[lost_before] = 0.0  # out of the episode, as SwarmPatrolEnv gives it no reward
+        reward -= self.config.reward_scale * battery.lost_penalty * (self.lost & ~lost_before)
 
     def close(self) -> None:
         """Stop the worker threads (if any)."""

@@ -221,6 +221,8 @@ def test_from_dict_validates() -> None:
             min_separation=3.0, map_family=("roads", "rasters"), observe_zones=True,
             boundary=((0, 0), (120, 0), (60, 80)), no_fly=[[(50, 10), (70, 10), (60, 30)]],
             random_no_fly=2,
+            battery={"bases": [(60, 50)], "endurance_steps": 300, "start_charge": (0.5, 1.0)},
+            observe_battery=True,
         ),
         EnvConfig(reward="best", observe_best=True),
     ],
@@ -257,6 +259,7 @@ def test_every_field_changed_case_covers_every_field() -> None:
                 "backend": "numpy", "observe_zones": True,
                 "boundary": [[0, 0], [120, 0], [60, 80]],
                 "no_fly": [[[50, 10], [70, 10], [60, 30]]], "random_no_fly": 2,
+                "battery": {"bases": [[60, 50]]}, "observe_battery": True,
             }
         )
     )  # fmt: skip
