@@ -12,6 +12,9 @@ Random actions, observations included:
   envs stepped one after the other;
 - the batched env with 20 random no-fly zones against none (one thread each; the ratio
   is zones / none, the issue's target at least 0.8x);
+- the batched env with batteries and a base against none, and with their two observation
+  channels too (one thread each; an endurance long enough that no drone is lost in the
+  windows; target at least 0.9x);
 - startup: a fresh process importing the package and taking its first steps (with the
   compiled kernels cached; ``--cold-compile`` also times an empty cache);
 - the exact optimum at K = 32 on one test map; its reference is the plain evaluation of
@@ -200,6 +203,31 @@ def zones_figure(args: Args, count: int = 20) -> dict[str, list[float]]:
     return batched_rates(batches, args)
 
 
+def battery_figure(args: Args) -> dict[str, list[float]]:
+    """The batched env (one thread) without batteries, with them, and with them and their
+    two observation channels (an endurance at which no drone runs out)."""
+    e, n = args.batch_envs, args.batch_drones
+    battery = {"bases": [(50.0, 50.0)], "endurance_steps": 10**6}
+    batches = {
+        "none": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1),
+        "battery": BatchedSwarmPatrol(e, n_drones=n, mode=args.mode, threads=1, battery=battery),
+        "observed": BatchedSwarmPatrol(
+            e, n_drones=n, mode=args.mode, threads=1, battery=battery, observe_battery=True
+        ),
+    }
+    return batched_rates(batches, args)
+
+
+def feature_row(name: str, figures: dict[str, list[float]], feature: str, target: float) -> None:
+    """One table line of a feature's cost: without and with it, and their ratio."""
+    ratio = max(figures[feature]) / max(figures["none"])
+    print(
+        f"{name:<30} {'agent-steps/s':<14} {max(figures['none']):>10,.0f} "
+        f"{max(figures[feature]):>10,.0f} {ratio:>6.2f}x  >= {target}x of none "
+        f"{'ok' if ratio >= target else 'MISSED'}  (numba both; the first column without)"
+    )
+
+
 STARTUP = """
 import json, time
 t0 = time.perf_counter()
@@ -337,13 +365,10 @@ def main(args: Args) -> None:
     row(f"batched {shape}, 2 threads", "agent-steps/s", batched["numpy"], batched["threads"],
         TARGETS["batched"])  # fmt: skip
     row(f"batched {shape}, 1 thread", "agent-steps/s", batched["numpy"], batched["serial"], None)
-    zones = zones_figure(args)
-    ratio = max(zones["zones"]) / max(zones["none"])
-    print(
-        f"{'batched, 20 no-fly zones':<30} {'agent-steps/s':<14} {max(zones['none']):>10,.0f} "
-        f"{max(zones['zones']):>10,.0f} {ratio:>6.2f}x  >= 0.8x of no zones "
-        f"{'ok' if ratio >= 0.8 else 'MISSED'}  (numba both; the first column has no zones)"
-    )
+    feature_row("batched, 20 no-fly zones", zones_figure(args), "zones", 0.8)
+    batteries = battery_figure(args)
+    feature_row("batched, batteries", batteries, "battery", 0.9)
+    feature_row("  and observe_battery", batteries, "observed", 0.9)
     print(f"load average {os.getloadavg()[0]:.1f} at the end of the throughput figures")
     if args.optimum_k:
         k = args.optimum_k

@@ -442,15 +442,21 @@ class ZigZagPolicy:
 
 
 def make_baseline(name: str, env: Any, seed: int | None = None, **kwargs: Any) -> Any:
-    """A baseline by name: ``"zigzag"``, ``"greedy"`` or ``"random"``.
+    """A baseline by name: ``"zigzag"``, ``"greedy"`` or ``"random"``. With a battery,
+    zig-zag and greedy come home to charge (:class:`swarm_patrol.recharge.ReturnToBase`).
 
     Raises:
         ValueError: unknown name.
     """
-    if name == "zigzag":
-        return ZigZagPolicy(env, **kwargs)
-    if name == "greedy":
-        return GreedyPolicy(env, seed, **kwargs)
+    if name in ("zigzag", "greedy"):
+        policy = (
+            ZigZagPolicy(env, **kwargs) if name == "zigzag" else GreedyPolicy(env, seed, **kwargs)
+        )
+        if env.config.battery is None:
+            return policy
+        from swarm_patrol.recharge import ReturnToBase
+
+        return ReturnToBase(policy, env)
     if name == "random":
         return RandomPolicy(seed, **kwargs)
     raise ValueError(f"unknown baseline {name!r}; known: {', '.join(BASELINES)}")

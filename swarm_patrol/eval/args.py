@@ -83,6 +83,10 @@ class PatrolArgs(CommonArgs):
     no_fly: int | None = None
     """Random no-fly zones on each map, drawn from its seed (the same for every policy);
     None: as many as the policy's own config draws (random_no_fly; 0 for a baseline)."""
+    battery: bool = False
+    """Give every drone a battery and the area one charging base at the middle of its
+    low-y edge (docs/batteries.md's defaults), and fly 5,000 steps unless --steps is
+    given; a policy trained with a battery brings its own without this flag."""
 
 
 @dataclasses.dataclass
@@ -104,7 +108,15 @@ class SwarmArgs(CommonArgs):
     no_fly: int | None = None
     """Random no-fly zones on each map, drawn from its seed (the same for every policy);
     None: as many as the policy's own config draws (random_no_fly; 0 for a baseline)."""
+    battery: bool = False
+    """Give every drone a battery and the area one charging base at the middle of its
+    low-y edge (docs/batteries.md's defaults), and fly 5,000 steps unless --steps is
+    given; a policy trained with a battery brings its own without this flag."""
 
+
+#: Steps per episode that --battery sets when --steps is left at its default: several
+#: battery cycles (docs/batteries.md).
+BATTERY_STEPS = 5000
 
 #: The sizes --quick sets, per suite, for the options left at their defaults.
 QUICK = {
@@ -130,6 +142,18 @@ def apply_quick(args: CommonArgs) -> CommonArgs:
 def zone_options(args: PatrolArgs | SwarmArgs) -> dict[str, int]:
     """The EnvConfig change that --no-fly asks for (none without it)."""
     return {} if args.no_fly is None else {"random_no_fly": args.no_fly}
+
+
+def apply_battery(args: PatrolArgs | SwarmArgs) -> PatrolArgs | SwarmArgs:
+    """With --battery and --steps at its default, :data:`BATTERY_STEPS` steps."""
+    if args.battery and args.steps == type(args)().steps:
+        return dataclasses.replace(args, steps=BATTERY_STEPS)
+    return args
+
+
+def battery_options(args: PatrolArgs | SwarmArgs, width: float) -> dict[str, object]:
+    """The EnvConfig change that --battery asks for: one base at ``(width / 2, 0)``."""
+    return {"battery": {"bases": [(width / 2.0, 0.0)]}} if args.battery else {}
 
 
 def check_burn_in(args: PatrolArgs | SwarmArgs) -> None:

@@ -187,3 +187,28 @@ def family_figure(table: Sequence[Mapping[str, Any]], column: str, label: str, p
     figure.tight_layout()
     save_figure_atomic(figure, path)
     return path
+
+
+def battery_figure(
+    scores: Mapping[str, np.ndarray], levels: np.ndarray, label: str, map_seed: int, path: Path
+) -> Path:
+    """Batteries: S_t of every policy on one map, and beneath it the battery level of each
+    of ``label``'s drones (``levels (T + 1, N)``), so that the relay shows."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10, 5.4), dpi=100)
+    top, bottom = figure.subplots(2, 1, sharex=True, height_ratios=(3, 2))
+    for name, score in scores.items():
+        top.plot(score, label=name, linewidth=1)
+    top.set_ylabel("coverage score S_t (lower is better)")
+    top.set_title(f"map {map_seed}: coverage, and {label}'s batteries", fontsize=10)
+    top.legend(fontsize=8)
+    for i in range(levels.shape[1]):
+        bottom.plot(levels[:, i], label=f"drone {i}", linewidth=1)
+    bottom.set_ylim(0.0, 1.02)
+    bottom.set_xlabel("step t")
+    bottom.set_ylabel("battery level")
+    bottom.legend(fontsize=8, ncol=min(levels.shape[1], 8))
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return path

@@ -21,7 +21,14 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import NO_FLY, Airspace
 from swarm_patrol.episodes import map_zones, with_zones
 from swarm_patrol.eval import by_family, figures, texts
-from swarm_patrol.eval.args import PatrolArgs, apply_quick, check_burn_in, zone_options
+from swarm_patrol.eval.args import (
+    PatrolArgs,
+    apply_battery,
+    apply_quick,
+    battery_options,
+    check_burn_in,
+    zone_options,
+)
 from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.policies import (
     base_config,
@@ -30,7 +37,7 @@ from swarm_patrol.eval.policies import (
     policy_list,
     training_families,
 )
-from swarm_patrol.eval.rollout import run_episodes, start_states
+from swarm_patrol.eval.rollout import Episode, run_episodes, start_states
 from swarm_patrol.eval.runner import run_tasks
 from swarm_patrol.reporting import markdown_table, prepare_out, write_csv_atomic, write_text_atomic
 
@@ -90,7 +97,7 @@ def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
             cfg, spec, [maps[i] for i, _ in keys], starts, run_seeds, idleness=True,
             action_mask=task.action_mask, zones=zones,
         )  # fmt: skip
-        for (i, _), ep in zip(keys, episodes, strict=True):
+        for (i, run), ep in zip(keys, episodes, strict=True):
             out[i]["episodes"][spec].append(
                 {
                     "score": ep.score,
@@ -99,9 +106,21 @@ def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
                     "reward_per_drone": float(ep.rewards.sum(axis=0).mean()),
                     "ctor_per_drone": float(ep.ctor[1:].mean()),
                     "in_no_fly": _in_no_fly(spaces[i], ep.states),
+                    **_battery_record(ep, keep_levels=i == 0 and run == 0),
                 }
             )
     return out
+
+
+def _battery_record(ep: Episode, keep_levels: bool) -> dict[str, Any]:
+    """With a battery: the drones lost by the end, each step's share of the drones on
+    station, and (``keep_levels``: the task's first episode, for the report's figure) every
+    drone's level over time."""
+    if ep.battery is None:
+        return {}
+    levels = ep.battery.astype(np.float32) if keep_levels else None
+    return {"lost": int(ep.lost[-1].sum()), "on_station": ep.on_station.mean(axis=1),
+            "levels": levels}  # fmt: skip
 
 
 def _in_no_fly(space: Airspace | None, states: np.ndarray) -> int:
@@ -128,6 +147,11 @@ def episode_summary(ep: Mapping[str, Any], burn_in: int) -> dict[str, float]:
         "reward_per_drone": ep["reward_per_drone"],
         "ctor_per_drone": ep["ctor_per_drone"],
         "in_no_fly": ep["in_no_fly"],
+        **(
+            {"lost": ep["lost"], "on_station": float(ep["on_station"][window].mean())}
+            if "lost" in ep
+            else {}
+        ),
     }
 
 
@@ -143,7 +167,8 @@ def _episode_rows(results: list[dict], policies: Sequence[str], burn_in: int) ->
 
 
 def episode_columns(rows: list[dict], families: bool, config: EnvConfig) -> list[str]:
-    """episodes.csv's columns: ``family`` only by family, ``in_no_fly`` only with zones."""
+    """episodes.csv's columns: ``family`` only by family, ``in_no_fly`` only with zones
+    (``lost`` and ``on_station`` come with a battery only)."""
     zones = bool(config.no_fly or config.random_no_fly)
     return [k for k in rows[0] if (families or k != "family") and (zones or k != "in_no_fly")]
 
@@ -195,7 +220,7 @@ def _per_map(results: list[dict], args: PatrolArgs, policies: Sequence[str]) -> 
 
 def run_patrol(args: PatrolArgs) -> Path:
     """Paper Fig. 7: coverage score over time against zig-zag and greedy."""
-    args = apply_quick(args)
+    args = apply_battery(apply_quick(args))
     policies = tuple(policy_list(args.policy, args.compare))
     for spec in policies:
         check_policy_spec(spec)
@@ -205,12 +230,14 @@ def run_patrol(args: PatrolArgs) -> Path:
     started = time.perf_counter()
     # One drone (Fig. 7), whatever swarm size a checkpoint policy was trained with; N
     # drones are the swarm suite's.
-    cfg = base_config(args).replace(
+    base = base_config(args)
+    cfg = base.replace(
         mode="dynamic",
         n_drones=1,
         max_cycles=args.steps,
         temporal_update=args.temporal_update,
         **zone_options(args),
+        **battery_options(args, base.width),
     )
     tasks = dynamic_tasks(maps, args.seed, cfg, policies, args.runs, args.action_mask)
     results = run_dynamic_tasks(tasks, args, "patrol maps")
@@ -233,9 +260,31 @@ def run_patrol(args: PatrolArgs) -> Path:
         blocks += family_blocks(rows, policies, policy_label(args.policy), trained, out)
     seeds = sorted({m.seed for m in maps})
     blocks += texts.zones_block(cfg, rows, policy_label)
+    entries = {policy_label(spec): spec for spec in policies}
+    blocks += battery_blocks(cfg, rows, results, entries, policy_label(args.policy), out)
     blocks += [texts.settings_block(args, cfg, seeds, seconds), texts.PATROL["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
     return out
+
+
+def battery_blocks(
+    config: EnvConfig,
+    rows: list[dict],
+    results: list[dict],
+    entries: Mapping[str, str],
+    main: str,
+    out: Path,
+    label: Any = policy_label,
+) -> list[str]:
+    """With a battery, the report's section on it and its figure (batteries.png: the first
+    map's S_t of every policy, ``main``'s battery levels beneath); nothing without."""
+    if config.battery is None:
+        return []
+    first = results[0]
+    scores = {name: first["episodes"][spec][0]["score"] for name, spec in entries.items()}
+    levels = first["episodes"][entries[main]][0]["levels"]
+    path = figures.battery_figure(scores, levels, main, first["map_seed"], out / "batteries.png")
+    return texts.battery_block(config, rows, label, path.name)
 
 
 def family_blocks(

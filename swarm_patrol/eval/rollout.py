@@ -43,6 +43,14 @@ class Episode:
     rewards: np.ndarray  # (T, N)
     idleness_mean: np.ndarray | None = None  # (T + 1,) relevance-weighted mean idleness
     idleness_worst: np.ndarray | None = None  # (T + 1,)
+    battery: np.ndarray | None = None  # (T + 1, N) levels, with a battery
+    charging: np.ndarray | None = None  # (T + 1, N) bool
+    lost: np.ndarray | None = None  # (T + 1, N) bool
+
+    @property
+    def on_station(self) -> np.ndarray | None:
+        """``(T + 1, N)`` bool: flying (neither charging nor lost); None without a battery."""
+        return None if self.charging is None else ~(self.charging | self.lost)
 
 
 def start_states(seed: int, map_seed: int, run: int, config: EnvConfig) -> np.ndarray:
@@ -87,6 +95,9 @@ class _Recorder:
         self.idle = np.zeros((2, steps + 1, copies))  # relevance-weighted mean, worst
         self.trackers: list[IdlenessTracker] = []
         self.min_k = 0.0 if config.temporal_update == "resolution" else None
+        self.battery = None
+        if config.battery is not None:  # level, charging, lost
+            self.battery = np.zeros((3, steps + 1, copies, n))
 
     def start(self, infos: Mapping[str, Any], relevance_maps: Sequence[np.ndarray]) -> None:
         """Record the reset (batched infos) and start the idleness trackers."""
@@ -97,6 +108,8 @@ class _Recorder:
     def _state(self, t: int, infos: Mapping[str, Any]) -> None:
         self.states[t], self.ctor[t] = infos["state"], infos["ctor"]
         self.score[t] = infos["coverage_score"]
+        if self.battery is not None:
+            self.battery[:, t] = infos["battery"], infos["charging"], infos["lost"]
 
     def step(self, t: int, actions: np.ndarray, reward: Any, infos: Mapping[str, Any]) -> None:
         """Record step ``t``'s actions and rewards and the state they led to."""
@@ -104,16 +117,26 @@ class _Recorder:
         self.actions[t], self.blocked[t], self.rewards[t] = actions, infos["blocked"], reward
         for e, tracker in enumerate(self.trackers):
             corners = infos["footprint"][e]
+            if self.battery is not None:  # a charging or lost drone observes nothing
+                corners = corners[~(infos["charging"][e] | infos["lost"][e])]
             tracker.update(
                 observed_cells(corners, self.config, self.config.map_shape, min_k=self.min_k)
             )
             self.idle[:, t + 1, e] = tracker.weighted_mean(), tracker.worst()
+
+    @staticmethod
+    def _battery_of(battery: np.ndarray | None, e: int) -> tuple[np.ndarray, ...]:
+        """Copy ``e``'s (level, charging, lost), or nothing without a battery."""
+        if battery is None:
+            return ()
+        return battery[0, :, e].copy(), battery[1, :, e] > 0, battery[2, :, e] > 0
 
     def episodes(self, done: int | None = None) -> list[Episode]:
         """One :class:`Episode` per copy, cut after ``done`` steps (None: all of them)."""
         cut = slice(0, None if done is None else done + 1)
         acted = slice(0, done)
         idle = self.idle[:, cut]
+        battery = None if self.battery is None else self.battery[:, cut]
         return [
             Episode(
                 self.states[cut, e],
@@ -124,6 +147,7 @@ class _Recorder:
                 self.rewards[acted, e],
                 idle[0, :, e].copy() if self.idleness else None,
                 idle[1, :, e].copy() if self.idleness else None,
+                *self._battery_of(battery, e),
             )
             for e in range(self.states.shape[1])
         ]
@@ -153,8 +177,9 @@ def run_episode(
     for t in range(cfg.episode_length):
         chosen = policy(obs, infos if action_mask else _unmasked(infos))
         obs, reward, _, _, infos = env.step(chosen)
-        actions = np.array([[int(chosen[a]) for a in agents]])
-        record.step(t, actions, [[reward.get(a, 0.0) for a in agents]], _stacked(infos, agents))
+        actions = np.array([[int(chosen.get(a, 0)) for a in agents]])
+        rewards = [[reward.get(a, 0.0) for a in agents]]
+        record.step(t, actions, rewards, _stacked(env.all_infos, agents))
         done = t + 1
         if not env.agents:
             break
@@ -165,7 +190,7 @@ def _stacked(infos: Mapping[str, Mapping[str, Any]], agents: list[str]) -> dict[
     """One env's per-agent infos as the batched env gives them, for a batch of one copy."""
     first = infos[agents[0]]
     out: dict[str, Any] = {"coverage_score": first["coverage_score"]}
-    for key in ("state", "ctor", "blocked", "footprint"):
+    for key in ("state", "ctor", "blocked", "footprint", "battery", "charging", "lost"):
         if key in first:
             out[key] = np.array([[infos[a][key] for a in agents]])
     return out
@@ -196,11 +221,12 @@ def _copy_infos(
 ) -> dict[str, dict]:
     """Copy ``e``'s per-agent infos, as ``SwarmPatrolEnv`` gives them, from batched ones
     (without ``action_mask`` if ``action_mask`` is False)."""
-    from swarm_patrol.vector import INFO_KEYS
+    from swarm_patrol.vector import BATTERY_KEYS, INFO_KEYS
 
     shared = {"coverage_score": float(infos["coverage_score"][e])}
     skip = {*shared, *(() if action_mask else ("action_mask",))}
-    per_drone = [key for key in INFO_KEYS if key not in skip]
+    keys = INFO_KEYS + (BATTERY_KEYS if "battery" in infos else ())
+    per_drone = [key for key in keys if key not in skip]
     return {a: {key: infos[key][e, i] for key in per_drone} | shared for i, a in enumerate(agents)}
 
 

@@ -12,9 +12,17 @@ from pathlib import Path
 import numpy as np
 
 from swarm_patrol.eval import by_family, figures, texts
-from swarm_patrol.eval.args import SwarmArgs, apply_quick, check_burn_in, zone_options
+from swarm_patrol.eval.args import (
+    SwarmArgs,
+    apply_battery,
+    apply_quick,
+    battery_options,
+    check_burn_in,
+    zone_options,
+)
 from swarm_patrol.eval.mapsets import suite_maps
 from swarm_patrol.eval.patrol import (
+    battery_blocks,
     dynamic_tasks,
     episode_columns,
     episode_summary,
@@ -79,7 +87,7 @@ def _summary_rows(rows: list[dict], sizes: tuple[int, ...], labels: list[str]) -
 
 def run_swarm(args: SwarmArgs) -> Path:
     """N = 1, 2, 4, 8 drones: shared vs independent weights against the baselines."""
-    args = apply_quick(args)
+    args = apply_battery(apply_quick(args))
     entries = _entries(args)
     for spec in entries.values():
         check_policy_spec(spec)
@@ -87,11 +95,13 @@ def run_swarm(args: SwarmArgs) -> Path:
     maps = suite_maps(args.split, args.maps, args.families, args.map_dir)
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
-    base = base_config(args).replace(
+    saved = base_config(args)
+    base = saved.replace(
         mode="dynamic",
         max_cycles=args.steps,
         temporal_update=args.temporal_update,
         **zone_options(args),
+        **battery_options(args, saved.width),
     )
     specs = tuple(dict.fromkeys(entries.values()))
     tasks = [
@@ -126,6 +136,7 @@ def run_swarm(args: SwarmArgs) -> Path:
         blocks += family_blocks(rows, list(entries), main, trained, out, ("n_drones",), label=str)
     seeds = sorted({m.seed for m in maps})
     blocks += texts.zones_block(base, rows, str)
+    blocks += battery_blocks(base, rows, results, entries, next(iter(entries)), out, label=str)
     blocks += [texts.settings_block(args, base, seeds, seconds), t["files"]]
     write_text_atomic(out / "report.md", texts.join(blocks))
     return out

@@ -16,6 +16,7 @@ from typing import Any
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.eval import by_family
+from swarm_patrol.reporting import markdown_table
 
 STATIC = {
     "title": "# Static maps: best CTOR against the exact optimum (paper Table 1)\n",
@@ -225,3 +226,32 @@ def settings_block(args: Any, config: EnvConfig, seeds: list[int], seconds: floa
 def join(blocks: list[str]) -> str:
     """A report's text from its blocks (paragraphs, tables, figure links) in order."""
     return "\n".join(blocks)
+
+
+def battery_block(config: EnvConfig, rows: list[dict], label: Any, figure: str | None) -> list[str]:
+    """With a battery, a section on it: per policy the drones lost (and in how many
+    episodes) and the mean share of drones on station, from the episode rows; nothing
+    without."""
+    battery = config.battery
+    if battery is None:
+        return []
+    table = []
+    for spec in dict.fromkeys(row["policy"] for row in rows):
+        mine = [row for row in rows if row["policy"] == spec]
+        lost = sum(int(row["lost"]) for row in mine)
+        episodes = sum(1 for row in mine if row["lost"])
+        on_station = sum(row["on_station"] for row in mine) / len(mine)
+        table.append([label(spec), lost, f"{episodes} of {len(mine)}", on_station])
+    text = (
+        "## Batteries\n\n"
+        f"Every drone has a battery (docs/batteries.md): {battery.endurance_steps} steps of "
+        f"hover on a full charge, {battery.charge_steps} steps to charge an empty one, bases at "
+        f"{[list(b) for b in battery.bases]}. Greedy and zig-zag come home to charge "
+        "(`swarm_patrol.recharge.ReturnToBase`). A drone on station is flying: neither "
+        "charging nor lost; its share is averaged over the steps after the burn-in.\n\n"
+    )
+    headers = ("policy", "drones lost", "episodes with a loss", "share on station")
+    blocks = [text + markdown_table(headers, table)]
+    if figure is not None:
+        blocks.append(f"![coverage and batteries]({figure})\n")
+    return blocks

@@ -1,0 +1,97 @@
+"""The baselines' return rule (swarm_patrol.recharge) and batteries in the suites."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarm_patrol import EnvConfig, SwarmPatrolEnv
+from swarm_patrol.baselines import GreedyPolicy, make_baseline
+from swarm_patrol.eval.args import SwarmArgs
+from swarm_patrol.eval.rollout import run_episode, run_episodes, start_states
+from swarm_patrol.eval.swarm import run_swarm
+from swarm_patrol.recharge import ReturnToBase
+
+BATTERY = {"bases": [(50.0, 0.0)]}
+
+
+def _states(env: SwarmPatrolEnv, rng: np.random.Generator) -> list[list[float]]:
+    lat = env.lattice
+    return [
+        [float(rng.uniform(0, 100)), float(rng.uniform(0, 100)), float(lat.z[rng.integers(32)]),
+         float(lat.psi[rng.integers(32)]), float(lat.phi[rng.integers(32)]), float(lat.f[0])]
+        for _ in range(env.config.n_drones)
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_way_home_costs_no_more_than_its_estimate(seed) -> None:
+    """From random states, flying homeward lands at the base, charging, having spent at
+    most way_home's estimate (hand-free truth: the levels the env reports)."""
+    env = SwarmPatrolEnv(mode="dynamic", n_drones=3, battery=BATTERY)
+    rule = ReturnToBase(GreedyPolicy(env), env)
+    obs, infos = env.reset(seed=seed, options={"states": _states(env, np.random.default_rng(seed))})
+    estimates = {a: rule.way_home(infos[a]) for a in env.agents}
+    for _ in range(200):
+        actions = {a: rule.homeward(infos[a]) for a in env.agents}
+        obs, _, _, _, infos = env.step(actions)
+        if all(infos[a]["charging"] for a in env.agents):
+            break
+    for agent in env.agents:
+        assert infos[agent]["charging"], agent
+        spent = 1.0 - infos[agent]["battery"] + 1.0 / 900  # the landing step charged
+        assert spent <= estimates[agent] + 1e-12, (agent, spent, estimates[agent])
+
+
+@pytest.mark.parametrize("name", ["greedy", "zigzag"])
+def test_baselines_with_a_battery_come_home_and_lose_no_drone(name) -> None:
+    """Three battery cycles of four drones: every drone charges, none is lost."""
+    config = EnvConfig(mode="dynamic", n_drones=4, max_cycles=3200, battery=BATTERY)
+    maps = [np.random.default_rng(0).random((100, 100))]
+    episode = run_episodes(config, name, maps, [start_states(0, 0, 0, config)], [0])[0]
+    assert not episode.lost.any()
+    charged = episode.charging.any(axis=0)
+    assert charged.all(), charged
+    assert episode.battery.min() > 0.0
+    assert 0.3 < episode.on_station[100:].mean() < 0.5  # about 600 of every 1,500 steps
+
+
+def test_make_baseline_adds_the_return_rule_only_with_a_battery() -> None:
+    plain = SwarmPatrolEnv(mode="dynamic")
+    powered = SwarmPatrolEnv(mode="dynamic", battery=BATTERY)
+    assert isinstance(make_baseline("greedy", plain), GreedyPolicy)
+    zigzag = make_baseline("zigzag", powered)
+    assert isinstance(zigzag, ReturnToBase) and zigzag.sweeps == {}
+    assert not isinstance(make_baseline("random", powered), ReturnToBase)
+    with pytest.raises(ValueError, match="needs an env with a battery"):
+        ReturnToBase(GreedyPolicy(plain), plain)
+
+
+def test_one_env_and_the_batched_env_record_the_same_battery_episode() -> None:
+    config = EnvConfig(mode="dynamic", n_drones=2, max_cycles=700, battery=BATTERY)
+    relevance = np.random.default_rng(1).random((100, 100))
+    start = start_states(0, 3, 0, config)
+    env = SwarmPatrolEnv(config=config.replace(backend="numpy"))
+    one = run_episode(env, make_baseline("greedy", env, seed=0), relevance, start, seed=0)
+    batch = run_episodes(config, "greedy", [relevance], [start], [0])[0]
+    assert np.array_equal(one.battery, batch.battery)
+    assert np.array_equal(one.charging, batch.charging) and np.array_equal(one.states, batch.states)
+
+
+def test_the_swarm_suite_reports_the_batteries(tmp_path) -> None:
+    out = tmp_path / "swarm"
+    args = SwarmArgs(
+        policy="greedy", quick=True, battery=True, steps=700, n_drones=(2,),
+        compare=("zigzag",), out=out,
+    )  # fmt: skip
+    run_swarm(args)
+    report = (out / "report.md").read_text()
+    assert "## Batteries" in report and "batteries.png" in report
+    assert (out / "batteries.png").stat().st_size > 0
+    header = (out / "episodes.csv").read_text().splitlines()[0].split(",")
+    assert "lost" in header and "on_station" in header
+    assert "battery" in (out / "report.md").read_text()
+    plain = SwarmArgs(policy="greedy", quick=True, n_drones=(1,), compare=(), out=tmp_path / "p")
+    run_swarm(plain)
+    assert "## Batteries" not in (tmp_path / "p" / "report.md").read_text()
+    assert "lost" not in (tmp_path / "p" / "episodes.csv").read_text().splitlines()[0]
