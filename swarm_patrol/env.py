@@ -63,7 +63,9 @@ class SwarmPatrolEnv(ParallelEnv):
     the other drones' footprints; ``observe_base=True`` adds the base map ``R / max(R)``
     (what each cell recovers to) after them; with ``observe_camera=True`` three more
     channels, each constant, hold the altitude, tilt and focal length as lattice fractions
-    in [0, 1]; ``observe_best=True`` (static mode) a last constant channel with the drone's
+    in [0, 1]; ``observe_battery=True`` (with a battery) the level, constant, and the home
+    plane (each cell's distance to the nearest base over the diagonal; 1 beyond the edge);
+    ``observe_best=True`` (static mode) a last constant channel with the drone's
     best CTOR so far this episode over ``max(R) x best_scale`` (at most 1).
     Outside the map is 0. The raw state and the scores are in ``infos``.
 
@@ -88,8 +90,10 @@ class SwarmPatrolEnv(ParallelEnv):
     Uniform random lattice states (or ``options["states"]``); the temporal mask is all 1.
 
     ## Episode End
-    No termination; every drone is truncated after ``max_cycles`` steps (200 static,
-    1000 dynamic by default).
+    Every drone is truncated after ``max_cycles`` steps (200 static, 1000 dynamic by
+    default). With a ``battery`` (docs/batteries.md), a drone whose battery runs out away
+    from a base is lost: terminated (``battery.lost_penalty`` off its reward) and out of
+    :attr:`agents`; it never moves or observes again. Without one, no drone terminates.
 
     ## Arguments
     ``relevance_map`` (array, ``.npy`` or image path; None draws a new seeded random map
@@ -101,15 +105,16 @@ class SwarmPatrolEnv(ParallelEnv):
     rounding; :attr:`backend` says which one runs (numpy if numba is missing).
 
     ``reset(seed, options)`` accepts ``options={"relevance_map": ..., "map_seed": int,
-    "map_family": str, "states": (N, 6) array, "no_fly": [polygon, ...]}``, each for that
-    episode only; ``no_fly`` zones join ``config.no_fly`` in place of the
+    "map_family": str, "states": (N, 6) array, "no_fly": [polygon, ...], "battery": (N,)
+    levels}``, each for that episode only; ``no_fly`` zones join ``config.no_fly`` in place of the
     ``random_no_fly`` draw, and :attr:`episode_config` is the config with them.
 
     ``infos[agent]``: ``state`` (x, y, z, psi, phi, f), ``footprint`` ((4, 2) ground
     corners, m), ``footprint_area`` (m^2), ``k``, ``observed_relevance`` and ``ctor`` of
     the new state on ``M_t``, ``blocked``, ``action_mask`` ((12,) int8, 1 for each action
     that no range blocks from the new state, PettingZoo's convention), ``coverage_score``
-    (``sum(M_{t+1}) / sum(R)``).
+    (``sum(M_{t+1}) / sum(R)``); with a battery ``battery`` (the level), ``charging`` and
+    ``lost``. :attr:`all_infos` holds every drone's, lost ones too.
 
     ## Version History
     * v0: first release.

@@ -38,6 +38,8 @@ import numba
 import numpy as np
 
 from swarm_patrol.fast.airspace import allowed as _allowed
+from swarm_patrol.fast.battery import dark as _dark
+from swarm_patrol.fast.battery import drain as _drain
 
 # Layout of the float parameter vector ``par``.
 WIDTH, HEIGHT, CELL_W, CELL_H, TOL, DELTA, EDGE_X, EDGE_Y = range(8)
@@ -211,7 +213,7 @@ def _sum(a):
 
 
 @_jit
-def _count(e, lo, hi, count):
+def observer_counts(e, lo, hi, count):
     """How many drones of copy ``e`` observe each cell, into ``count (m, n)``."""
     count[:, :] = 0
     for i in range(lo.shape[1]):
@@ -259,39 +261,6 @@ def _propose(e, i, action, par, lat, directions, steps, air, xy, idx):
     for j in range(4):
         idx[e, i, j] = new[j]
     return False
-
-
-@_jit
-def _dark(e, i, par, bases, xy, idx, lost, charging, lo, hi):
-    """battery.at_base for drone ``i`` of copy ``e`` into ``charging``; a charging or lost
-    drone's spans are emptied, so that its camera observes no cell. Returns whether."""
-    near = False
-    if idx[e, i, 0] == 0:
-        for b in range(bases.shape[0]):
-            dx = xy[e, i, 0] - bases[b, 0]
-            dy = xy[e, i, 1] - bases[b, 1]
-            if dx * dx + dy * dy <= par[BASE_R2]:
-                near = True
-    charging[e, i] = near and not lost[e, i]
-    if near or lost[e, i]:
-        for r in range(lo.shape[2]):
-            hi[e, i, r] = lo[e, i, r]
-        return True
-    return False
-
-
-@_jit
-def _drain(e, i, action, par, costs, blocked, charging, level, lost):
-    """battery.drain for drone ``i`` of copy ``e``, in place (``lost`` marks a new loss)."""
-    if lost[e, i]:
-        return
-    if charging[e, i]:
-        level[e, i] = min(level[e, i] + par[CHARGE], 1.0)
-        return
-    after = level[e, i] - (par[HOVER] if blocked[e, i] else costs[action])
-    if after <= 0.0:
-        lost[e, i] = True
-    level[e, i] = max(after, 0.0)
 
 
 @_jit
@@ -475,7 +444,7 @@ def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs, level)
     rows = lo.shape[2]
     if others:
         count = np.zeros(grids.shape[2], np.float32)  # drones per cell, flat, zero cell last
-        _count(e, lo, hi, count[:-1].reshape(rows, -1))
+        observer_counts(e, lo, hi, count[:-1].reshape(rows, -1))
     else:
         count = np.empty(1, np.float32)
     for i in range(xy.shape[1]):
@@ -502,7 +471,7 @@ def _load_copy(
     for i in range(xy.shape[1]):
         _views(e, i, par, lat, corner, xs, ys, xy, idx, edge, corners, values, states, lo, hi)
         if flags[BATTERY] != 0:
-            _dark(e, i, par, bases, xy, idx, lost, charging, lo, hi)
+            _dark(e, i, par[BASE_R2], bases, xy, idx, lost, charging, lo, hi)
         rho = _rho(e, i, lo, hi, relevance, mask)
         values[e, i, RHO] = rho
         values[e, i, CTOR] = values[e, i, K_PEN] * rho
@@ -524,7 +493,7 @@ def _step_copy(
     # CTOR of the current states on M_t (the map before this step's update).
     before = np.empty(n)
     if difference:
-        _count(e, lo, hi, count)
+        observer_counts(e, lo, hi, count)
         for i in range(n):
             before[i] = values[e, i, K_PEN] * _rho_alone(e, i, lo, hi, count, relevance, mask_in)
     else:
@@ -546,15 +515,17 @@ def _step_copy(
     for i in range(n):
         _views(e, i, par, lat, corner, xs, ys, xy, idx, edge, corners, values, states, lo, hi)
         if battery:
-            _dark(e, i, par, bases, xy, idx, lost, charging, lo, hi)
+            _dark(e, i, par[BASE_R2], bases, xy, idx, lost, charging, lo, hi)
         rho = _rho(e, i, lo, hi, relevance, mask_in)
         values[e, i, RHO] = rho
         values[e, i, CTOR] = values[e, i, K_PEN] * rho
     if battery:
         for i in range(n):
-            _drain(e, i, actions[e, i], par, costs, blocked, charging, level, lost)
+            _drain(
+                e, i, actions[e, i], par[HOVER], par[CHARGE], costs, blocked, charging, level, lost
+            )
     if difference:
-        _count(e, lo, hi, count)
+        observer_counts(e, lo, hi, count)
         for i in range(n):
             after = values[e, i, K_PEN] * _rho_alone(e, i, lo, hi, count, relevance, mask_in)
             values[e, i, REWARD] = par[REWARD_SCALE] * (after - before[i])
@@ -602,32 +573,6 @@ def step_copies(
             corners, values, states, blocked, score, obs, bases, lost, charging, level, costs,
         )  # fmt: skip
         _masks_copy(e, par, directions, steps, air, xy, idx, action_mask)
-
-
-@_jit
-def coverage_rewards(lo, hi, relevance, sum_rel, mask_in, mask_out, scale, values):
-    """env.coverage_shares of every copy, times ``scale``, into ``values[..., REWARD]``."""
-    n, rows, cols = lo.shape[1], relevance.shape[1], relevance.shape[2]
-    count = np.empty((rows, cols), np.int32)
-    own = np.empty(n)
-    for e in range(lo.shape[0]):
-        _count(e, lo, hi, count)
-        total = 0.0
-        for r in range(rows):
-            for c in range(cols):
-                total += relevance[e, r, c] * (mask_in[e, r, c] - mask_out[e, r, c])
-        covered = 0.0
-        for i in range(n):
-            acc = 0.0
-            for r in range(rows):
-                for c in range(lo[e, i, r], hi[e, i, r]):
-                    drop = relevance[e, r, c] * (mask_in[e, r, c] - mask_out[e, r, c])
-                    acc += drop / count[r, c]
-            own[i] = acc
-            covered += acc
-        rest = (total - covered) / n
-        for i in range(n):
-            values[e, i, REWARD] = scale * (own[i] + rest) / sum_rel[e]
 
 
 def spans_to_masks(lo: np.ndarray, hi: np.ndarray, cols: int) -> np.ndarray:

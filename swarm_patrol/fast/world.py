@@ -24,6 +24,7 @@ from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, DroneState
 from swarm_patrol.core.observation import BORDER_NUDGE, camera_values, crop_offsets
 from swarm_patrol.fast import kernels as kn
 from swarm_patrol.fast.airspace import packed
+from swarm_patrol.fast.rewards import coverage_rewards
 
 #: The columns of :attr:`FastWorld.values`.
 VALUE_NAMES = ("footprint_area", "k", "observed_relevance", "ctor", "reward")
@@ -285,7 +286,7 @@ class FastWorld:
             self.values[..., 4] = self.config.reward_scale * np.maximum(ctor - self.best, 0.0)
         np.maximum(self.best, ctor, out=self.best)
         if self.coverage_reward:
-            kn.coverage_rewards(
+            coverage_rewards(
                 self.lo, self.hi, self.relevance, self.sum_rel, mask_in, mask_out,
                 self.config.reward_scale, self.values,
             )  # fmt: skip
