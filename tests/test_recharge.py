@@ -27,14 +27,15 @@ def _states(env: SwarmPatrolEnv, rng: np.random.Generator) -> list[list[float]]:
 @pytest.mark.parametrize("seed", range(6))
 def test_the_way_home_costs_no_more_than_its_estimate(seed) -> None:
     """From random states, flying homeward lands at the base, charging, having spent at
-    most way_home's estimate (hand-free truth: the levels the env reports)."""
+    most way_home's estimate (the truth: the levels the env reports)."""
     env = SwarmPatrolEnv(mode="dynamic", n_drones=3, battery=BATTERY)
     rule = ReturnToBase(GreedyPolicy(env), env)
-    obs, infos = env.reset(seed=seed, options={"states": _states(env, np.random.default_rng(seed))})
+    start = _states(env, np.random.default_rng(seed))
+    _, infos = env.reset(seed=seed, options={"states": start})
     estimates = {a: rule.way_home(infos[a]) for a in env.agents}
     for _ in range(200):
         actions = {a: rule.homeward(infos[a]) for a in env.agents}
-        obs, _, _, _, infos = env.step(actions)
+        _, _, _, _, infos = env.step(actions)
         if all(infos[a]["charging"] for a in env.agents):
             break
     for agent in env.agents:
@@ -89,7 +90,7 @@ def test_the_swarm_suite_reports_the_batteries(tmp_path) -> None:
     assert "## Batteries" in report and "batteries.png" in report
     assert (out / "batteries.png").stat().st_size > 0
     header = (out / "episodes.csv").read_text().splitlines()[0].split(",")
-    assert "lost" in header and "on_station" in header
+    assert {"lost", "on_station", "none_on_station"} <= set(header)
     assert "battery" in (out / "report.md").read_text()
     plain = SwarmArgs(policy="greedy", quick=True, n_drones=(1,), compare=(), out=tmp_path / "p")
     run_swarm(plain)

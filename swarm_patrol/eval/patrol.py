@@ -147,12 +147,16 @@ def episode_summary(ep: Mapping[str, Any], burn_in: int) -> dict[str, float]:
         "reward_per_drone": ep["reward_per_drone"],
         "ctor_per_drone": ep["ctor_per_drone"],
         "in_no_fly": ep["in_no_fly"],
-        **(
-            {"lost": ep["lost"], "on_station": float(ep["on_station"][window].mean())}
-            if "lost" in ep
-            else {}
-        ),
+        **(_battery_summary(ep, window) if "lost" in ep else {}),
     }
+
+
+def _battery_summary(ep: Mapping[str, Any], window: slice) -> dict[str, float]:
+    """The drones lost, the mean share of drones on station and the share of steps with
+    none on station (a relay that hands over keeps it at 0), over ``window``."""
+    on_station = ep["on_station"][window]
+    return {"lost": ep["lost"], "on_station": float(on_station.mean()),
+            "none_on_station": float(np.mean(on_station == 0))}  # fmt: skip
 
 
 def _episode_rows(results: list[dict], policies: Sequence[str], burn_in: int) -> list[dict]:

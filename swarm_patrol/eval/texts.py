@@ -241,16 +241,19 @@ def battery_block(config: EnvConfig, rows: list[dict], label: Any, figure: str |
         lost = sum(int(row["lost"]) for row in mine)
         episodes = sum(1 for row in mine if row["lost"])
         on_station = sum(row["on_station"] for row in mine) / len(mine)
-        table.append([label(spec), lost, f"{episodes} of {len(mine)}", on_station])
+        none = sum(row["none_on_station"] for row in mine) / len(mine)
+        table.append([label(spec), lost, f"{episodes} of {len(mine)}", on_station, none])
     text = (
         "## Batteries\n\n"
         f"Every drone has a battery (docs/batteries.md): {battery.endurance_steps} steps of "
         f"hover on a full charge, {battery.charge_steps} steps to charge an empty one, bases at "
         f"{[list(b) for b in battery.bases]}. Greedy and zig-zag come home to charge "
         "(`swarm_patrol.recharge.ReturnToBase`). A drone on station is flying: neither "
-        "charging nor lost; its share is averaged over the steps after the burn-in.\n\n"
+        "charging nor lost; its share, and the share of steps with no drone on station (0 for "
+        "a relay that always hands over), are over the steps after the burn-in.\n\n"
     )
-    headers = ("policy", "drones lost", "episodes with a loss", "share on station")
+    headers = ("policy", "drones lost", "episodes with a loss", "share on station",
+               "steps with none on station")  # fmt: skip
     blocks = [text + markdown_table(headers, table)]
     if figure is not None:
         blocks.append(f"![coverage and batteries]({figure})\n")
