@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from swarm_patrol.core.kinematics import Action
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.kinematics import Action, Lattice
 
 #: Battery left, beyond the estimated way home, at which a drone turns back (a share of
 #: a full charge: 18 steps of hovering at the default endurance of 600).
@@ -68,35 +69,52 @@ class ReturnToBase:
                 chosen[agent] = self.homeward(infos[agent])
         return chosen
 
-    def _geometry(self, state: np.ndarray) -> tuple[np.ndarray, float, float]:
-        """The nearest base, its distance and the charging radius."""
-        cfg = self.env.episode_config
-        bases = np.array(cfg.battery.bases)
-        distance = np.hypot(*(bases - state[:2]).T)
-        nearest = int(np.argmin(distance))
-        return bases[nearest], float(distance[nearest]), cfg.battery.radius(self.env.lattice.delta)
-
     def way_home(self, info: Mapping[str, Any]) -> float:
         """Upper estimate of the battery share the way home and down costs."""
-        battery, lattice = self.env.episode_config.battery, self.env.lattice
-        state = np.asarray(info["state"], dtype=float)
-        _, distance, radius = self._geometry(state)
-        moves = math.ceil(max(0.0, distance - radius) / (lattice.delta / math.sqrt(2.0)))
-        down = int(np.abs(lattice.z - state[2]).argmin())
-        return (moves * battery.move_cost + down) / battery.endurance_steps
+        state = np.asarray(info["state"], dtype=float)[None]
+        return float(way_home(state, self.env.episode_config, self.env.lattice)[0])
 
     def homeward(self, info: Mapping[str, Any]) -> int:
-        """The next action home: the allowed move closest to the base, then down (which,
-        at the lowest altitude, is blocked: the drone stays and charges)."""
-        lattice = self.env.lattice
-        state = np.asarray(info["state"], dtype=float)
-        base, distance, radius = self._geometry(state)
-        if distance <= radius:
-            return int(Action.MOVE_DOWN)
-        heading = int(np.abs(np.angle(np.exp(1j * (lattice.psi - state[3])))).argmin())
-        targets = state[:2] + lattice.delta * lattice.directions[heading]
-        left = np.hypot(*(targets - base).T)
+        """The next action home (:func:`homeward`)."""
+        state = np.asarray(info["state"], dtype=float)[None]
         mask = info.get("action_mask")
-        if mask is not None:
-            left = np.where(np.asarray(mask[:4]) > 0, left, np.inf)
-        return int(np.argmin(left))
+        mask = None if mask is None else np.asarray(mask)[None]
+        return int(homeward(state, self.env.episode_config, self.env.lattice, mask)[0])
+
+
+def _nearest_base(states: np.ndarray, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(bases (..., 2), distances (...))``: each state's nearest base and how far it is."""
+    bases = np.array(config.battery.bases)
+    offsets = bases - states[..., None, :2]
+    distances = np.hypot(offsets[..., 0], offsets[..., 1])
+    nearest = np.argmin(distances, axis=-1)
+    return bases[nearest], np.take_along_axis(distances, nearest[..., None], -1)[..., 0]
+
+
+def way_home(states: np.ndarray, config: EnvConfig, lattice: Lattice) -> np.ndarray:
+    """``(...)``: upper estimates of the battery share that the way home and down costs
+    from float states ``(..., 6)``."""
+    battery = config.battery
+    _, distance = _nearest_base(states, config)
+    gap = np.maximum(0.0, distance - battery.radius(lattice.delta))
+    moves = np.ceil(gap / (lattice.delta / math.sqrt(2.0)))
+    down = np.abs(lattice.z - states[..., 2, None]).argmin(axis=-1)
+    return (moves * battery.move_cost + down) / battery.endurance_steps
+
+
+def homeward(
+    states: np.ndarray, config: EnvConfig, lattice: Lattice, action_mask: np.ndarray | None
+) -> np.ndarray:
+    """``(...)`` int: the next action home from float states ``(..., 6)``: the allowed move
+    that ends closest to the nearest base, or, within the charging radius, MoveDown
+    (which at the lowest altitude is blocked: the drone stays and charges)."""
+    base, distance = _nearest_base(states, config)
+    turn = np.angle(np.exp(1j * (lattice.psi - states[..., 3, None])))
+    heading = np.abs(turn).argmin(axis=-1)
+    targets = states[..., None, :2] + lattice.delta * lattice.directions[heading]
+    left = np.hypot(*np.moveaxis(targets - base[..., None, :], -1, 0))
+    if action_mask is not None:
+        left = np.where(np.asarray(action_mask)[..., :4] > 0, left, np.inf)
+    move = np.argmin(left, axis=-1)
+    near = distance <= config.battery.radius(lattice.delta)
+    return np.where(near, int(Action.MOVE_DOWN), move).astype(np.int64)

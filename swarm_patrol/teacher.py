@@ -26,6 +26,7 @@ On 16 validation maps x 4 starts (200 steps) this reaches 0.997 of the K = 8 opt
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -33,7 +34,7 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.kinematics import N_ACTIONS, DroneStates, Lattice, neighbours
 from swarm_patrol.optimal import ctor_of_states, exact_optimum
 
-TEACHERS = ("none", "optimum", "greedy")
+TEACHERS = ("none", "optimum", "greedy", "return")
 
 
 def _check_static(config: EnvConfig, name: str) -> None:
@@ -85,6 +86,10 @@ class GreedyTeacher:
         if maps.ndim != 3:
             raise ValueError(f"relevance_maps must have shape (E, m, n), got {maps.shape}")
         self._maps = maps.copy()
+
+    def teach(self, infos: Mapping[str, np.ndarray]) -> np.ndarray:
+        """:meth:`actions` of the batched env's infos."""
+        return self.actions(infos["state"])
 
     def actions(self, states: np.ndarray) -> np.ndarray:
         """Teacher actions ``(E, N)`` for float states ``(E, N, 6)`` on the set maps."""
@@ -188,6 +193,10 @@ class OptimumTeacher:
         diff[:, 1] = np.minimum(diff[:, 1], k - diff[:, 1])
         return ground + diff.sum(axis=1)
 
+    def teach(self, infos: Mapping[str, np.ndarray]) -> np.ndarray:
+        """:meth:`actions` of the batched env's infos."""
+        return self.actions(infos["state"])
+
     def actions(self, states: np.ndarray) -> np.ndarray:
         """Teacher actions ``(E, N)`` for float states ``(E, N, 6)`` on the set maps."""
         now, copy_of = _flatten_states(states, self._maps, self.lattice, self.config)
@@ -201,3 +210,41 @@ class OptimumTeacher:
         arrived = np.flatnonzero(after.min(axis=1) > here - self.min_progress)
         out[arrived] = _climb(moved, arrived, self._maps, copy_of, self.lattice, self.config)
         return out.reshape(np.shape(states)[:2]).astype(np.int64)
+
+
+class ReturnTeacher:
+    """The baselines' return rule as a teacher for drones with batteries (dynamic mode):
+    a drone whose battery holds no more than the way home over ``prob`` plus the margin
+    flies home (:func:`swarm_patrol.recharge.homeward`), and one charging stays until
+    full; every other drone gets -1, no advice. A drone follows the teacher at a step with
+    probability ``prob`` only, so it turns back ``1 / prob`` times as far out. It shows
+    the network what charging is, which random actions almost never find (a base is a
+    few metres wide, at the lowest altitude).
+
+    Args:
+        config: the training environment's config (with a battery).
+        prob: the probability that a drone follows the teacher at a step.
+    """
+
+    def __init__(self, config: EnvConfig, prob: float = 1.0) -> None:
+        if config.battery is None:
+            raise ValueError("the return teacher needs a battery (EnvConfig.battery)")
+        if not 0.0 < prob <= 1.0:
+            raise ValueError(f"the return teacher needs a probability in (0, 1], got {prob!r}")
+        self.config, self.prob = config, prob
+        self.lattice = Lattice.from_config(config)
+
+    def set_maps(self, relevance_maps: np.ndarray) -> None:
+        """Nothing: the rule needs no map."""
+
+    def teach(self, infos: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Teacher actions ``(E, N)`` from the batched env's infos, -1 where it has none."""
+        from swarm_patrol.recharge import RETURN_MARGIN, homeward, way_home
+
+        states = np.asarray(infos["state"], dtype=float)
+        level, charging = infos["battery"], infos["charging"]
+        home = homeward(states, self.config, self.lattice, infos.get("action_mask"))
+        way = way_home(states, self.config, self.lattice)
+        low = level <= way / self.prob + RETURN_MARGIN
+        advise = (low | (charging & (level < 1.0))) & ~infos["lost"]
+        return np.where(advise, home, -1)

@@ -125,3 +125,31 @@ def test_bad_use_is_refused_with_the_reason() -> None:
         teacher.actions(np.zeros((2, 1, 6)))
     with pytest.raises(ValueError, match=r"\(E, m, n\)"):
         teacher.set_maps(np.ones((4, 4)))
+
+
+def test_the_return_teacher_advises_only_low_charging_and_never_lost_drones() -> None:
+    """Low battery far out: the homeward move; charging below full: MoveDown (stay);
+    enough battery, or lost: -1. With prob 0.5 it turns back twice as far out."""
+    from swarm_patrol.recharge import way_home
+    from swarm_patrol.teacher import ReturnTeacher
+
+    config = EnvConfig(mode="dynamic", n_drones=4, battery={"bases": [(50.0, 0.0)]})
+    lattice = Lattice.from_config(config)
+    far = [50.0, 80.0, float(lattice.z[10]), 0.0, float(lattice.phi[-1]), float(lattice.f[0])]
+    home = [50.0, 1.0, float(lattice.z[0]), 0.0, float(lattice.phi[-1]), float(lattice.f[0])]
+    states = np.array([[far, far, home, far]])
+    way = float(way_home(states[0, :1], config, lattice)[0])
+    infos = {
+        "state": states,
+        "battery": np.array([[way, way + 0.5, 0.6, way]]),
+        "charging": np.array([[False, False, True, False]]),
+        "lost": np.array([[False, False, False, True]]),
+    }
+    taught = ReturnTeacher(config).teach(infos)
+    # At heading 0 the base (50, 0) is straight to the right (-y): MoveRight.
+    assert taught.tolist() == [[3, -1, 5, -1]]
+    infos["battery"] = np.array([[1.5 * way, 1.5 * way, 1.0, way]])
+    assert ReturnTeacher(config).teach(infos).tolist() == [[-1, -1, -1, -1]]
+    assert ReturnTeacher(config, prob=0.5).teach(infos).tolist() == [[3, 3, -1, -1]]
+    with pytest.raises(ValueError, match="needs a battery"):
+        ReturnTeacher(EnvConfig(mode="dynamic"))

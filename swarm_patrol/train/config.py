@@ -63,13 +63,15 @@ def check_bools(owner: Any, names: tuple[str, ...]) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class TeacherConfig:
-    """A teacher that leads the static task's behaviour (swarm_patrol.teacher)."""
+    """A teacher that leads the behaviour in training (swarm_patrol.teacher)."""
 
-    kind: Annotated[Literal["none", "optimum", "greedy"], _flag("teacher")] = "none"
-    """Static mode: a teacher whose action a drone takes instead of its epsilon-greedy one
-    with probability teacher_prob (a roll-in, training only). 'optimum' flies to the
-    map's exact K = teacher_lattice optimum and then climbs; 'greedy' is the one-step
-    lookahead. The policy is still the network alone."""
+    kind: Annotated[Literal["none", "optimum", "greedy", "return"], _flag("teacher")] = "none"
+    """A teacher whose action a drone takes instead of its epsilon-greedy one with
+    probability teacher_prob (a roll-in, training only). Static mode: 'optimum' flies to
+    the map's exact K = teacher_lattice optimum and then climbs; 'greedy' is the one-step
+    lookahead. With a battery: 'return' takes a drone home when its battery holds no more
+    than the way home plus a margin and keeps it charging until full (the baselines'
+    return rule). The policy is still the network alone."""
     prob: Annotated[float, _flag("teacher-prob")] = 0.3
     """Probability that a drone follows the teacher at a step."""
     lattice: Annotated[int, _flag("teacher-lattice")] = 8
@@ -273,7 +275,7 @@ class TrainConfig:
                 "TrainConfig.best_reward needs mode='static' (the best CTOR so far is of a "
                 f"fixed map), got mode={self.mode!r}"
             )
-        if self.teacher.kind != "none" and self.mode != "static":
+        if self.teacher.kind in ("optimum", "greedy") and self.mode != "static":
             raise ValueError(
                 f"TeacherConfig.kind={self.teacher.kind!r} needs mode='static' (a dynamic map "
                 "has no fixed optimum to fly to)"

@@ -299,8 +299,8 @@ def _behaviour(run: Run, obs: np.ndarray, infos: dict[str, Any]) -> np.ndarray:
     mask = infos["action_mask"] if run.config.action_mask else None
     actions = run.learner.act(obs, action_mask=mask)
     if run.teacher is not None:
-        taught = run.teacher.actions(infos["state"])
-        follow = run.teacher_rng.random(taught.shape) < run.config.teacher.prob
+        taught = run.teacher.teach(infos)  # -1: no advice for that drone
+        follow = (run.teacher_rng.random(taught.shape) < run.config.teacher.prob) & (taught >= 0)
         actions = np.where(follow, taught, actions)
     return actions
 

@@ -22,7 +22,7 @@ from swarm_patrol import atomic
 from swarm_patrol.agents import CheckpointError, MultiDroneDDQN, load_checkpoint
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.maps import load_relevance_map
-from swarm_patrol.teacher import GreedyTeacher, OptimumTeacher
+from swarm_patrol.teacher import GreedyTeacher, OptimumTeacher, ReturnTeacher
 from swarm_patrol.train.checkpoints import RunState, check_recorded, remove_stale_temporaries
 from swarm_patrol.train.config import TrainConfig, flag_of, flat_fields, nested_fields
 
@@ -90,15 +90,15 @@ class RunFolder:
         return RunState()
 
     def make_teacher(self, env: EnvConfig) -> tuple[Any, np.random.Generator | None]:
-        """The static task's teacher and its own generator (restored on resume)."""
+        """The run's teacher and its own generator (restored on resume)."""
         kind = self.config.teacher.kind
         if kind == "none":
             return None, None
-        teacher = (
-            OptimumTeacher(env, self.config.teacher.lattice)
-            if kind == "optimum"
-            else GreedyTeacher(env)
-        )
+        if kind == "optimum":
+            teacher = OptimumTeacher(env, self.config.teacher.lattice)
+        else:
+            prob = self.config.teacher.prob
+            teacher = GreedyTeacher(env) if kind == "greedy" else ReturnTeacher(env, prob)
         # Its own generator, so that a run without a teacher draws as it always did.
         rng = np.random.default_rng([self.config.seed, 0x7EAC])
         if self.checkpoint is not None and "teacher_rng" in self.checkpoint["extra"]:
