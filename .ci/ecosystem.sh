@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Ecosystem examples, each in its own venv (versions conflict: RLlib pins gymnasium 1.2.2):
-# SB3 + SuperSuit, TorchRL, RLlib. The pinned CPU torch goes first and again on the
+# SB3 + SuperSuit, TorchRL, RLlib, BenchMARL. The pinned CPU torch goes first and again on the
 # library's own line, so pip never swaps it. REQUIRE_ECOSYSTEM=1 turns a missing library
 # into a failure, and any skip fails the step.
 set -euo pipefail
@@ -21,7 +21,7 @@ step() {
     "$venv/bin/pip" install --quiet -e ".[dev]" $packages "$TORCH"
     printf 'install: %ds\n' $((SECONDS - t0))
     "$venv/bin/pip" list 2>/dev/null |
-        grep -iE '^(torch|gymnasium|pettingzoo|numpy|stable.baselines3|supersuit|torchrl|tensordict|ray) ' || true
+        grep -iE '^(torch|gymnasium|pettingzoo|numpy|stable.baselines3|supersuit|torchrl|tensordict|ray|benchmarl) ' || true
     t0=$SECONDS
     local log
     log=$(mktemp)
@@ -38,5 +38,7 @@ step sb3 "stable-baselines3==2.9.2 supersuit==3.11.0" \
 step torchrl "torchrl==0.15.0 tensordict==0.15.7" tests/ecosystem/test_torchrl_pettingzoo.py
 step rllib "ray[rllib]==2.61.0 gymnasium==1.2.2" \
     tests/ecosystem/test_rllib.py tests/ecosystem/test_ray_executor.py
+# BenchMARL 1.5.2 takes torchrl < 0.12; 0.11.1 (with tensordict 0.11.0) runs on torch 2.13.
+step benchmarl "benchmarl==1.5.2 torchrl==0.11.1 tensordict==0.11.0" tests/ecosystem/test_benchmarl.py
 
 printf '\n== ecosystem: done (%ds)\n' "$SECONDS"
