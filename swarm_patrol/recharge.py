@@ -3,18 +3,19 @@
 :class:`ReturnToBase` wraps a baseline (greedy or zig-zag; :func:`swarm_patrol.baselines.
 make_baseline` wraps them whenever the env has a battery). Each drone flies its
 baseline's actions until its battery holds no more than the way home costs plus a
-margin; it then flies to the nearest base by the move that brings it closest, descends to
-the lowest altitude, charges until full, and hands back to its baseline.
+margin; it then turns to the nearest heading that is a multiple of 90 degrees, flies to
+the nearest base by the move that brings it closest, descends to the lowest altitude,
+charges until full, and hands back to its baseline. At such a heading the moves run along
+the axes, and a drone gets within the default charging radius (sqrt(2) steps) of any
+base, even one on the area's edge or in a corner, where moves beyond the edge are blocked.
 
-The way home is estimated from above: ``ceil((d - radius) / (delta / sqrt 2))`` moves
-(the worst progress of the best of the four moves at any heading is ``delta / sqrt 2``)
-at ``move_cost`` each, plus one hover's cost per step down. The rule flies straight: it
-does not plan around no-fly zones.
+The way home is estimated from above: the turns, ``ceil(|dx| / delta) + ceil(|dy| /
+delta)`` moves at ``move_cost`` each, and one hover's cost per step down. The rule flies
+straight: it does not plan around no-fly zones.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -91,30 +92,44 @@ def _nearest_base(states: np.ndarray, config: EnvConfig) -> tuple[np.ndarray, np
     return bases[nearest], np.take_along_axis(distances, nearest[..., None], -1)[..., 0]
 
 
+def _turns(states: np.ndarray, lattice: Lattice) -> np.ndarray:
+    """``(...)`` int: the lattice steps from each heading to the nearest one that is a
+    multiple of 90 degrees (positive: RotateLeft, which raises the heading)."""
+    k = lattice.size
+    heading = np.abs(np.angle(np.exp(1j * (lattice.psi - states[..., 3, None])))).argmin(-1)
+    aligned = np.array([i for i in range(k) if (4 * i) % k == 0])
+    gaps = (aligned - heading[..., None] + k // 2) % k - k // 2
+    return np.take_along_axis(gaps, np.abs(gaps).argmin(-1)[..., None], -1)[..., 0]
+
+
 def way_home(states: np.ndarray, config: EnvConfig, lattice: Lattice) -> np.ndarray:
     """``(...)``: upper estimates of the battery share that the way home and down costs
-    from float states ``(..., 6)``."""
+    from float states ``(..., 6)`` (the turns, the moves along the axes, the descent)."""
     battery = config.battery
-    _, distance = _nearest_base(states, config)
-    gap = np.maximum(0.0, distance - battery.radius(lattice.delta))
-    moves = np.ceil(gap / (lattice.delta / math.sqrt(2.0)))
+    base, _ = _nearest_base(states, config)
+    gap = np.abs(base - states[..., :2])
+    moves = np.ceil(gap / lattice.delta).sum(axis=-1)
     down = np.abs(lattice.z - states[..., 2, None]).argmin(axis=-1)
-    return (moves * battery.move_cost + down) / battery.endurance_steps
+    hover = np.abs(_turns(states, lattice)) + down
+    return (moves * battery.move_cost + hover) / battery.endurance_steps
 
 
 def homeward(
     states: np.ndarray, config: EnvConfig, lattice: Lattice, action_mask: np.ndarray | None
 ) -> np.ndarray:
-    """``(...)`` int: the next action home from float states ``(..., 6)``: the allowed move
-    that ends closest to the nearest base, or, within the charging radius, MoveDown
-    (which at the lowest altitude is blocked: the drone stays and charges)."""
+    """``(...)`` int: the next action home from float states ``(..., 6)``: a turn towards
+    the nearest heading that is a multiple of 90 degrees, then the allowed move that ends
+    closest to the nearest base, and within the charging radius MoveDown (which at the
+    lowest altitude is blocked: the drone stays and charges)."""
     base, distance = _nearest_base(states, config)
-    turn = np.angle(np.exp(1j * (lattice.psi - states[..., 3, None])))
-    heading = np.abs(turn).argmin(axis=-1)
+    heading = np.abs(np.angle(np.exp(1j * (lattice.psi - states[..., 3, None])))).argmin(-1)
     targets = states[..., None, :2] + lattice.delta * lattice.directions[heading]
     left = np.hypot(*np.moveaxis(targets - base[..., None, :], -1, 0))
     if action_mask is not None:
         left = np.where(np.asarray(action_mask)[..., :4] > 0, left, np.inf)
-    move = np.argmin(left, axis=-1)
+    action = np.argmin(left, axis=-1)
+    turns = _turns(states, lattice)
+    action = np.where(turns > 0, int(Action.ROTATE_LEFT), action)
+    action = np.where(turns < 0, int(Action.ROTATE_RIGHT), action)
     near = distance <= config.battery.radius(lattice.delta)
-    return np.where(near, int(Action.MOVE_DOWN), move).astype(np.int64)
+    return np.where(near, int(Action.MOVE_DOWN), action).astype(np.int64)

@@ -94,8 +94,8 @@ def test_a_drone_at_a_base_at_the_lowest_altitude_charges_and_observes_nothing(b
 
 
 def test_a_base_radius_sets_where_a_drone_charges() -> None:
-    """Within base_radius of a base (default: the step length, 100 / 31 m) at z_min."""
-    for radius, x, charging in [(None, 53.2, True), (None, 53.3, False), (5.0, 54.9, True)]:
+    """Within base_radius of a base (default: sqrt(2) step lengths, 4.562 m) at z_min."""
+    for radius, x, charging in [(None, 54.56, True), (None, 54.57, False), (5.0, 54.9, True)]:
         env = _env("numpy", base_radius=radius)
         _, infos = env.reset(seed=0, options={"states": [_state(env, x, 50.0, z_index=0)]})
         assert infos["drone_0"]["charging"] is charging, (radius, x)

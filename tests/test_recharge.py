@@ -24,11 +24,13 @@ def _states(env: SwarmPatrolEnv, rng: np.random.Generator) -> list[list[float]]:
     ]  # fmt: skip
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_the_way_home_costs_no_more_than_its_estimate(seed) -> None:
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("base", [(50.0, 0.0), (0.0, 0.0), (100.0, 100.0), (37.0, 61.0)])
+def test_the_way_home_costs_no_more_than_its_estimate(seed, base) -> None:
     """From random states, flying homeward lands at the base, charging, having spent at
-    most way_home's estimate (the truth: the levels the env reports)."""
-    env = SwarmPatrolEnv(mode="dynamic", n_drones=3, battery=BATTERY)
+    most way_home's estimate (the truth: the levels the env reports), also to a base on
+    the edge or in a corner, where the moves beyond it are blocked."""
+    env = SwarmPatrolEnv(mode="dynamic", n_drones=3, battery={"bases": [base]})
     rule = ReturnToBase(GreedyPolicy(env), env)
     start = _states(env, np.random.default_rng(seed))
     _, infos = env.reset(seed=seed, options={"states": start})

@@ -82,8 +82,9 @@ class Battery:
     """Energy of a climb (MoveUp), in steps of hovering."""
     base_radius: float | None = None
     """Horizontal distance from a base within which a drone at the lowest altitude
-    charges, metres; None: one step length (the lattice's delta), which a drone can
-    always reach."""
+    charges, metres; None: sqrt(2) step lengths (the lattice's delta), within which a
+    drone flying at a heading that is a multiple of 90 degrees always gets, from any
+    start, even to a base in a corner of the area."""
     lost_penalty: float = 1.0
     """Subtracted from a drone's reward, times ``reward_scale``, on the step it is lost."""
     start_charge: tuple[float, float] = (1.0, 1.0)
@@ -146,8 +147,9 @@ class Battery:
         return costs / self.endurance_steps
 
     def radius(self, delta: float) -> float:
-        """``base_radius``, or the lattice's step length ``delta`` when it is None."""
-        return delta if self.base_radius is None else self.base_radius
+        """``base_radius``, or sqrt(2) times the lattice's step length ``delta`` when it
+        is None."""
+        return math.sqrt(2.0) * delta if self.base_radius is None else self.base_radius
 
     def start_levels(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``(n,)`` levels of a new episode (drawn from ``rng`` only when low < high)."""
