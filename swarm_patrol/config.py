@@ -318,8 +318,9 @@ class EnvConfig:
                     f"battery.bases[{i}] = ({x!r}, {y!r}) lies outside the "
                     f"{self.width!r} x {self.height!r} m area"
                 )
-        if space is not None and not space.allowed(bases).all():
-            i = int(np.flatnonzero(~space.allowed(bases))[0])
+        allowed = np.ones(len(bases), bool) if space is None else space.allowed(bases)
+        if not allowed.all():
+            i = int(np.flatnonzero(~allowed)[0])
             raise ValueError(
                 f"battery.bases[{i}] = {self.battery.bases[i]} lies outside the boundary or "
                 "inside a no-fly zone, where no drone may fly"

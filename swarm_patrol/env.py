@@ -18,7 +18,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import forbidden_cells
-from swarm_patrol.core.battery import at_base, check_levels, drain, home_distances
+from swarm_patrol.core.battery import at_base, drain, home_distances
 from swarm_patrol.core.camera import footprint, polygon_area
 from swarm_patrol.core.coverage import footprint_masks, observed_relevance, penalty
 from swarm_patrol.core.kinematics import (
@@ -36,6 +36,7 @@ from swarm_patrol.core.temporal import coverage_score, coverage_shares, temporal
 from swarm_patrol.episodes import (
     MapLike,
     episode_config,
+    episode_levels,
     episode_map,
     episode_states,
     fixed_map,
@@ -173,7 +174,7 @@ class SwarmPatrolEnv(ParallelEnv):
         self._mask: np.ndarray | None = None
         #: The backend in use: config.backend, or "numpy" where numba is missing.
         self.backend = resolve_backend(config.backend)
-        if config.battery is not None:
+        if config.battery is not None and self.backend == "numpy":  # FastWorld has its own
             self._base_radius = config.battery.radius(self.lattice.delta)
             shape, bases = config.map_shape, config.battery.bases
             self._home = home_distances(config.width, config.height, shape, bases)
@@ -238,7 +239,7 @@ class SwarmPatrolEnv(ParallelEnv):
         self._relevance = episode_map(cfg, self._fixed_map, self.np_random, options)
         self._max_relevance = float(self._relevance.max())
         states = episode_states(cfg, self.lattice, self.np_random, options.get("states"))
-        levels = self._start_levels(options)
+        levels = episode_levels(cfg, self.np_random, options.get("battery"))
         self.agents = list(self.possible_agents)
         self.num_steps = 0
         if self._renderer is not None:
@@ -259,15 +260,6 @@ class SwarmPatrolEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return observations, infos
-
-    def _start_levels(self, options: Mapping[str, Any]) -> np.ndarray | None:
-        """The episode's battery levels: ``options["battery"]`` or drawn (None: no battery)."""
-        battery, n = self.config.battery, self.config.n_drones
-        if battery is None:
-            return None
-        if options.get("battery") is not None:
-            return check_levels(options["battery"], n)
-        return battery.start_levels(n, self.np_random)
 
     def step(
         self, actions: Mapping[str, Any]

@@ -1,4 +1,4 @@
-"""How an episode starts: its relevance map and the drones' initial states.
+"""How an episode starts: its relevance map, the drones' initial states and batteries.
 
 One rule for :class:`swarm_patrol.SwarmPatrolEnv` and every copy of
 :class:`swarm_patrol.vector.BatchedSwarmPatrol`: ``reset`` options first, then the env's
@@ -16,6 +16,7 @@ import numpy as np
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import Polygon, bound_relevance, check_polygon, random_zones
+from swarm_patrol.core.battery import check_levels
 from swarm_patrol.core.families import check_family
 from swarm_patrol.core.kinematics import DroneStates, Lattice, positions
 from swarm_patrol.core.maps import load_relevance_map, random_relevance_map
@@ -222,3 +223,17 @@ def episode_states(
         f"could not place n_drones={n} at least min_separation={separation} m apart in "
         f"{SEPARATION_ATTEMPTS} attempts: use fewer drones or a smaller separation"
     )
+
+
+def episode_levels(
+    config: EnvConfig, rng: np.random.Generator, levels: Any = None
+) -> np.ndarray | None:
+    """The drones' starting battery levels: ``levels`` (``options["battery"]``, validated)
+    or drawn from ``rng`` by ``config.battery.start_charge``; None without a battery. Drawn
+    after the states, so that the maps and states stay those of a run without batteries."""
+    battery = config.battery
+    if battery is None:
+        return None
+    if levels is not None:
+        return check_levels(levels, config.n_drones)
+    return battery.start_levels(config.n_drones, rng)

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.core.kinematics import Action, Lattice
+from swarm_patrol.core.kinematics import Action, DroneStates, Lattice
 
 #: Battery left, beyond the estimated way home, at which a drone turns back (a share of
 #: a full charge: 18 steps of hovering at the default endurance of 600).
@@ -92,11 +92,16 @@ def _nearest_base(states: np.ndarray, config: EnvConfig) -> tuple[np.ndarray, np
     return bases[nearest], np.take_along_axis(distances, nearest[..., None], -1)[..., 0]
 
 
-def _turns(states: np.ndarray, lattice: Lattice) -> np.ndarray:
-    """``(...)`` int: the lattice steps from each heading to the nearest one that is a
-    multiple of 90 degrees (positive: RotateLeft, which raises the heading)."""
+def _indices(states: np.ndarray, config: EnvConfig, lattice: Lattice) -> np.ndarray:
+    """``(..., 4)``: the lattice indices (z, psi, phi, f) of float states ``(..., 6)``."""
+    flat = DroneStates.from_array(states.reshape(-1, 6), lattice, config).index
+    return flat.reshape(*states.shape[:-1], 4)
+
+
+def _turns(heading: np.ndarray, lattice: Lattice) -> np.ndarray:
+    """``(...)`` int: the lattice steps from each heading index to the nearest one that is
+    a multiple of 90 degrees (positive: RotateLeft, which raises the heading)."""
     k = lattice.size
-    heading = np.abs(np.angle(np.exp(1j * (lattice.psi - states[..., 3, None])))).argmin(-1)
     aligned = np.array([i for i in range(k) if (4 * i) % k == 0])
     gaps = (aligned - heading[..., None] + k // 2) % k - k // 2
     return np.take_along_axis(gaps, np.abs(gaps).argmin(-1)[..., None], -1)[..., 0]
@@ -109,8 +114,8 @@ def way_home(states: np.ndarray, config: EnvConfig, lattice: Lattice) -> np.ndar
     base, _ = _nearest_base(states, config)
     gap = np.abs(base - states[..., :2])
     moves = np.ceil(gap / lattice.delta).sum(axis=-1)
-    down = np.abs(lattice.z - states[..., 2, None]).argmin(axis=-1)
-    hover = np.abs(_turns(states, lattice)) + down
+    index = _indices(states, config, lattice)
+    hover = np.abs(_turns(index[..., 1], lattice)) + index[..., 0]  # the turns, the descent
     return (moves * battery.move_cost + hover) / battery.endurance_steps
 
 
@@ -122,13 +127,13 @@ def homeward(
     closest to the nearest base, and within the charging radius MoveDown (which at the
     lowest altitude is blocked: the drone stays and charges)."""
     base, distance = _nearest_base(states, config)
-    heading = np.abs(np.angle(np.exp(1j * (lattice.psi - states[..., 3, None])))).argmin(-1)
+    heading = _indices(states, config, lattice)[..., 1]
     targets = states[..., None, :2] + lattice.delta * lattice.directions[heading]
     left = np.hypot(*np.moveaxis(targets - base[..., None, :], -1, 0))
     if action_mask is not None:
         left = np.where(np.asarray(action_mask)[..., :4] > 0, left, np.inf)
     action = np.argmin(left, axis=-1)
-    turns = _turns(states, lattice)
+    turns = _turns(heading, lattice)
     action = np.where(turns > 0, int(Action.ROTATE_LEFT), action)
     action = np.where(turns < 0, int(Action.ROTATE_RIGHT), action)
     near = distance <= config.battery.radius(lattice.delta)

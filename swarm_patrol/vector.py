@@ -21,12 +21,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.core.battery import check_levels
 from swarm_patrol.core.kinematics import N_ACTIONS, Lattice
 from swarm_patrol.env import SwarmPatrolEnv
 from swarm_patrol.episodes import (
     MapLike,
     episode_config,
+    episode_levels,
     episode_map,
     episode_states,
     fixed_map,
@@ -337,7 +337,6 @@ class BatchedSwarmPatrol:
     def _load(self, copies: list[int], options: list[Mapping[str, Any]], obs: np.ndarray) -> None:
         """New episodes in ``copies`` from their generators (or ``options``), into ``obs``."""
         maps, xy, index, levels = [], [], [], []
-        battery = self.config.battery
         for c, o in zip(copies, options, strict=True):
             cfg = self._episode_configs[c] = episode_config(self.config, self._rngs[c], o)
             relevance = episode_map(cfg, self._fixed_map, self._rngs[c], o)
@@ -345,15 +344,11 @@ class BatchedSwarmPatrol:
             maps.append(relevance)
             xy.append(states.xy)
             index.append(states.index)
-            if battery is not None:  # as SwarmPatrolEnv.reset draws them, after the states
-                given = o.get("battery")
-                n = self.n_drones
-                levels.append(
-                    battery.start_levels(n, self._rngs[c]) if given is None
-                    else check_levels(given, n)
-                )  # fmt: skip
+            levels.append(episode_levels(cfg, self._rngs[c], o.get("battery")))
         self._world.set_airspaces(copies, [self._episode_configs[c].airspace for c in copies])
-        self._world.load(copies, maps, xy, index, obs, levels if battery is not None else None)
+        self._world.load(
+            copies, maps, xy, index, obs, None if self.config.battery is None else levels
+        )
 
     def _infos(self) -> dict[str, np.ndarray]:
         world = self._world

@@ -25,27 +25,24 @@ from typing import Any
 
 import numpy as np
 
+from swarm_patrol.config import _finite, _integer, _positive, _python_number
+
 #: Actions 0-3 move horizontally; 4 climbs (swarm_patrol.core.kinematics.Action).
 _MOVES, _CLIMB = range(4), 4
 
 
-def _number(name: str, value: Any, *, minimum: float, strict: bool) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
-    value = float(value)
-    bad = value <= minimum if strict else value < minimum
-    if not math.isfinite(value) or bad:
-        sign = ">" if strict else ">="
-        raise ValueError(f"{name} must be a finite number {sign} {minimum:g}, got {value!r}")
-    return value
+def _positive_number(name: str, value: Any) -> float:
+    """A finite number > 0 (numpy numbers too), as a float."""
+    value = _python_number(value)
+    _positive(name, value)
+    return float(value)
 
 
 def _count(name: str, value: Any) -> int:
-    if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be an int, got {type(value).__name__} {value!r}")
-    if value < 1:
-        raise ValueError(f"{name} must be >= 1, got {value!r}")
-    return int(value)
+    """An int >= 1 (numpy integers too)."""
+    value = _python_number(value)
+    _integer(name, value, 1)
+    return value
 
 
 def _bases(value: Any) -> tuple[tuple[float, float], ...]:
@@ -60,7 +57,9 @@ def _bases(value: Any) -> tuple[tuple[float, float], ...]:
             raise TypeError(f"{name}[{i}] must be an (x, y) pair, got {point!r}")
         if len(point) != 2:
             raise ValueError(f"{name}[{i}] must be an (x, y) pair, got {point!r}")
-        x, y = (_number(f"{name}[{i}]", float(v), minimum=-math.inf, strict=True) for v in point)
+        x, y = float(point[0]), float(point[1])
+        for v in (x, y):
+            _finite(f"{name}[{i}]", v)
         out.append((x, y))
     return tuple(out)
 
@@ -95,13 +94,16 @@ class Battery:
         for name in ("endurance_steps", "charge_steps"):
             object.__setattr__(self, name, _count(f"battery.{name}", getattr(self, name)))
         for name in ("move_cost", "climb_cost"):
-            value = _number(f"battery.{name}", getattr(self, name), minimum=0.0, strict=True)
+            value = _positive_number(f"battery.{name}", getattr(self, name))
             object.__setattr__(self, name, value)
         if self.base_radius is not None:
-            value = _number("battery.base_radius", self.base_radius, minimum=0.0, strict=True)
+            value = _positive_number("battery.base_radius", self.base_radius)
             object.__setattr__(self, "base_radius", value)
-        penalty = _number("battery.lost_penalty", self.lost_penalty, minimum=0.0, strict=False)
-        object.__setattr__(self, "lost_penalty", penalty)
+        penalty = _python_number(self.lost_penalty)
+        _finite("battery.lost_penalty", penalty)
+        if penalty < 0:
+            raise ValueError(f"battery.lost_penalty must be a finite number >= 0, got {penalty!r}")
+        object.__setattr__(self, "lost_penalty", float(penalty))
         self._check_start_charge()
 
     def _check_start_charge(self) -> None:
@@ -110,7 +112,7 @@ class Battery:
             raise TypeError(f"battery.start_charge must be (low, high), got {value!r}")
         if len(value) != 2:
             raise ValueError(f"battery.start_charge must be (low, high), got {value!r}")
-        low, high = (_number("battery.start_charge", v, minimum=0.0, strict=True) for v in value)
+        low, high = (_positive_number("battery.start_charge", v) for v in value)
         if not low <= high <= 1.0:
             raise ValueError(
                 f"battery.start_charge must satisfy 0 < low <= high <= 1, got {value!r}"

@@ -139,9 +139,15 @@ def apply_quick(args: CommonArgs) -> CommonArgs:
     return dataclasses.replace(args, **changes)
 
 
-def zone_options(args: PatrolArgs | SwarmArgs) -> dict[str, int]:
-    """The EnvConfig change that --no-fly asks for (none without it)."""
-    return {} if args.no_fly is None else {"random_no_fly": args.no_fly}
+def task_options(args: PatrolArgs | SwarmArgs, width: float) -> dict[str, object]:
+    """The EnvConfig changes that --no-fly and --battery ask for (none without them):
+    random zones, and one base at ``(width / 2, 0)``."""
+    options: dict[str, object] = {}
+    if args.no_fly is not None:
+        options["random_no_fly"] = args.no_fly
+    if args.battery:
+        options["battery"] = {"bases": [(width / 2.0, 0.0)]}
+    return options
 
 
 def apply_battery(args: PatrolArgs | SwarmArgs) -> PatrolArgs | SwarmArgs:
@@ -149,11 +155,6 @@ def apply_battery(args: PatrolArgs | SwarmArgs) -> PatrolArgs | SwarmArgs:
     if args.battery and args.steps == type(args)().steps:
         return dataclasses.replace(args, steps=BATTERY_STEPS)
     return args
-
-
-def battery_options(args: PatrolArgs | SwarmArgs, width: float) -> dict[str, object]:
-    """The EnvConfig change that --battery asks for: one base at ``(width / 2, 0)``."""
-    return {"battery": {"bases": [(width / 2.0, 0.0)]}} if args.battery else {}
 
 
 def check_burn_in(args: PatrolArgs | SwarmArgs) -> None:

@@ -25,9 +25,8 @@ from swarm_patrol.eval.args import (
     PatrolArgs,
     apply_battery,
     apply_quick,
-    battery_options,
     check_burn_in,
-    zone_options,
+    task_options,
 )
 from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.policies import (
@@ -172,7 +171,7 @@ def _episode_rows(results: list[dict], policies: Sequence[str], burn_in: int) ->
 
 def episode_columns(rows: list[dict], families: bool, config: EnvConfig) -> list[str]:
     """episodes.csv's columns: ``family`` only by family, ``in_no_fly`` only with zones
-    (``lost`` and ``on_station`` come with a battery only)."""
+    (``lost``, ``on_station`` and ``none_on_station`` come with a battery only)."""
     zones = bool(config.no_fly or config.random_no_fly)
     return [k for k in rows[0] if (families or k != "family") and (zones or k != "in_no_fly")]
 
@@ -240,8 +239,7 @@ def run_patrol(args: PatrolArgs) -> Path:
         n_drones=1,
         max_cycles=args.steps,
         temporal_update=args.temporal_update,
-        **zone_options(args),
-        **battery_options(args, base.width),
+        **task_options(args, base.width),
     )
     tasks = dynamic_tasks(maps, args.seed, cfg, policies, args.runs, args.action_mask)
     results = run_dynamic_tasks(tasks, args, "patrol maps")

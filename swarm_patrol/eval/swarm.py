@@ -16,9 +16,8 @@ from swarm_patrol.eval.args import (
     SwarmArgs,
     apply_battery,
     apply_quick,
-    battery_options,
     check_burn_in,
-    zone_options,
+    task_options,
 )
 from swarm_patrol.eval.mapsets import suite_maps
 from swarm_patrol.eval.patrol import (
@@ -100,8 +99,7 @@ def run_swarm(args: SwarmArgs) -> Path:
         mode="dynamic",
         max_cycles=args.steps,
         temporal_update=args.temporal_update,
-        **zone_options(args),
-        **battery_options(args, saved.width),
+        **task_options(args, saved.width),
     )
     specs = tuple(dict.fromkeys(entries.values()))
     tasks = [

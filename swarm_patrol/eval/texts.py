@@ -228,10 +228,10 @@ def join(blocks: list[str]) -> str:
     return "\n".join(blocks)
 
 
-def battery_block(config: EnvConfig, rows: list[dict], label: Any, figure: str | None) -> list[str]:
+def battery_block(config: EnvConfig, rows: list[dict], label: Any, figure: str) -> list[str]:
     """With a battery, a section on it: per policy the drones lost (and in how many
-    episodes) and the mean share of drones on station, from the episode rows; nothing
-    without."""
+    episodes), the mean share of drones on station and of steps with none, from the
+    episode rows, and the ``figure``; nothing without."""
     battery = config.battery
     if battery is None:
         return []
@@ -254,7 +254,4 @@ def battery_block(config: EnvConfig, rows: list[dict], label: Any, figure: str |
     )
     headers = ("policy", "drones lost", "episodes with a loss", "share on station",
                "steps with none on station")  # fmt: skip
-    blocks = [text + markdown_table(headers, table)]
-    if figure is not None:
-        blocks.append(f"![coverage and batteries]({figure})\n")
-    return blocks
+    return [text + markdown_table(headers, table), f"![coverage and batteries]({figure})\n"]

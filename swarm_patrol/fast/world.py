@@ -260,7 +260,7 @@ class FastWorld:
                 the spare buffer (the one before the last), so that views of earlier
                 masks stay as they were.
         """
-        lost_before = self.lost.copy()
+        lost_before = None if self.config.battery is None else self.lost.copy()
         mask_in = mask_out = self.mask
         if self.flags[kn.DYNAMIC]:
             # Never in place: the update loop vectorises only on distinct arrays, so the
@@ -300,14 +300,15 @@ class FastWorld:
             if not new_mask:
                 self._spare_mask = mask_in
 
-    def _penalise(self, lost_before: np.ndarray) -> None:
-        """Each newly lost drone's penalty; no reward for a drone lost before the step."""
-        battery = self.config.battery
-        if battery is None:
+    def _penalise(self, lost_before: np.ndarray | None) -> None:
+        """Each newly lost drone's penalty; no reward for a drone lost before the step
+        (``lost_before`` None: no battery, nothing to do)."""
+        if lost_before is None:
             return
+        penalty = self.config.reward_scale * self.config.battery.lost_penalty
         reward = self.values[..., 4]
         reward[lost_before] = 0.0  # out of the episode, as SwarmPatrolEnv gives it no reward
-        reward -= self.config.reward_scale * battery.lost_penalty * (self.lost & ~lost_before)
+        reward -= penalty * (self.lost & ~lost_before)
 
     def close(self) -> None:
         """Stop the worker threads (if any)."""

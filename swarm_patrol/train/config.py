@@ -70,8 +70,9 @@ class TeacherConfig:
     probability teacher_prob (a roll-in, training only). Static mode: 'optimum' flies to
     the map's exact K = teacher_lattice optimum and then climbs; 'greedy' is the one-step
     lookahead. With a battery: 'return' takes a drone home when its battery holds no more
-    than the way home plus a margin and keeps it charging until full (the baselines'
-    return rule). The policy is still the network alone."""
+    than the way home over teacher_prob plus a margin and keeps it charging until full
+    (the baselines' return rule, swarm_patrol.teacher.ReturnTeacher). The policy is still
+    the network alone."""
     prob: Annotated[float, _flag("teacher-prob")] = 0.3
     """Probability that a drone follows the teacher at a step."""
     lattice: Annotated[int, _flag("teacher-lattice")] = 8
