@@ -47,6 +47,8 @@ COMMANDS = {
     "zones_n4": "python -m evaluation.swarm --policy models/zones_n4/policy.pt --maps 50 "
     "--n-drones 4 --no-fly 3 --compare zigzag greedy --families blobs roads parcels points "
     "outlines terrain mixture rasters --workers 2 --out results/zones_n4",
+    "battery_n4": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
+    "--maps 50 --n-drones 4 --battery --compare zigzag greedy --workers 2 --out results/battery_n4",
     "gzip": "gzip -9 -kf results/static/runs.csv  # the per-run table, kept as runs.csv.gz",
     "gif": "python -m evaluation.compare --results results --gif  # a four-drone patrol",
     "page": "python -m evaluation.compare --results results",
@@ -324,6 +326,49 @@ def _zones(results: Path) -> list[str]:
     ]
 
 
+#: Issue 30's target for the battery policy: below greedy (which comes home to charge) by
+#: this much, with no drone lost in any episode.
+BATTERY_TARGET = 0.10
+
+
+def _batteries(results: Path) -> list[str]:
+    """Four drones with batteries: the shipped four-drone policy and the baselines, each
+    with the return rule."""
+    episodes = _rows(results / "battery_n4" / "episodes.csv")
+    policies = list(dict.fromkeys(r["policy"] for r in episodes))
+    table = []
+    for policy in policies:
+        mine = [r for r in episodes if r["policy"] == policy]
+        s = sum(float(r["mean_S"]) for r in mine) / len(mine)
+        lost = sum(int(r["lost"]) for r in mine)
+        with_loss = sum(1 for r in mine if int(r["lost"]))
+        on_station = sum(float(r["on_station"]) for r in mine) / len(mine)
+        none = sum(float(r["none_on_station"]) for r in mine) / len(mine)
+        table.append([policy, s, lost, f"{with_loss} of {len(mine)}", on_station, none])
+    s = {row[0]: row[1] for row in table}
+    margin = 1 - s[policies[0]] / s["greedy"]
+    verdict = _verdict(margin, BATTERY_TARGET, True)
+    if table[0][2]:
+        verdict = f"missed: {table[0][2]} drones lost"
+    headers = ["policy", "mean S", "drones lost", "episodes with a loss", "share on station",
+               "steps with none on station"]  # fmt: skip
+    return [
+        "## Four drones with batteries and one charging base\n",
+        "50 test maps (drawn from the policy's four training families, as its saved "
+        "config draws them), four drones, one 5,000-step episode each (three battery cycles), "
+        "every drone starting full; one base at the middle of the low-y edge; "
+        "docs/batteries.md's defaults (20 minutes of hover at 2 s a step, 30 minutes to "
+        "charge). Every policy flies with the same return rule: a drone comes home when "
+        "its battery holds the way home plus a margin, or, in its first flight, when its "
+        "turn in the relay comes, and charges full. The policy is `models/dynamic_n4_shared`"
+        " on station. Target: mean S 10% below greedy's, no drone ever lost. "
+        f"The policy is {margin:.1%} below greedy: {verdict}.\n",
+        markdown_table(headers, table),
+        "\n![coverage and the batteries on the first map](battery_n4/batteries.png)\n",
+        f"[battery_n4/report.md](battery_n4/report.md) · `{COMMANDS['battery_n4']}`\n",
+    ]
+
+
 PATROL_TITLE = "Patrolling, one drone (paper Fig. 7), resolution-aware update (default)"
 GIF_NAME = "patrol_4_drones_shared.gif"
 
@@ -367,6 +412,7 @@ def main(args: Args) -> Path:
         *_swarm(results),
         *_swarm_families(results),
         *_zones(results),
+        *_batteries(results),
         HOW,
         "## Regenerate\n",
         "```bash\n" + "\n".join(COMMANDS.values()) + "\n```\n",

@@ -1,13 +1,15 @@
-"""The baselines' return rule for drones with batteries (docs/batteries.md).
+"""The return rule for drones with batteries (docs/batteries.md).
 
-:class:`ReturnToBase` wraps a baseline (greedy or zig-zag; :func:`swarm_patrol.baselines.
-make_baseline` wraps them whenever the env has a battery). Each drone flies its
-baseline's actions until its battery holds no more than the way home costs plus a
-margin; it then turns to the nearest heading that is a multiple of 90 degrees, flies to
-the nearest base by the move that brings it closest, descends to the lowest altitude,
-charges until full, and hands back to its baseline. At such a heading the moves run along
-the axes, and a drone gets within the default charging radius (sqrt(2) steps) of any
-base, even one on the area's edge or in a corner, where moves beyond the edge are blocked.
+:class:`ReturnRule` decides which drones fly home; :class:`ReturnToBase` wraps a policy
+with it (:func:`swarm_patrol.baselines.make_baseline` wraps greedy and zig-zag, and the
+suites every checkpoint policy, whenever the env has a battery). Each drone flies its
+policy's actions until its battery holds no more than the way home costs plus a margin,
+or, in its first flight, until its turn in the relay comes. It then turns to the nearest
+heading that is a multiple of 90 degrees, flies to the nearest base by the move that
+brings it closest, descends to the lowest altitude, charges until full, and hands back to
+its policy. At such a heading the moves run along the axes, and a drone gets within the
+default charging radius (sqrt(2) steps) of any base, even one on the area's edge or in a
+corner, where moves beyond the edge are blocked.
 
 The way home is estimated from above: the turns, ``ceil(|dx| / delta) + ceil(|dy| /
 delta)`` moves at ``move_cost`` each, and one hover's cost per step down. The rule flies
@@ -29,20 +31,80 @@ from swarm_patrol.core.kinematics import Action, DroneStates, Lattice
 RETURN_MARGIN = 0.03
 
 
-class ReturnToBase:
-    """A baseline whose drones come home to charge.
+class ReturnRule:
+    """Which drones fly home, step by step, for E copies of N drones (arrays).
+
+    A drone flies home when its battery holds no more than :func:`way_home` plus
+    ``margin``, and stays until it has charged full. The relay staggers the cycles: drone
+    ``i > 0`` of ``N`` also ends its first flight (the one before it first charges) once it
+    has spent ``i / N`` of a full charge, so that drones that start together come back in
+    turns, a ``1 / N`` of a battery apart, and afterwards each flies until its way home
+    calls it back. Flight and charge take about the same time for every drone, so the
+    turns last.
 
     Args:
-        policy: the baseline (``policy(observations, infos)``, ``reset(seed)``).
-        env: the environment (its ``episode_config`` has the battery, and its lattice).
+        config: the environment's config (with a battery).
+        lattice: its lattice.
+        margin: battery share kept beyond the estimated way home.
+    """
+
+    def __init__(self, config: EnvConfig, lattice: Lattice, margin: float = RETURN_MARGIN) -> None:
+        if config.battery is None:
+            raise ValueError("the return rule needs an env with a battery (EnvConfig.battery)")
+        self.config, self.lattice, self.margin = config, lattice, margin
+        self.homing: np.ndarray | None = None  # (E, N) bool
+        self._first_flight: np.ndarray | None = None  # (E, N) bool: not charged yet
+        self._relay_level: np.ndarray | None = None  # (E, N): where the first flight ends
+
+    def reset(self) -> None:
+        """Forget the drones: the next :meth:`update` starts new episodes."""
+        self.homing = self._first_flight = self._relay_level = None
+
+    def update(self, infos: Mapping[str, Any]) -> np.ndarray:
+        """``(E, N)`` bool, the drones flying home now, from batched infos (``state``,
+        ``battery``, ``charging``, ``lost``) of the step the actions are chosen at."""
+        level = np.asarray(infos["battery"], dtype=float)
+        charging, lost = np.asarray(infos["charging"], bool), np.asarray(infos["lost"], bool)
+        if self.homing is None:
+            n = level.shape[-1]
+            spend = np.arange(n) / n
+            self.homing = np.zeros(level.shape, bool)
+            self._first_flight = np.ones(level.shape, bool)
+            self._relay_level = np.where(spend > 0, level - spend, -np.inf)
+        self.homing &= ~(charging & (level >= 1.0))
+        self._first_flight &= ~charging
+        states = np.asarray(infos["state"], dtype=float)
+        low = level <= way_home(states, self.config, self.lattice) + self.margin
+        relay = self._first_flight & (level <= self._relay_level)
+        self.homing |= ~lost & (low | relay)
+        return self.homing
+
+    def choose(self, proposed: np.ndarray, infos: Mapping[str, Any]) -> np.ndarray:
+        """``proposed`` actions ``(E, N)`` with each homing drone's replaced by
+        :func:`homeward` (within the infos' ``action_mask``, where they hold one)."""
+        homing = self.update(infos)
+        if not homing.any():
+            return proposed
+        states = np.asarray(infos["state"], dtype=float)
+        home = homeward(states, self.config, self.lattice, infos.get("action_mask"))
+        return np.where(homing, home, proposed)
+
+
+class ReturnToBase:
+    """A policy whose drones come home to charge (:class:`ReturnRule`).
+
+    Args:
+        policy: the policy flown on station (``policy(observations, infos)``; its
+            ``reset(seed)``, where it has one): a baseline or a checkpoint policy.
+        env: the environment (its ``config`` has the battery; its ``lattice``).
         margin: battery share kept beyond the estimated way home.
     """
 
     def __init__(self, policy: Any, env: Any, margin: float = RETURN_MARGIN) -> None:
         if env.config.battery is None:
             raise ValueError("ReturnToBase needs an env with a battery (EnvConfig.battery)")
-        self.policy, self.env, self.margin = policy, env, margin
-        self._homing: set[str] = set()
+        self.policy, self.env = policy, env
+        self.rule = ReturnRule(env.config, env.lattice, margin)
 
     def __getattr__(self, name: str) -> Any:  # the baseline's own attributes (sweeps, ...)
         policy = self.__dict__.get("policy")
@@ -51,36 +113,54 @@ class ReturnToBase:
         return getattr(policy, name)
 
     def reset(self, seed: int | None = None) -> None:
-        self.policy.reset(seed)
-        self._homing = set()
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset(seed)
+        self.rule.reset()
 
     def __call__(
         self, observations: Mapping[str, Any], infos: Mapping[str, Mapping[str, Any]]
     ) -> dict[str, int]:
-        for agent in observations:
-            info = infos[agent]
-            if agent in self._homing and info["charging"] and info["battery"] >= 1.0:
-                self._homing.discard(agent)
-            elif not info["lost"] and info["battery"] <= self.way_home(info) + self.margin:
-                self._homing.add(agent)
-        out = {a: o for a, o in observations.items() if a not in self._homing}
+        agents = list(self.env.possible_agents)
+        batch = _batched_infos(infos, agents)
+        homing = self.rule.update(batch)[0]
+        out = {a: o for a, o in observations.items() if not homing[agents.index(a)]}
         chosen = dict(self.policy(out, infos)) if out else {}
-        for agent in observations:
-            if agent in self._homing:
-                chosen[agent] = self.homeward(infos[agent])
+        if homing.any():
+            mask = batch.get("action_mask")
+            home = homeward(batch["state"], self.rule.config, self.rule.lattice, mask)
+            for i, agent in enumerate(agents):
+                if agent in observations and homing[i]:
+                    chosen[agent] = int(home[0, i])
         return chosen
 
     def way_home(self, info: Mapping[str, Any]) -> float:
         """Upper estimate of the battery share the way home and down costs."""
         state = np.asarray(info["state"], dtype=float)[None]
-        return float(way_home(state, self.env.episode_config, self.env.lattice)[0])
+        return float(way_home(state, self.env.config, self.env.lattice)[0])
 
     def homeward(self, info: Mapping[str, Any]) -> int:
         """The next action home (:func:`homeward`)."""
         state = np.asarray(info["state"], dtype=float)[None]
         mask = info.get("action_mask")
         mask = None if mask is None else np.asarray(mask)[None]
-        return int(homeward(state, self.env.episode_config, self.env.lattice, mask)[0])
+        return int(homeward(state, self.env.config, self.env.lattice, mask)[0])
+
+
+def _batched_infos(infos: Mapping[str, Mapping[str, Any]], agents: list[str]) -> dict[str, Any]:
+    """One env's per-agent infos as a batch of one copy ``(1, N, ...)``, for
+    :class:`ReturnRule`; a drone without infos (lost, out of the env) counts as lost."""
+    present = [infos.get(a) for a in agents]
+    out = {
+        "state": np.array([[np.zeros(6) if i is None else i["state"] for i in present]], float),
+        "battery": np.array([[0.0 if i is None else i["battery"] for i in present]]),
+        "charging": np.array([[i is not None and bool(i["charging"]) for i in present]]),
+        "lost": np.array([[i is None or bool(i["lost"]) for i in present]]),
+    }
+    masks = [None if i is None else i.get("action_mask") for i in present]
+    if all(m is not None for m in masks):
+        out["action_mask"] = np.array([masks])
+    return out
 
 
 def _nearest_base(states: np.ndarray, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -58,6 +58,11 @@ def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
             {"policy": "policy (policy.pt)", "in_no_fly": inside},
             {"policy": "greedy", "in_no_fly": 5},
         ])  # fmt: skip
+    _write(root / "battery_n4" / "episodes.csv", [
+        {"policy": p, "mean_S": v, "lost": lost, "on_station": 0.4, "none_on_station": 0.1}
+        for p, v, lost in (("policy", 0.6, 0), ("policy", 0.7, 1), ("zigzag", 0.9, 0),
+                           ("zigzag", 0.9, 0), ("greedy", 0.7, 0), ("greedy", 0.8, 0))
+    ])  # fmt: skip
     _write(root / "swarm" / "summary.csv", [
         {"n_drones": n, "policy": p, "mean_S": s / n}
         for n in (1, 2, 4, 8) for p, s in (("policy", 0.8), ("greedy", 0.9))
@@ -100,6 +105,9 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     assert "| 1 | held-out | 0.3500 | 0.6000 | 0.8000 | 0.4167 | terrain 41.7% | 0 | met |" in text
     assert "| 4 | held-out | 0.3500 | 0.6000 | 0.8000 | 0.4167 | terrain 41.7% | 2 | missed: " \
         "2 states inside a zone |" in text  # fmt: skip
+    # Batteries: policy 0.65 is 1 - 0.65/0.75 = 13.3% below greedy, but lost a drone.
+    assert "| policy | 0.6500 | 1 | 1 of 2 | 0.4000 | 0.1000 |" in text
+    assert "The policy is 13.3% below greedy: missed: 1 drones lost." in text
 
 
 def test_a_missed_patrol_target_says_by_how_much(tmp_path: Path) -> None:

@@ -198,9 +198,16 @@ def battery_figure(
 
     figure = Figure(figsize=(10, 5.4), dpi=100)
     top, bottom = figure.subplots(2, 1, sharex=True, height_ratios=(3, 2))
+    # Block means keep the curves readable (and the file small) over thousands of steps.
+    block = max(1, len(next(iter(scores.values()))) // 250)
     for name, score in scores.items():
-        top.plot(score, label=name, linewidth=1)
-    top.set_ylabel("coverage score S_t (lower is better)")
+        score = np.asarray(score)
+        cut = len(score) // block * block
+        means = score[:cut].reshape(-1, block).mean(axis=1)
+        top.plot(np.arange(len(means)) * block + (block - 1) / 2, means, label=name, linewidth=1)
+    top.set_ylabel(
+        "coverage score S_t (lower is better)" if block == 1 else f"S_t, mean of {block} steps"
+    )
     top.set_title(f"map {map_seed}: coverage, and {label}'s batteries", fontsize=10)
     top.legend(fontsize=8)
     for i in range(levels.shape[1]):

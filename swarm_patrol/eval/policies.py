@@ -71,7 +71,9 @@ def load_checkpoint_policy(path: str | os.PathLike[str]) -> Any:
 
 
 def make_policy(spec: str, env: Any, seed: int, n_drones: int = 1) -> Any:
-    """A baseline by name, or a checkpoint policy by path ('{n}' replaced by N).
+    """A baseline by name, or a checkpoint policy by path ('{n}' replaced by N); with a
+    battery in ``env``, either comes home to charge (:class:`swarm_patrol.recharge.
+    ReturnToBase`).
 
     Raises:
         ValueError: If ``spec`` is neither a baseline nor an existing path.
@@ -88,9 +90,21 @@ def make_policy(spec: str, env: Any, seed: int, n_drones: int = 1) -> Any:
         from swarm_patrol.integrations.rllib import RLlibPolicy, module_path
 
         if module_path(path, "shared").is_dir():
-            return RLlibPolicy(path)
-        return RLlibPolicy(path, {f"drone_{i}": f"drone_{i}" for i in range(n_drones)})
-    return load_checkpoint_policy(path)
+            policy = RLlibPolicy(path)
+        else:
+            policy = RLlibPolicy(path, {f"drone_{i}": f"drone_{i}" for i in range(n_drones)})
+    else:
+        policy = load_checkpoint_policy(path)
+    return _coming_home(policy, env)
+
+
+def _coming_home(policy: Any, env: Any) -> Any:
+    """``policy`` with the return rule where ``env`` has a battery (as the baselines fly)."""
+    if env is None or env.config.battery is None:
+        return policy
+    from swarm_patrol.recharge import ReturnToBase
+
+    return ReturnToBase(policy, env)
 
 
 def check_policy_spec(spec: str) -> None:

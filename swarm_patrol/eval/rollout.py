@@ -261,6 +261,20 @@ def _network_chooser(network: Policy, action_mask: bool) -> _Chooser:
     return choose
 
 
+def _coming_home(choose: _Chooser, batch: Any, action_mask: bool) -> _Chooser:
+    """``choose`` with the return rule of :class:`swarm_patrol.recharge.ReturnToBase`, for
+    every copy at once (run_episode's policy is wrapped in it, so the two agree)."""
+    from swarm_patrol.recharge import ReturnRule
+
+    rule = ReturnRule(batch.config, batch.lattice)
+
+    def choose_home(obs: np.ndarray, infos: Mapping[str, Any]) -> np.ndarray:
+        seen = infos if action_mask else {k: v for k, v in infos.items() if k != "action_mask"}
+        return rule.choose(choose(obs, infos), seen)
+
+    return choose_home
+
+
 def _copy_chooser(
     spec: str, batch: Any, relevance_maps: Sequence[np.ndarray], seeds: Sequence[int],
     action_mask: bool,
@@ -377,6 +391,9 @@ def _start(
     batch = BatchedSwarmPatrol(len(seeds), config=config, threads=1)
     obs, infos = batch.reset(seed=[int(s) for s in seeds], options=episodes)
     if network is not None:
-        return batch, obs, infos, _network_chooser(network, action_mask)
+        choose = _network_chooser(network, action_mask)
+        if config.battery is not None:
+            choose = _coming_home(choose, batch, action_mask)
+        return batch, obs, infos, choose
     maps = episodes["relevance_map"]
     return batch, obs, infos, _copy_chooser(policy, batch, maps, seeds, action_mask)
