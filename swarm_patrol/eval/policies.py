@@ -86,6 +86,10 @@ def make_policy(spec: str, env: Any, seed: int, n_drones: int = 1) -> Any:
             f"policy {spec!r} is neither a baseline ({', '.join(BASELINES)}) nor an existing "
             f"checkpoint path ({path!r})"
         )
+    if (Path(path) / "benchmarl.json").is_file():  # a BenchMARL snapshot folder
+        from swarm_patrol.integrations.benchmarl_peer import BenchMARLPolicy
+
+        return _coming_home(BenchMARLPolicy(path), env)
     if (Path(path) / "learner_group").is_dir():  # an RLlib algorithm checkpoint
         from swarm_patrol.integrations.rllib import RLlibPolicy, module_path
 

@@ -120,10 +120,18 @@ def make_torchrl_env(
     )
 
 
+class _ContiguousPermute(PermuteTransform):
+    """A ``PermuteTransform`` whose output is contiguous: QMIX's mixer reads the drones'
+    observations as its state with ``view``, which fails on a permuted tensor."""
+
+    def _apply_transform(self, observation: Any) -> Any:
+        return super()._apply_transform(observation).contiguous()
+
+
 def channels_last(group: str = GROUP) -> Transform:
     """Observations ``(…, C, H, W)`` to ``(…, H, W, C)``, the layout of BenchMARL's CNN."""
     key = (group, "observation")
-    return PermuteTransform(dims=(-2, -1, -3), in_keys=[key], out_keys=[key])
+    return _ContiguousPermute(dims=(-2, -1, -3), in_keys=[key], out_keys=[key])
 
 
 def _keep_only(spec: Composite, groups: list[str], key: str) -> Composite | None:

@@ -1,5 +1,6 @@
 """swarm_patrol's BenchMARL tasks: the wrapped env's specs, the task's config checks, and
-short IQL and MAPPO runs of ``examples/benchmarl_patrol.py``."""
+short IQL and MAPPO runs of ``examples/benchmarl_patrol.py``, and wall-clock peers
+(``swarm_patrol.integrations.benchmarl_peer``): their snapshots and how they fly."""
 
 from __future__ import annotations
 
@@ -102,3 +103,157 @@ def test_a_short_benchmarl_run_gives_finite_figures(algorithm: str) -> None:
     assert len(result) == 6 and all(math.isfinite(value) for value in result.values())
     assert result[f"{algorithm}_masked_actions"] == 0.0  # the policies obey the env's mask
     assert 0.0 < result[f"{algorithm}_eval_coverage"] <= 1.0
+
+
+# Wall-clock peers (swarm_patrol.integrations.benchmarl_peer): tiny runs of a few seconds.
+
+PEER_TASK = {"n_drones": 2, "mode": "dynamic", "max_cycles": 8, "observe_others": True}
+MARKS = (0.02, 0.04)  # minutes: 1.2 s and 2.4 s of training
+QUICK = {  # one optimizer step of 8 frames per batch of 2 env copies (the defaults take minutes)
+    "off_policy_n_optimizer_steps": 1,
+    "off_policy_train_batch_size": 8,
+    "on_policy_n_minibatch_iters": 1,
+    "on_policy_minibatch_size": 8,
+    "on_policy_n_envs_per_worker": 2,
+    "off_policy_n_envs_per_worker": 2,
+}
+
+
+@pytest.fixture(scope="module", params=["iql", "mappo"])
+def peer(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
+    """(algorithm, out, snapshot folders) of one tiny peer run, with the example's small CNN."""
+    require("benchmarl")
+    from swarm_patrol.integrations.benchmarl_peer import train_for_minutes
+
+    out = tmp_path_factory.mktemp(f"peer_{request.param}")
+    folders = train_for_minutes(
+        PEER_TASK, request.param, list(MARKS), out, seed=0, frames_per_batch=8,
+        model_config=load_example("benchmarl_patrol").small_cnn(), experiment_overrides=QUICK,
+    )  # fmt: skip
+    return request.param, out, folders
+
+
+def test_a_peer_saves_a_snapshot_at_each_mark(peer) -> None:
+    import csv
+    import json
+
+    algorithm, out, folders = peer
+    assert folders == [out / "snapshots" / "m0.02", out / "snapshots" / "m0.04"]
+    assert all((f / "policy.pt").is_file() and (f / "benchmarl.json").is_file() for f in folders)
+    with (out / "progress.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert [row["minutes_mark"] for row in rows] == ["0.02", "0.04"]
+    minutes, frames = [float(r["minutes"]) for r in rows], [int(r["frames"]) for r in rows]
+    assert all(m >= mark for m, mark in zip(minutes, MARKS, strict=True))
+    assert 0 < frames[0] < frames[1] and minutes[0] < minutes[1]
+    record = json.loads((folders[1] / "benchmarl.json").read_text())
+    assert (record["algorithm"], record["task_config"], record["seed"]) == (algorithm, PEER_TASK, 0)
+    assert (record["frames"], record["minutes"]) == (frames[1], pytest.approx(minutes[1], abs=1e-5))
+    assert {"benchmarl", "torchrl", "tensordict", "torch"} <= set(record["versions"])
+    assert record["experiment_config"]["loggers"] == ["csv"]
+    assert not record["experiment_config"]["evaluation"]
+    assert not list(folders[1].glob("*.tmp"))  # written atomically
+
+
+class _MaskChecker:
+    """Flies ``policy`` with each drone's favourite action also forbidden, and checks that
+    both choices (under the env's mask, then the narrower one) are allowed ones."""
+
+    def __init__(self, policy) -> None:
+        self.policy, self.steps = policy, 0
+
+    def __call__(self, observations, infos):
+        import numpy as np
+
+        free = self.policy(observations, infos)
+        narrowed = {}
+        for agent, info in infos.items():
+            mask = np.asarray(info["action_mask"], dtype=bool)
+            assert mask[free[agent]] and isinstance(free[agent], int)
+            if mask.sum() > 1:
+                mask = mask.copy()
+                mask[free[agent]] = False
+            narrowed[agent] = {**info, "action_mask": mask}
+        chosen = self.policy(observations, narrowed)
+        assert all(narrowed[a]["action_mask"][chosen[a]] for a in chosen)
+        assert all(chosen[a] != free[a] or narrowed[a]["action_mask"].sum() == 1 for a in chosen)
+        self.steps += 1
+        return chosen
+
+
+def test_a_snapshot_flies_as_a_policy_within_the_mask(peer) -> None:
+    import numpy as np
+
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.core.maps import random_relevance_map
+    from swarm_patrol.env import SwarmPatrolEnv
+    from swarm_patrol.eval.policies import make_policy, observed_as
+    from swarm_patrol.eval.rollout import run_episode, run_episodes, start_states
+    from swarm_patrol.integrations.benchmarl_peer import BenchMARLPolicy
+
+    algorithm, _, folders = peer
+    config = EnvConfig.from_dict(PEER_TASK)
+    env = SwarmPatrolEnv(config=config)
+    policy = make_policy(str(folders[-1]), env, 0, 2)
+    assert isinstance(policy, BenchMARLPolicy) and policy.algorithm == algorithm
+    assert policy.env_config == PEER_TASK
+    assert observed_as(EnvConfig(n_drones=2), policy.env_config).observe_others
+    checker = _MaskChecker(policy)
+    relevance, start = random_relevance_map(config.map_shape, 5), start_states(0, 5, 0, config)
+    episode = run_episode(env, checker, relevance, start, seed=0)
+    assert checker.steps == len(episode.actions) == 8
+    # Deterministic, and the suites' batched runner (a spec, made per copy) flies it alike.
+    plain = run_episode(env, policy, relevance, start, seed=0)
+    batched = run_episodes(config, str(folders[-1]), [relevance], [start], [0])[0]
+    assert np.array_equal(batched.actions, plain.actions)
+    blind = SwarmPatrolEnv(config=config.replace(observe_others=False))
+    with pytest.raises(ValueError, match="its own view"):
+        policy(*blind.reset(seed=0))
+
+
+def test_a_peer_refuses_an_unknown_algorithm(tmp_path: Path) -> None:
+    require("benchmarl")
+    from swarm_patrol.integrations.benchmarl_peer import train_for_minutes
+
+    with pytest.raises(ValueError, match=r"one of \['ippo', 'iql', 'mappo', 'qmix', 'vdn'\]"):
+        train_for_minutes(PEER_TASK, "dqn", [0.01], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_peer_config_changes_only_what_the_budget_needs(tmp_path: Path) -> None:
+    require("benchmarl")
+    import dataclasses
+
+    from benchmarl.experiment import ExperimentConfig
+
+    from swarm_patrol.integrations.benchmarl_peer import peer_config
+
+    config = peer_config("iql", PEER_TASK, tmp_path, frames_per_batch=40)
+    defaults = ExperimentConfig.get_from_yaml()
+    changed = {
+        f.name for f in dataclasses.fields(config)
+        if getattr(config, f.name) != getattr(defaults, f.name)
+    }  # fmt: skip
+    assert changed == {
+        "loggers", "save_folder", "evaluation", "max_n_frames", "exploration_anneal_frames",
+        "off_policy_memory_size", "on_policy_collected_frames_per_batch",
+        "off_policy_collected_frames_per_batch",
+    }  # fmt: skip
+    assert config.exploration_anneal_frames == defaults.get_exploration_anneal_frames(False)
+    assert config.off_policy_collected_frames_per_batch == 40 and config.loggers == ["csv"]
+    with pytest.raises(TypeError, match="not ExperimentConfig fields"):
+        peer_config("iql", PEER_TASK, tmp_path, overrides={"n_frames": 1})
+
+
+def test_a_damaged_snapshot_gives_a_clear_error(peer, tmp_path: Path) -> None:
+    import shutil
+
+    from swarm_patrol.integrations.benchmarl_peer import BenchMARLPolicy
+
+    folder = shutil.copytree(peer[2][0], tmp_path / "damaged")
+    (folder / "policy.pt").write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match=r"policy\.pt: cannot read the policy weights"):
+        BenchMARLPolicy(folder)
+    (folder / "policy.pt").unlink()
+    with pytest.raises(ValueError, match=r"has no policy\.pt"):
+        BenchMARLPolicy(folder)

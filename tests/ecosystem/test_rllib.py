@@ -55,3 +55,30 @@ def test_one_rllib_iteration_checkpoints_and_evaluates(
         )
     )
     assert (report / "report.md").is_file()
+
+
+@pytest.mark.parametrize("algorithm", ["ppo", "dqn"])
+def test_an_rllib_peer_keeps_a_checkpoint_at_each_mark(algorithm: str, tmp_path: Path) -> None:
+    """The peers' trainer (swarm_patrol.integrations.rllib_peer): one snapshot per mark,
+    taken at the first iteration end after it, each loadable by the suites."""
+    require("ray.rllib")
+    from swarm_patrol.env import SwarmPatrolEnv
+    from swarm_patrol.eval.peers import read_progress
+    from swarm_patrol.eval.policies import make_policy
+    from swarm_patrol.integrations.rllib import RLlibPolicy
+    from swarm_patrol.integrations.rllib_peer import train_for_minutes
+
+    task = {"n_drones": 2, "mode": "dynamic", "max_cycles": 16, "observe_others": True}
+    folders = train_for_minutes(task, algorithm, [0.001, 0.002], tmp_path, frames_per_batch=64)
+    assert [f.name for f in folders] == ["m0.001", "m0.002"]
+    rows = read_progress(tmp_path)
+    assert [r["minutes_mark"] for r in rows] == [0.001, 0.002]
+    assert all(r["minutes"] >= r["minutes_mark"] for r in rows)
+    env = SwarmPatrolEnv(**task)
+    policy = make_policy(str(folders[-1]), env, 0, 2)
+    assert isinstance(policy, RLlibPolicy)
+    observations, _ = env.reset(seed=0)
+    actions = policy(observations)
+    assert set(actions) == set(env.agents) and all(0 <= a < 12 for a in actions.values())
+    with pytest.raises(ValueError, match="choose from"):
+        train_for_minutes(task, "a2c", [1.0], tmp_path / "bad")

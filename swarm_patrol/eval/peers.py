@@ -1,0 +1,313 @@
+"""Peers' learners on our tasks at the same wall-clock budget (``python -m evaluation.peers``).
+
+A *peer* is one library's learner (ours, BenchMARL's, RLlib's) trained on one of
+:data:`PEER_TASKS` for a wall-clock budget on this machine, one run at a time. A run takes
+a snapshot of its policy at each *mark* (minutes of training since its setup ended) and
+stops after the last; the suites then fly every snapshot on the same test maps, through
+the same policy interface. A run's folder::
+
+    <out>/runs/<task>/<peer>/
+        progress.csv               a row per snapshot: its mark, the minutes and the frames
+                                   (agent-steps for ours, env frames for the others) it
+                                   was taken at
+        versions.json              the packages the run used
+        snapshots/m<mark>/         the snapshot (:func:`snapshot_spec` names what the suites load)
+        snapshots/m<mark>/eval/    the suite's report on it
+
+Ours is the shipped recipe of the task, on the machine's cores, with its own selection:
+a snapshot is the run's ``best.pt`` so far, chosen on validation maps (disjoint from the
+test maps), whose cost is inside its minutes. The other libraries' snapshots are their
+policy at the mark.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import importlib.metadata
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from swarm_patrol.reporting import write_text_atomic
+
+#: The training families of the shipped policies (docs/maps.md); the suites draw the test
+#: maps from them.
+TRAINING_FAMILIES = ["blobs", "roads", "parcels", "points"]
+
+_VIEW = {
+    "mode": "dynamic",
+    "max_cycles": 128,
+    "obs_pixel": 2.0,
+    "reward": "coverage",
+    "reward_scale": 100.0,
+    "map_family": TRAINING_FAMILIES,
+    "observe_base": True,
+    "observe_camera": True,
+}
+
+#: The tasks, as EnvConfig keywords: the env of the shipped recipes (their view, reward and
+#: 128-step training episodes), so that every learner sees the same observation and reward.
+PEER_TASKS: dict[str, dict[str, Any]] = {
+    "n4": {**_VIEW, "n_drones": 4, "observe_others": True},
+    "n1": {**_VIEW, "n_drones": 1},
+}
+
+#: Packages whose versions a run records.
+PACKAGES = ("swarm_patrol", "torch", "numpy", "numba", "pettingzoo", "gymnasium",
+            "benchmarl", "torchrl", "tensordict", "ray")  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class Peer:
+    """One learner of the comparison.
+
+    Attributes:
+        name: its name on the command line and in the tables.
+        library: ``"ours"``, ``"benchmarl"`` or ``"rllib"`` (each trains in its own venv).
+        algorithm: the library's name for it.
+        about: its configuration, as the results page states it.
+        recipes: ours only: the recipe per task (a task without one is not run).
+        overrides: ours only: TrainConfig fields changed from the recipe.
+    """
+
+    name: str
+    library: str
+    algorithm: str
+    about: str
+    recipes: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def runs_on(self, task: str) -> bool:
+        """Whether this peer has a configuration for ``task``."""
+        return self.library != "ours" or task in self.recipes
+
+
+#: The Double DQN recipes trained on blob maps with another view: these give them the task's.
+_FAMILIES_ENV = {
+    "env_config": "training/configs/wide_view_coverage_families.json",
+    "observe_base": True,
+    "observe_camera": True,
+}
+_BENCHMARL = "BenchMARL's defaults (ExperimentConfig, the algorithm's and CnnConfig's YAML)"
+_RLLIB = "RLlib's defaults, one module shared by the drones (swarm_patrol.integrations.rllib_peer)"
+
+#: Every peer, by name.
+PEERS: dict[str, Peer] = {
+    p.name: p
+    for p in (
+        Peer("ours_pqn_shared", "ours", "pqn", "the shipped recipe (PQN, shared weights)",
+             {"n4": "swarm_families", "n1": "patrol_families"}),
+        Peer("ours_pqn_independent", "ours", "pqn", "swarm_families with independent weights",
+             {"n4": "swarm_families"}, {"weights": "independent"}),
+        Peer("ours_ddqn_shared", "ours", "ddqn", "the Double DQN recipe on the task's maps",
+             {"n4": "swarm", "n1": "patrol"}, _FAMILIES_ENV),
+        Peer("ours_ddqn_independent", "ours", "ddqn",
+             "the Double DQN recipe with independent weights on the task's maps",
+             {"n4": "swarm"}, {**_FAMILIES_ENV, "weights": "independent",
+                               "ddqn": {"replay_capacity": 50_000, "actions_per_epoch": 32}}),
+        Peer("benchmarl_iql", "benchmarl", "iql", _BENCHMARL),
+        Peer("benchmarl_vdn", "benchmarl", "vdn", _BENCHMARL),
+        Peer("benchmarl_qmix", "benchmarl", "qmix", _BENCHMARL),
+        Peer("benchmarl_mappo", "benchmarl", "mappo", _BENCHMARL),
+        Peer("benchmarl_ippo", "benchmarl", "ippo", _BENCHMARL),
+        Peer("rllib_ppo", "rllib", "ppo", _RLLIB),
+        Peer("rllib_dqn", "rllib", "dqn", _RLLIB),
+    )
+}  # fmt: skip
+
+
+def check_peers(names: Sequence[str], task: str) -> list[Peer]:
+    """The peers named, each checked to exist and to run on ``task``.
+
+    Raises:
+        ValueError: An unknown task or peer, or a peer without a configuration for it.
+    """
+    if task not in PEER_TASKS:
+        raise ValueError(f"unknown task {task!r}; choose from {sorted(PEER_TASKS)}")
+    unknown = [n for n in names if n not in PEERS]
+    if unknown:
+        raise ValueError(f"unknown peers {unknown}; choose from {sorted(PEERS)}")
+    missing = [n for n in names if not PEERS[n].runs_on(task)]
+    if missing:
+        raise ValueError(f"peers {missing} have no configuration for task {task!r}")
+    return [PEERS[n] for n in names]
+
+
+def check_marks(marks: Sequence[float]) -> list[float]:
+    """The marks, sorted, each a positive finite number of minutes, none twice."""
+    values = sorted(float(m) for m in marks)
+    if not values or any(not math.isfinite(m) or m <= 0 for m in values):
+        raise ValueError(f"marks must be positive finite minutes, got {list(marks)}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"marks must differ, got {list(marks)}")
+    return values
+
+
+def run_folder(out: Path, task: str, peer: str) -> Path:
+    """Where ``peer``'s run on ``task`` keeps its progress and snapshots."""
+    return Path(out) / "runs" / task / peer
+
+
+def snapshot_folder(run: Path, mark: float) -> Path:
+    """The folder of the snapshot at ``mark`` minutes."""
+    return Path(run) / "snapshots" / f"m{mark:g}"
+
+
+def snapshot_spec(peer: Peer, folder: Path) -> str:
+    """What the suites load for a snapshot (``--policy``): ours' ``policy.pt``, the folder
+    of the other libraries."""
+    return str(folder / "policy.pt") if peer.library == "ours" else str(folder)
+
+
+def read_progress(run: Path) -> list[dict[str, float]]:
+    """The rows of a run's ``progress.csv`` (none before its first snapshot)."""
+    path = Path(run) / "progress.csv"
+    if not path.is_file():
+        return []
+    with path.open(newline="") as handle:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def record_snapshot(run: Path, mark: float, minutes: float, frames: int) -> None:
+    """Add a snapshot's row to ``progress.csv`` (rewritten whole, atomically)."""
+    rows = [*read_progress(run), {"minutes_mark": mark, "minutes": minutes, "frames": frames}]
+    lines = ["minutes_mark,minutes,frames"] + [
+        f"{r['minutes_mark']:g},{r['minutes']:.6f},{int(r['frames'])}" for r in rows
+    ]
+    write_text_atomic(Path(run) / "progress.csv", "\n".join(lines) + "\n")
+
+
+def library_versions() -> dict[str, str]:
+    """This interpreter and the versions of :data:`PACKAGES` installed beside it."""
+    found = {"python": sys.version.split()[0], "executable": sys.executable}
+    for name in PACKAGES:
+        try:
+            found[name] = importlib.metadata.version(name.replace("_", "-"))
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return found
+
+
+def write_task(out: Path, task: str) -> Path:
+    """The task's EnvConfig as a JSON file the suites read (``--env-config``)."""
+    path = Path(out) / "tasks" / f"{task}.json"
+    write_text_atomic(path, json.dumps(PEER_TASKS[task], indent=2) + "\n")
+    return path
+
+
+def train_ours(
+    peer: Peer, task: str, run: Path, marks: Sequence[float], seed: int, threads: int
+) -> None:
+    """Train ``peer`` (ours) on ``task`` with its recipe until the last mark."""
+    from swarm_patrol.train import TrainConfig, train
+    from swarm_patrol.train.recipes import read_recipe
+    from swarm_patrol.train.snapshots import MinuteSnapshots
+
+    config = read_recipe(peer.recipes[task])
+    changes = {
+        **peer.overrides,
+        "seed": seed,
+        "run": {"out": str(run), "run_name": "train", "time_limit": max(marks) + 5.0,
+                "threads": threads, "progress": False},
+    }  # fmt: skip
+    config = TrainConfig.merged(config, changes)
+    snapshots = MinuteSnapshots(
+        check_marks(marks),
+        lambda mark: snapshot_folder(run, mark) / "policy.pt",
+        lambda mark, minutes, frames: record_snapshot(run, mark, minutes, frames),
+    )
+    train(config, callbacks=[snapshots])
+
+
+def suite_command(
+    task: str,
+    spec: str,
+    task_file: Path,
+    maps: int,
+    workers: int,
+    out: Path,
+    steps: int | None = None,
+) -> list[str]:
+    """The suite's arguments (after ``python -m``) that fly ``spec`` on the task's test maps
+    with no baseline beside it: the swarm suite for four drones, the patrol suite for one
+    (``steps`` per episode; None: the suite's 1,000)."""
+    n = PEER_TASKS[task]["n_drones"]
+    suite = ["evaluation.swarm", "--n-drones", str(n)] if n > 1 else ["evaluation.patrol"]
+    return [*suite, "--policy", spec, "--maps", str(maps), "--env-config", str(task_file),
+            "--workers", str(workers), "--out", str(out), "--overwrite",
+            *(() if steps is None else ("--steps", str(steps)))]  # fmt: skip
+
+
+def suite_scores(folder: Path) -> dict[str, float]:
+    """``{policy: mean S}`` from a suite's ``summary.csv`` in ``folder``."""
+    path = Path(folder) / "summary.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: the suite did not finish")
+    with path.open(newline="") as handle:
+        return {row["policy"]: float(row["mean_S"]) for row in csv.DictReader(handle)}
+
+
+def peer_rows(out: Path, task: str, peers: Sequence[Peer]) -> list[dict[str, Any]]:
+    """One row per evaluated snapshot: peer, mark, minutes, frames and the test maps'
+    mean S (the suite's main policy, its first row)."""
+    rows = []
+    for peer in peers:
+        run = run_folder(out, task, peer.name)
+        for progress in read_progress(run):
+            mark = progress["minutes_mark"]
+            scores = suite_scores(snapshot_folder(run, mark) / "eval")
+            rows.append({"peer": peer.name, **progress, "mean_S": next(iter(scores.values()))})
+    return rows
+
+
+def budget_table(
+    rows: Sequence[Mapping[str, Any]], budgets: Sequence[float], baselines: Mapping[str, float]
+) -> tuple[list[str], list[list[Any]]]:
+    """Headers and rows of the results table: each peer's mean S at each budget (its
+    snapshot at that mark), then how far below greedy it is at the last budget; the
+    baselines' mean S beneath. A budget a peer has not reached yet shows "-"."""
+    last = budgets[-1]
+    headers = ["learner", *[f"{b:g} min" for b in budgets], f"vs greedy at {last:g} min"]
+    table = []
+    for peer in dict.fromkeys(r["peer"] for r in rows):
+        score = {r["minutes_mark"]: r["mean_S"] for r in rows if r["peer"] == peer}
+        below = (
+            1 - score[last] / baselines["greedy"]
+            if last in score and "greedy" in baselines
+            else None
+        )
+        table.append([peer, *[score.get(b, "-") for b in budgets],
+                      "-" if below is None else f"{below:.1%}"])  # fmt: skip
+    for name, value in baselines.items():
+        table.append([name, *[value] * len(budgets), ""])
+    return headers, table
+
+
+def curves_figure(
+    rows: Sequence[Mapping[str, Any]], baselines: Mapping[str, float], title: str, path: Path
+) -> Path:
+    """Each peer's test-map mean S against the minutes its snapshots were taken at, with
+    the baselines as horizontal lines."""
+    from matplotlib.figure import Figure
+
+    from swarm_patrol.reporting import save_figure_atomic
+
+    figure = Figure(figsize=(7.2, 4.2), dpi=100)
+    axes = figure.subplots()
+    for peer in dict.fromkeys(r["peer"] for r in rows):
+        mine = sorted((r["minutes"], r["mean_S"]) for r in rows if r["peer"] == peer)
+        axes.plot(*zip(*mine, strict=True), marker="o", markersize=3, linewidth=1, label=peer)
+    for name, value in baselines.items():
+        axes.axhline(value, linestyle="--", linewidth=1, color="grey")
+        axes.annotate(name, (0, value), fontsize=8, color="grey", va="bottom")
+    axes.set_xlabel("minutes of training (wall clock, this machine)")
+    axes.set_ylabel("mean S on the test maps (lower is better)")
+    axes.set_title(title, fontsize=10)
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    save_figure_atomic(figure, path)
+    return Path(path)

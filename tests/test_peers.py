@@ -1,0 +1,104 @@
+"""The peers' comparison (swarm_patrol.eval.peers, python -m evaluation.peers)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from evaluation import peer_train
+from evaluation import peers as cli
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.eval import peers
+from swarm_patrol.eval.peers import PEER_TASKS, PEERS, Peer, check_marks, check_peers
+from swarm_patrol.train import TrainConfig
+from swarm_patrol.train.recipes import read_recipe
+
+
+def _differences(peer: Peer, task: str) -> dict[str, tuple]:
+    config = TrainConfig.merged(read_recipe(peer.recipes[task]), dict(peer.overrides))
+    got, want = config.make_env_config(), EnvConfig.from_dict(PEER_TASKS[task])
+    return {k: (getattr(got, k), getattr(want, k)) for k in EnvConfig.field_names()
+            if getattr(got, k) != getattr(want, k)}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", [n for n, p in PEERS.items() if p.library == "ours"])
+def test_our_peers_train_on_the_tasks_env(name: str) -> None:
+    """Our recipes see the task's observation, reward and maps; for one drone they train
+    four drones with shared weights and fly one, as the shipped patrol recipe does."""
+    peer = PEERS[name]
+    assert peer.recipes
+    for task in peer.recipes:
+        expected = {} if task == "n4" else {"n_drones": (4, 1)}
+        assert _differences(peer, task) == expected, (name, task)
+
+
+def test_bad_names_and_marks_are_refused() -> None:
+    with pytest.raises(ValueError, match="unknown task"):
+        check_peers(["ours_pqn_shared"], "n9")
+    with pytest.raises(ValueError, match="unknown peers"):
+        check_peers(["nobody"], "n4")
+    with pytest.raises(ValueError, match="no configuration for task 'n1'"):
+        check_peers(["ours_pqn_independent"], "n1")
+    assert check_marks([30, 15]) == [15.0, 30.0]
+    for bad in ([], [0], [float("nan")], [15, 15]):
+        with pytest.raises(ValueError, match="marks"):
+            check_marks(bad)
+    with pytest.raises(ValueError, match="every budget must be a mark"):
+        cli.main(cli.Args(peers=("ours_pqn_shared",), marks=(5.0,), budgets=(15.0,)))
+
+
+def _fake_run(out: Path, peer: str, scores: dict[float, float]) -> None:
+    run = peers.run_folder(out, "n4", peer)
+    for mark, score in scores.items():
+        peers.record_snapshot(run, mark, mark + 0.1, int(1000 * mark))
+        folder = peers.snapshot_folder(run, mark) / "eval"
+        folder.mkdir(parents=True)
+        (folder / "summary.csv").write_text(f"n_drones,policy,mean_S\n4,policy,{score}\n")
+    (run / "versions.json").write_text(json.dumps({"torch": "2.13.0"}))
+
+
+def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) -> None:
+    _fake_run(tmp_path, "ours_pqn_shared", {15.0: 0.5, 30.0: 0.4})
+    _fake_run(tmp_path, "benchmarl_iql", {15.0: 0.9})
+    base = tmp_path / "baselines" / "n4"
+    base.mkdir(parents=True)
+    (base / "summary.csv").write_text("n_drones,policy,mean_S\n4,greedy,0.5\n4,zigzag,0.6\n")
+    args = cli.Args(peers=("ours_pqn_shared", "benchmarl_iql"), marks=(15.0, 30.0),
+                    budgets=(15.0, 30.0), out=tmp_path, report_only=True)  # fmt: skip
+    text = cli.main(args).read_text()
+    assert "| ours_pqn_shared | 0.5000 | 0.4000 | 20.0% |" in text  # 1 - 0.4 / 0.5
+    assert "| benchmarl_iql | 0.9000 | - | - |" in text  # 30 minutes not reached yet
+    assert "| greedy | 0.5000 | 0.5000 |  |" in text
+    assert '"torch": "2.13.0"' in text and "BenchMARL's defaults" in text
+    assert (tmp_path / "curves_n4.png").stat().st_size > 0
+
+
+def test_one_of_our_peers_end_to_end(tmp_path: Path, monkeypatch) -> None:
+    """A tiny recipe of ours: trained to its mark (a snapshot at the first round end),
+    flown by the swarm suite, and on the page beside greedy and zig-zag."""
+    recipe = tmp_path / "tiny.json"
+    recipe.write_text(json.dumps({"config": {
+        "n_drones": 4, "mode": "dynamic", "num_envs": 2, "episode_length": 25,
+        "env_config": "training/configs/wide_view_coverage_families.json",
+        "observe_base": True, "observe_others": True, "observe_camera": True,
+        "ddqn": {"batch_size": 16, "learning_starts": 50, "replay_capacity": 1000},
+        "eval": {"every": 100, "maps": 1, "starts": 1, "steps": 20, "burn_in": 5},
+    }}))  # fmt: skip
+    monkeypatch.setitem(PEERS, "tiny", Peer("tiny", "ours", "ddqn", "a test", {"n4": str(recipe)}))
+    out = tmp_path / "peers"
+    peer_train.main(peer_train.Args(peer="tiny", marks=(0.0001,), out=out, threads=1))
+    run = peers.run_folder(out, "n4", "tiny")
+    assert [r["minutes_mark"] for r in peers.read_progress(run)] == [0.0001]
+    args = cli.Args(peers=("tiny",), marks=(0.0001,), budgets=(0.0001,), maps=1, steps=150,
+                    workers=1, out=out)  # fmt: skip
+    text = cli.main(args).read_text()
+    assert "| tiny |" in text and "| zigzag |" in text
+    assert (peers.snapshot_folder(run, 0.0001) / "eval" / "report.md").is_file()
+
+
+def test_a_missing_venv_says_how_to_make_it(tmp_path: Path) -> None:
+    args = cli.Args(peers=("rllib_ppo",), python_rllib=tmp_path / "none", out=tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"--python-rllib.*pip install -e \."):
+        cli.main(args)
