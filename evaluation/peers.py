@@ -142,9 +142,9 @@ def baselines(args: Args, task_file: Path) -> dict[str, float]:
     folder = args.out / "baselines" / args.task
     if not (folder / "summary.csv").is_file():
         suite = suite_command(
-            args.task, "greedy", task_file, args.maps, args.workers, folder, args.steps
+            args.task, "greedy", task_file, args.maps, args.workers, folder, args.steps, ["zigzag"]
         )
-        _run([sys.executable, "-m", *suite, "--compare", "zigzag"])
+        _run([sys.executable, "-m", *suite])
     scores = suite_scores(folder)
     return {name: scores[name] for name in ("greedy", "zigzag")}
 

@@ -95,7 +95,9 @@ def test_one_of_our_peers_end_to_end(tmp_path: Path, monkeypatch) -> None:
                     workers=1, out=out)  # fmt: skip
     text = cli.main(args).read_text()
     assert "| tiny |" in text and "| zigzag |" in text
-    assert (peers.snapshot_folder(run, 0.0001) / "eval" / "report.md").is_file()
+    evaluated = peers.snapshot_folder(run, 0.0001) / "eval"
+    assert (evaluated / "report.md").is_file()
+    assert list(peers.suite_scores(evaluated)) == ["policy"]  # no baseline flown beside it
 
 
 def test_a_missing_venv_says_how_to_make_it(tmp_path: Path) -> None:

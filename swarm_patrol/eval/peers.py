@@ -231,14 +231,15 @@ def suite_command(
     workers: int,
     out: Path,
     steps: int | None = None,
+    compare: Sequence[str] = (),
 ) -> list[str]:
-    """The suite's arguments (after ``python -m``) that fly ``spec`` on the task's test maps
-    with no baseline beside it: the swarm suite for four drones, the patrol suite for one
-    (``steps`` per episode; None: the suite's 1,000)."""
+    """The suite's arguments (after ``python -m``) that fly ``spec`` on the task's test maps,
+    with the ``compare`` baselines beside it (none by default): the swarm suite for four
+    drones, the patrol suite for one (``steps`` per episode; None: the suite's 1,000)."""
     n = PEER_TASKS[task]["n_drones"]
     suite = ["evaluation.swarm", "--n-drones", str(n)] if n > 1 else ["evaluation.patrol"]
     return [*suite, "--policy", spec, "--maps", str(maps), "--env-config", str(task_file),
-            "--workers", str(workers), "--out", str(out), "--overwrite",
+            "--workers", str(workers), "--out", str(out), "--overwrite", "--compare", *compare,
             *(() if steps is None else ("--steps", str(steps)))]  # fmt: skip
 
 
