@@ -182,8 +182,9 @@ def record_snapshot(run: Path, mark: float, minutes: float, frames: int) -> None
 
 
 def library_versions() -> dict[str, str]:
-    """This interpreter and the versions of :data:`PACKAGES` installed beside it."""
-    found = {"python": sys.version.split()[0], "executable": sys.executable}
+    """This interpreter's version and venv, and the versions of :data:`PACKAGES` in it."""
+    # The environment's folder name (.venv, .venv-benchmarl), not a path of this machine.
+    found = {"python": sys.version.split()[0], "venv": Path(sys.prefix).name}
     for name in PACKAGES:
         try:
             found[name] = importlib.metadata.version(name.replace("_", "-"))
