@@ -2,8 +2,8 @@
 
 ``python -m evaluation.peers`` runs this in the peer's own venv (BenchMARL's needs a TorchRL,
 RLlib's a gymnasium, that cannot share the main venv); run it by hand to train one peer
-alone. The run folder
-(``swarm_patrol.eval.peers``) gets ``versions.json``, a snapshot per mark and
+alone. The run folder (``swarm_patrol.eval.peers``) gets ``versions.json``,
+``settings.json`` (seed, threads, marks, frames per batch), a snapshot per mark and
 ``progress.csv``. An unfinished run is not resumed: its minutes would not be comparable.
 """
 
@@ -18,6 +18,7 @@ import tyro
 
 from swarm_patrol.eval.peers import (
     PEER_TASKS,
+    SETTINGS_FILE,
     check_marks,
     check_peers,
     library_versions,
@@ -55,6 +56,9 @@ def main(args: Args) -> Path:
         shutil.rmtree(run)
     run.mkdir(parents=True)
     write_text_atomic(run / "versions.json", json.dumps(library_versions(), indent=2) + "\n")
+    settings = {"seed": args.seed, "threads": args.threads, "marks": marks,
+                "frames_per_batch": args.frames_per_batch}  # fmt: skip
+    write_text_atomic(run / SETTINGS_FILE, json.dumps(settings, indent=2) + "\n")
     if peer.library == "ours":
         train_ours(peer, args.task, run, marks, args.seed, args.threads)
     elif peer.library == "benchmarl":

@@ -24,10 +24,12 @@ import tyro
 
 from swarm_patrol.eval.peers import (
     PEER_TASKS,
+    SETTINGS_FILE,
     Peer,
     budget_table,
     check_marks,
     check_peers,
+    compared_on,
     curves_figure,
     peer_rows,
     read_progress,
@@ -49,11 +51,9 @@ class Args:
 
     task: str = "n4"
     """n4 (four drones' patrol) or n1 (one drone's)."""
-    peers: tuple[str, ...] = (
-        "ours_pqn_shared", "ours_pqn_independent", "benchmarl_iql", "benchmarl_vdn",
-        "benchmarl_mappo", "rllib_ppo", "rllib_dqn",
-    )  # fmt: skip
-    """The learners, trained in this order."""
+    peers: tuple[str, ...] = ()
+    """The learners, trained in this order (none named: every one of COMPARED that has a
+    configuration for the task)."""
     marks: tuple[float, ...] = (5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0)
     """Minutes at which each run keeps a snapshot (the curves' points)."""
     budgets: tuple[float, ...] = (15.0, 30.0, 60.0)
@@ -156,14 +156,18 @@ def write_page(args: Args, peers: list[Peer], budgets: list[float], base: dict[s
     title = f"task {args.task}: {PEER_TASKS[args.task]['n_drones']} drone(s), {args.maps} test maps"
     curves_figure(rows, base, title, args.out / figure)
     headers, table = budget_table(rows, budgets, base)
-    configs = [[p.name, p.library, p.algorithm, p.about] for p in peers]
-    versions = {p.name: _versions(run_folder(args.out, args.task, p.name)) for p in peers}
+    configs = [[p.name, p.library, p.algorithm, _configuration(args, p)] for p in peers]
+    versions = {
+        p.name: _read_json(run_folder(args.out, args.task, p.name) / "versions.json") for p in peers
+    }
     text = "\n".join([
         f"# Peers' learners on task {args.task}\n",
-        f"Mean S (lower is better) on {args.maps} test maps, each learner's snapshot after "
+        f"Mean S (lower is better) on {args.maps} test maps (the test split's blob maps, "
+        "one of the training families), each learner's snapshot after "
         "the minutes of training shown (wall clock on this machine, one run at a time). "
         f"Task: `{json.dumps(PEER_TASKS[args.task])}`.\n",
         markdown_table(headers, table),
+        _not_run(peers, rows),
         f"\n![mean S against minutes]({figure})\n",
         "## Configurations\n",
         markdown_table(["learner", "library", "algorithm", "configuration"], configs),
@@ -175,13 +179,25 @@ def write_page(args: Args, peers: list[Peer], budgets: list[float], base: dict[s
     return path
 
 
-def _versions(run: Path) -> dict[str, str]:
-    path = run / "versions.json"
+def _not_run(peers: list[Peer], rows: list[dict]) -> str:
+    """The sentence naming the peers with no snapshot flown yet (empty if none)."""
+    missing = [p.name for p in peers if p.name not in {r["peer"] for r in rows}]
+    return f"\nNot run yet: {', '.join(missing)}.\n" if missing else ""
+
+
+def _read_json(path: Path) -> dict:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
+def _configuration(args: Args, peer: Peer) -> str:
+    """The peer's configuration, with the frames per batch its run was given, if any."""
+    run = run_folder(args.out, args.task, peer.name)
+    frames = _read_json(run / SETTINGS_FILE).get("frames_per_batch")
+    return peer.about if frames is None else f"{peer.about}; {frames} frames per batch"
+
+
 def main(args: Args) -> Path:
-    peers = check_peers(args.peers, args.task)
+    peers = check_peers(args.peers or compared_on(args.task), args.task)
     marks = check_marks(args.marks)
     budgets = check_marks(args.budgets)
     if not set(budgets) <= set(marks):

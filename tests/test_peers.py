@@ -34,6 +34,24 @@ def test_our_peers_train_on_the_tasks_env(name: str) -> None:
         assert _differences(peer, task) == expected, (name, task)
 
 
+def test_the_compared_peers_are_the_ones_each_task_can_train() -> None:
+    assert peers.compared_on("n4") == list(peers.COMPARED)
+    # one drone: nothing to be independent of
+    assert peers.compared_on("n1") == [n for n in peers.COMPARED if n != "ours_ddqn_independent"]
+    assert {PEERS[n].library for n in peers.COMPARED} == {"ours", "benchmarl", "rllib"}
+
+
+def test_a_replay_holds_the_frames_that_fit_in_its_memory() -> None:
+    # four drones, seven 64 x 64 float32 channels, observation and next one: 917,504 bytes,
+    # and 1,024 a drone besides
+    frame = 2 * 4 * 7 * 64 * 64 * 4 + 4 * 1024
+    assert EnvConfig.from_dict(PEER_TASKS["n4"]).n_channels == 7
+    assert peers.replay_frames(PEER_TASKS["n4"], 3 * frame + 5) == 3
+    assert peers.replay_frames(PEER_TASKS["n4"], 10) == 1  # never an empty replay
+    one = 2 * 1 * 6 * 64 * 64 * 4 + 1024  # one drone: no others' channel
+    assert peers.replay_frames(PEER_TASKS["n1"], 3 * frame) == 3 * frame // one == 13
+
+
 def test_bad_names_and_marks_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown task"):
         check_peers(["ours_pqn_shared"], "n9")
@@ -62,14 +80,23 @@ def _fake_run(out: Path, peer: str, scores: dict[float, float]) -> None:
 def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) -> None:
     _fake_run(tmp_path, "ours_pqn_shared", {15.0: 0.5, 30.0: 0.4})
     _fake_run(tmp_path, "benchmarl_iql", {15.0: 0.9})
+    _fake_run(tmp_path, "rllib_ppo", {15.0: 0.7, 30.0: 0.6})
+    late = tmp_path / "runs" / "n4" / "rllib_ppo" / "progress.csv"  # saved between iterations
+    late.write_text("minutes_mark,minutes,frames\n15,15.9,100\n30,37.25,200\n")
+    (late.parent / peers.SETTINGS_FILE).write_text(json.dumps({"frames_per_batch": 1000}))
     base = tmp_path / "baselines" / "n4"
     base.mkdir(parents=True)
     (base / "summary.csv").write_text("n_drones,policy,mean_S\n4,greedy,0.5\n4,zigzag,0.6\n")
-    args = cli.Args(peers=("ours_pqn_shared", "benchmarl_iql"), marks=(15.0, 30.0),
+    args = cli.Args(peers=("ours_pqn_shared", "benchmarl_iql", "rllib_ppo"), marks=(15.0, 30.0),
                     budgets=(15.0, 30.0), out=tmp_path, report_only=True)  # fmt: skip
     text = cli.main(args).read_text()
     assert "| ours_pqn_shared | 0.5000 | 0.4000 | 20.0% |" in text  # 1 - 0.4 / 0.5
     assert "| benchmarl_iql | 0.9000 | - | - |" in text  # 30 minutes not reached yet
+    assert "| rllib_ppo | 0.7000 | 0.6000 (at 37.2 min) | -20.0% |" in text
+    assert (
+        "| rllib_ppo | rllib | ppo | RLlib's defaults, one module shared by the drones; "
+        "1000 frames per batch |" in text
+    )
     assert "| greedy | 0.5000 | 0.5000 |  |" in text
     assert '"torch": "2.13.0"' in text and "BenchMARL's defaults" in text
     assert (tmp_path / "curves_n4.png").stat().st_size > 0

@@ -11,6 +11,7 @@ the same policy interface. A run's folder::
                                    (agent-steps for ours, env frames for the others) it
                                    was taken at
         versions.json              the packages the run used
+        settings.json              its seed, threads, marks and frames per batch
         snapshots/m<mark>/         the snapshot (:func:`snapshot_spec` names what the suites load)
         snapshots/m<mark>/eval/    the suite's report on it
 
@@ -27,11 +28,13 @@ import dataclasses
 import importlib.metadata
 import json
 import math
+import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from swarm_patrol.config import EnvConfig
 from swarm_patrol.reporting import write_text_atomic
 
 #: The training families of the shipped policies (docs/maps.md); the suites draw the test
@@ -55,6 +58,15 @@ PEER_TASKS: dict[str, dict[str, Any]] = {
     "n4": {**_VIEW, "n_drones": 4, "observe_others": True},
     "n1": {**_VIEW, "n_drones": 1},
 }
+
+#: The share of the machine's memory an off-policy peer's replay may take. The libraries'
+#: default capacities hold image frames that fit nowhere: BenchMARL's million frames would
+#: take 98 GB for two drones with three channels, RLlib DQN's 50,000 steps of four drones
+#: with seven channels 23 GB.
+REPLAY_MEMORY_SHARE = 0.25
+
+#: A run's settings (seed, threads, marks, frames_per_batch), beside its versions.
+SETTINGS_FILE = "settings.json"
 
 #: Packages whose versions a run records.
 PACKAGES = ("swarm_patrol", "torch", "numpy", "numba", "pettingzoo", "gymnasium",
@@ -93,7 +105,9 @@ _FAMILIES_ENV = {
     "observe_camera": True,
 }
 _BENCHMARL = "BenchMARL's defaults (ExperimentConfig, the algorithm's and CnnConfig's YAML)"
-_RLLIB = "RLlib's defaults, one module shared by the drones (swarm_patrol.integrations.rllib_peer)"
+_RLLIB = "RLlib's defaults, one module shared by the drones"
+#: What the off-policy peers change: their default replay does not fit in memory.
+_FITTED = "; a replay of what fits in a quarter of memory"
 
 #: Every peer, by name.
 PEERS: dict[str, Peer] = {
@@ -109,15 +123,25 @@ PEERS: dict[str, Peer] = {
              "the Double DQN recipe with independent weights on the task's maps",
              {"n4": "swarm"}, {**_FAMILIES_ENV, "weights": "independent",
                                "ddqn": {"replay_capacity": 50_000, "actions_per_epoch": 32}}),
-        Peer("benchmarl_iql", "benchmarl", "iql", _BENCHMARL),
-        Peer("benchmarl_vdn", "benchmarl", "vdn", _BENCHMARL),
-        Peer("benchmarl_qmix", "benchmarl", "qmix", _BENCHMARL),
+        Peer("benchmarl_iql", "benchmarl", "iql", _BENCHMARL + _FITTED),
+        Peer("benchmarl_vdn", "benchmarl", "vdn", _BENCHMARL + _FITTED),
+        Peer("benchmarl_qmix", "benchmarl", "qmix", _BENCHMARL + _FITTED),
         Peer("benchmarl_mappo", "benchmarl", "mappo", _BENCHMARL),
         Peer("benchmarl_ippo", "benchmarl", "ippo", _BENCHMARL),
         Peer("rllib_ppo", "rllib", "ppo", _RLLIB),
-        Peer("rllib_dqn", "rllib", "dqn", _RLLIB),
+        Peer("rllib_dqn", "rllib", "dqn", _RLLIB + _FITTED),
     )
 }  # fmt: skip
+
+
+#: The peers of the comparison on the results page, in the order they are trained.
+COMPARED = ("ours_pqn_shared", "ours_ddqn_shared", "ours_ddqn_independent", "benchmarl_iql",
+            "benchmarl_vdn", "benchmarl_mappo", "rllib_ppo", "rllib_dqn")  # fmt: skip
+
+
+def compared_on(task: str) -> list[str]:
+    """The peers of :data:`COMPARED` that have a configuration for ``task``."""
+    return [name for name in COMPARED if PEERS[name].runs_on(task)]
 
 
 def check_peers(names: Sequence[str], task: str) -> list[Peer]:
@@ -179,6 +203,18 @@ def record_snapshot(run: Path, mark: float, minutes: float, frames: int) -> None
         f"{r['minutes_mark']:g},{r['minutes']:.6f},{int(r['frames'])}" for r in rows
     ]
     write_text_atomic(Path(run) / "progress.csv", "\n".join(lines) + "\n")
+
+
+def replay_frames(env_options: Mapping[str, Any], budget: int | None = None) -> int:
+    """How many frames of the env of ``env_options`` (EnvConfig keywords) fit in ``budget``
+    bytes of replay (default: :data:`REPLAY_MEMORY_SHARE` of the machine's memory); each
+    frame stores the drones' observation and next observation (float32) and a little more."""
+    if budget is None:
+        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        budget = int(memory * REPLAY_MEMORY_SHARE)
+    env = EnvConfig.from_dict(dict(env_options))
+    frame = 2 * env.n_drones * env.n_channels * env.obs_size**2 * 4 + 1024 * env.n_drones
+    return max(1, budget // frame)
 
 
 def library_versions() -> dict[str, str]:
@@ -271,22 +307,35 @@ def budget_table(
 ) -> tuple[list[str], list[list[Any]]]:
     """Headers and rows of the results table: each peer's mean S at each budget (its
     snapshot at that mark), then how far below greedy it is at the last budget; the
-    baselines' mean S beneath. A budget a peer has not reached yet shows "-"."""
+    baselines' mean S beneath. A budget a peer has not reached yet shows "-"; a snapshot
+    taken later than its mark (a library that saves only between iterations) shows the
+    minutes it was taken at."""
     last = budgets[-1]
     headers = ["learner", *[f"{b:g} min" for b in budgets], f"vs greedy at {last:g} min"]
     table = []
     for peer in dict.fromkeys(r["peer"] for r in rows):
-        score = {r["minutes_mark"]: r["mean_S"] for r in rows if r["peer"] == peer}
+        mine = {r["minutes_mark"]: r for r in rows if r["peer"] == peer}
         below = (
-            1 - score[last] / baselines["greedy"]
-            if last in score and "greedy" in baselines
+            1 - mine[last]["mean_S"] / baselines["greedy"]
+            if last in mine and "greedy" in baselines
             else None
         )
-        table.append([peer, *[score.get(b, "-") for b in budgets],
-                      "-" if below is None else f"{below:.1%}"])  # fmt: skip
+        cells = [_budget_cell(mine[b]) if b in mine else "-" for b in budgets]
+        table.append([peer, *cells, "-" if below is None else f"{below:.1%}"])
     for name, value in baselines.items():
         table.append([name, *[value] * len(budgets), ""])
     return headers, table
+
+
+#: How late after its mark a snapshot may be taken and still count as taken at it.
+LATE_MINUTES = 1.0
+
+
+def _budget_cell(row: Mapping[str, Any]) -> float | str:
+    """A snapshot's mean S, with the minutes it was taken at when that is past its mark."""
+    if row["minutes"] > row["minutes_mark"] + LATE_MINUTES:
+        return f"{row['mean_S']:.4f} (at {row['minutes']:.1f} min)"
+    return row["mean_S"]
 
 
 def curves_figure(

@@ -52,7 +52,13 @@ except ImportError as err:  # pragma: no cover - exercised only without BenchMAR
     ) from err
 
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.eval.peers import check_marks, library_versions, record_snapshot, snapshot_folder
+from swarm_patrol.eval.peers import (
+    check_marks,
+    library_versions,
+    record_snapshot,
+    replay_frames,
+    snapshot_folder,
+)
 from swarm_patrol.integrations.benchmarl import (
     EXTRA_KEYS,
     GROUP,
@@ -82,10 +88,6 @@ N_ACTIONS = 12
 
 #: ``max_n_frames`` of a peer: never reached (at 10,000 frames a second, three years).
 NEVER_FRAMES = 10**12
-#: The share of the machine's memory an off-policy replay buffer may take; BenchMARL's
-#: default of a million frames of ``(N, 64, 64, C)`` float images does not fit anywhere
-#: (98 GB for two drones with three channels).
-REPLAY_MEMORY_SHARE = 0.25
 #: Where the clock of a peer starts, as a snapshot records it.
 CLOCK = "from experiment.run() (the first collection); setup and snapshot writing not counted"
 
@@ -111,19 +113,6 @@ def task_for(task_config: Mapping[str, Any]) -> SwarmPatrolClass:
     config = check_task_config(task_config)
     name = "PATROL_N1" if config.get("n_drones", 1) == 1 else "PATROL_N4"
     return SwarmPatrolTask[name].get_task(config=config)
-
-
-def replay_frames(task_config: Mapping[str, Any], budget: int | None = None) -> int:
-    """How many frames of this task fit in ``budget`` bytes of replay buffer (default:
-    :data:`REPLAY_MEMORY_SHARE` of the machine's memory); each frame stores the drones'
-    observation and next observation (float32) and a little more."""
-    if budget is None:
-        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        budget = int(memory * REPLAY_MEMORY_SHARE)
-    options = {k: v for k, v in task_config.items() if k not in EXTRA_KEYS}
-    env = EnvConfig.from_dict(options)
-    frame = 2 * env.n_drones * env.n_channels * env.obs_size**2 * 4 + 1024 * env.n_drones
-    return max(1, budget // frame)
 
 
 def peer_config(
@@ -152,7 +141,10 @@ def peer_config(
         # max_n_frames // 3 is BenchMARL's ε-annealing length: keep the default schedule's.
         "exploration_anneal_frames": defaults.get_exploration_anneal_frames(on_policy),
         # A buffer that fits in memory (TorchRL allocates all of it at the first write).
-        "off_policy_memory_size": min(defaults.off_policy_memory_size, replay_frames(task_config)),
+        "off_policy_memory_size": min(
+            defaults.off_policy_memory_size,
+            replay_frames({k: v for k, v in task_config.items() if k not in EXTRA_KEYS}),
+        ),
     }
     if frames_per_batch is not None:  # a short budget may need smaller batches
         if frames_per_batch < 1:

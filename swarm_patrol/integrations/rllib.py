@@ -94,7 +94,8 @@ class RLlibPolicy:
 
         self.mapping = dict(mapping or {})
         self.default_module = default_module
-        self.checkpoint = Path(checkpoint)
+        # RLlib reads a relative path as a URI without a scheme and refuses it.
+        self.checkpoint = Path(checkpoint).resolve()
         self._modules: dict[str, Any] = {}
         self._load = RLModule.from_checkpoint
 

@@ -9,7 +9,9 @@ defaults, and why:
 - the env (:func:`swarm_patrol.integrations.rllib.register`) and one policy ``"shared"``
   for every drone, as parameter sharing needs;
 - DQN's replay is the multi-agent form of its default prioritized replay, which RLlib
-  requires for a multi-agent env;
+  requires for a multi-agent env, holding no more steps than fit in a quarter of the
+  machine's memory (:func:`swarm_patrol.eval.peers.replay_frames`; the default 50,000 steps
+  of four drones' images take 23 GB);
 - with ``frames_per_batch``, the frames each training iteration samples (and PPO's
   minibatch, where the default would be larger than the batch).
 
@@ -25,7 +27,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from swarm_patrol.eval.peers import check_marks, record_snapshot, snapshot_folder
+from swarm_patrol.eval.peers import check_marks, record_snapshot, replay_frames, snapshot_folder
 from swarm_patrol.integrations.rllib import register
 
 #: The algorithms, by the peers' names.
@@ -49,7 +51,9 @@ def algorithm_config(
         from ray.rllib.algorithms.dqn import DQNConfig
 
         config = DQNConfig()
-        replay = {**config.replay_buffer_config, "type": "MultiAgentPrioritizedEpisodeReplayBuffer"}
+        default = config.replay_buffer_config
+        replay = {**default, "type": "MultiAgentPrioritizedEpisodeReplayBuffer",
+                  "capacity": min(default["capacity"], replay_frames(task_config))}  # fmt: skip
         config = config.training(replay_buffer_config=replay)
         if frames_per_batch is not None:
             config = config.reporting(min_sample_timesteps_per_iteration=frames_per_batch)
@@ -101,6 +105,8 @@ def train_for_minutes(
 
 def _save(algo: Any, folder: Path) -> Path:
     """The algorithm's checkpoint in ``folder``, written beside it and then renamed."""
+    # RLlib reads a relative path as a URI without a scheme and refuses it.
+    folder = Path(folder).resolve()
     partial = folder.with_name(folder.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
     partial.parent.mkdir(parents=True, exist_ok=True)

@@ -57,10 +57,25 @@ def test_one_rllib_iteration_checkpoints_and_evaluates(
     assert (report / "report.md").is_file()
 
 
+def test_an_rllib_dqn_peer_keeps_a_replay_that_fits_in_memory() -> None:
+    require("ray.rllib")
+    from swarm_patrol.eval.peers import PEER_TASKS, replay_frames
+    from swarm_patrol.integrations.rllib_peer import algorithm_config
+
+    replay = algorithm_config("dqn", PEER_TASKS["n4"], 0, None).replay_buffer_config
+    assert replay["type"] == "MultiAgentPrioritizedEpisodeReplayBuffer"
+    assert replay["capacity"] == min(50_000, replay_frames(PEER_TASKS["n4"]))
+    tiny = algorithm_config("dqn", {"n_drones": 1, "obs_size": 8}, 0, None)
+    assert tiny.replay_buffer_config["capacity"] == 50_000  # RLlib's default where it fits
+
+
 @pytest.mark.parametrize("algorithm", ["ppo", "dqn"])
-def test_an_rllib_peer_keeps_a_checkpoint_at_each_mark(algorithm: str, tmp_path: Path) -> None:
+def test_an_rllib_peer_keeps_a_checkpoint_at_each_mark(
+    algorithm: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The peers' trainer (swarm_patrol.integrations.rllib_peer): one snapshot per mark,
-    taken at the first iteration end after it, each loadable by the suites."""
+    taken at the first iteration end after it, each loadable by the suites; the run's
+    folder may be relative, as python -m evaluation.peers gives it."""
     require("ray.rllib")
     from swarm_patrol.env import SwarmPatrolEnv
     from swarm_patrol.eval.peers import read_progress
@@ -69,13 +84,15 @@ def test_an_rllib_peer_keeps_a_checkpoint_at_each_mark(algorithm: str, tmp_path:
     from swarm_patrol.integrations.rllib_peer import train_for_minutes
 
     task = {"n_drones": 2, "mode": "dynamic", "max_cycles": 16, "observe_others": True}
-    folders = train_for_minutes(task, algorithm, [0.001, 0.002], tmp_path, frames_per_batch=64)
+    monkeypatch.chdir(tmp_path)
+    run = Path("runs") / algorithm
+    folders = train_for_minutes(task, algorithm, [0.001, 0.002], run, frames_per_batch=64)
     assert [f.name for f in folders] == ["m0.001", "m0.002"]
-    rows = read_progress(tmp_path)
+    rows = read_progress(run)
     assert [r["minutes_mark"] for r in rows] == [0.001, 0.002]
     assert all(r["minutes"] >= r["minutes_mark"] for r in rows)
     env = SwarmPatrolEnv(**task)
-    policy = make_policy(str(folders[-1]), env, 0, 2)
+    policy = make_policy(str(run / "snapshots" / "m0.002"), env, 0, 2)  # relative, too
     assert isinstance(policy, RLlibPolicy)
     observations, _ = env.reset(seed=0)
     actions = policy(observations)
