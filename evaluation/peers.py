@@ -181,7 +181,8 @@ def write_page(args: Args, peers: list[Peer], budgets: list[float], base: dict[s
 
 def _not_run(peers: list[Peer], rows: list[dict]) -> str:
     """The sentence naming the peers with no snapshot flown yet (empty if none)."""
-    missing = [p.name for p in peers if p.name not in {r["peer"] for r in rows}]
+    flown = {r["peer"] for r in rows}
+    missing = [p.name for p in peers if p.name not in flown]
     return f"\nNot run yet: {', '.join(missing)}.\n" if missing else ""
 
 
