@@ -4,7 +4,7 @@ Trains each named peer (``swarm_patrol.eval.peers.PEERS``: ours, BenchMARL's, RL
 one run at a time, with a snapshot at every mark; flies every snapshot with the task's suite
 on the same test maps; flies greedy and zig-zag there once; and writes ``README.md`` (the
 table at each budget, the configurations, the versions) and ``curves.png`` (mean S against
-minutes) into ``--out``. A peer whose run already holds every mark is not trained again,
+minutes) into ``--out``. A peer whose run already reached the last mark is not trained again,
 and a snapshot already evaluated is not flown again, so that the comparison can be built
 over several sessions; ``--report-only`` only rewrites the page.
 
@@ -109,11 +109,18 @@ def _run(command: list[str]) -> None:
 
 
 def train_peer(args: Args, peer: Peer, marks: list[float]) -> None:
-    """Train ``peer`` unless its run already holds every mark."""
+    """Train ``peer`` unless its run already reached the last mark.
+
+    A finished run is kept even where it lacks some of ``marks`` (a run made with other
+    marks, or a snapshot whose row was taken out): it is an hour of the machine, and new
+    marks would need that hour again. The page shows the marks the run has.
+    """
     done = {
         row["minutes_mark"] for row in read_progress(run_folder(args.out, args.task, peer.name))
     }
-    if set(marks) <= done:
+    if max(marks) in done:
+        if missing := sorted(set(marks) - done):
+            print(f"{peer.name}: finished without marks {missing}; not trained again", flush=True)
         return
     command = [_python(args, peer), "-m", "evaluation.peer_train", "--peer", peer.name,
                "--task", args.task, "--marks", *map(str, marks), "--out", str(args.out),

@@ -131,3 +131,18 @@ def test_a_missing_venv_says_how_to_make_it(tmp_path: Path) -> None:
     args = cli.Args(peers=("rllib_ppo",), python_rllib=tmp_path / "none", out=tmp_path)
     with pytest.raises(FileNotFoundError, match=r"--python-rllib.*pip install -e \."):
         cli.main(args)
+
+
+def test_a_run_past_its_last_mark_is_not_trained_again(tmp_path: Path, monkeypatch) -> None:
+    """A run that reached the last mark is kept though it lacks one (no hour retrained); a
+    run stopped before the last mark is trained again."""
+    commands: list[list[str]] = []
+    monkeypatch.setattr(cli, "_run", commands.append)
+    run = peers.run_folder(tmp_path, "n4", "ours_pqn_shared")
+    args = cli.Args(peers=("ours_pqn_shared",), out=tmp_path)
+    for mark in (5.0, 60.0):
+        peers.record_snapshot(run, mark, mark + 0.1, 100)
+    cli.train_peer(args, PEERS["ours_pqn_shared"], [5.0, 10.0, 60.0])
+    assert commands == []
+    cli.train_peer(args, PEERS["ours_pqn_shared"], [5.0, 10.0, 60.0, 90.0])
+    assert len(commands) == 1 and commands[0][commands[0].index("--marks") + 4] == "90.0"
