@@ -165,7 +165,9 @@ def write_page(args: Args, peers: list[Peer], budgets: list[float], base: dict[s
     headers, table = budget_table(rows, budgets, base)
     configs = [[p.name, p.library, p.algorithm, _configuration(args, p)] for p in peers]
     versions = {
-        p.name: _read_json(run_folder(args.out, args.task, p.name) / "versions.json") for p in peers
+        p.name: found
+        for p in peers
+        if (found := _read_json(run_folder(args.out, args.task, p.name) / "versions.json"))
     }
     text = "\n".join([
         f"# Peers' learners on task {args.task}\n",
@@ -184,6 +186,13 @@ def write_page(args: Args, peers: list[Peer], budgets: list[float], base: dict[s
     path = args.out / f"README_{args.task}.md"
     write_text_atomic(path, text)
     return path
+
+
+def _page_peers(peers: list[Peer], task: str) -> list[Peer]:
+    """The task's compared peers, then any other peer named: a page written after one run
+    still shows all the runs made before it, in the same order."""
+    compared = compared_on(task)
+    return check_peers(compared, task) + [p for p in peers if p.name not in compared]
 
 
 def _not_run(peers: list[Peer], rows: list[dict]) -> str:
@@ -215,7 +224,7 @@ def main(args: Args) -> Path:
         for peer in peers:
             train_peer(args, peer, marks)
             evaluate_peer(args, peer, task_file)
-    page = write_page(args, peers, budgets, baselines(args, task_file))
+    page = write_page(args, _page_peers(peers, args.task), budgets, baselines(args, task_file))
     print(f"written: {page}")
     return page
 

@@ -98,6 +98,8 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
         "1000 frames per batch |" in text
     )
     assert "| greedy | 0.5000 | 0.5000 |  |" in text
+    assert "Not run yet: ours_ddqn_shared, ours_ddqn_independent, benchmarl_vdn" in text
+    assert '"ours_ddqn_shared"' not in text.split("## Versions")[1]  # no run, no versions
     assert '"torch": "2.13.0"' in text and "BenchMARL's defaults" in text
     assert (tmp_path / "curves_n4.png").stat().st_size > 0
 
