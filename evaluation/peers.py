@@ -31,6 +31,7 @@ from swarm_patrol.eval.peers import (
     check_peers,
     compared_on,
     curves_figure,
+    is_flown,
     peer_rows,
     read_progress,
     run_folder,
@@ -38,6 +39,7 @@ from swarm_patrol.eval.peers import (
     snapshot_spec,
     suite_command,
     suite_scores,
+    unflown_snapshots,
     write_task,
 )
 from swarm_patrol.reporting import markdown_table, write_text_atomic
@@ -134,9 +136,9 @@ def evaluate_peer(args: Args, peer: Peer, task_file: Path) -> None:
     """Fly each snapshot of ``peer`` that has no evaluation yet."""
     run = run_folder(args.out, args.task, peer.name)
     for row in read_progress(run):
-        folder = snapshot_folder(run, row["minutes_mark"])
-        if (folder / "eval" / "summary.csv").is_file():
+        if is_flown(run, row["minutes_mark"]):
             continue
+        folder = snapshot_folder(run, row["minutes_mark"])
         spec = snapshot_spec(peer, folder)
         suite = suite_command(
             args.task, spec, task_file, args.maps, args.workers, folder / "eval", args.steps
@@ -176,7 +178,7 @@ def write_page(args: Args, peers: list[Peer], budgets: list[float], base: dict[s
         "the minutes of training shown (wall clock on this machine, one run at a time). "
         f"Task: `{json.dumps(PEER_TASKS[args.task])}`.\n",
         markdown_table(headers, table),
-        _not_run(peers, rows),
+        _not_run(args, peers),
         f"\n![mean S against minutes]({figure})\n",
         "## Configurations\n",
         markdown_table(["learner", "library", "algorithm", "configuration"], configs),
@@ -195,11 +197,14 @@ def _page_peers(peers: list[Peer], task: str) -> list[Peer]:
     return check_peers(compared, task) + [p for p in peers if p.name not in compared]
 
 
-def _not_run(peers: list[Peer], rows: list[dict]) -> str:
-    """The sentence naming the peers with no snapshot flown yet (empty if none)."""
-    flown = {r["peer"] for r in rows}
-    missing = [p.name for p in peers if p.name not in flown]
-    return f"\nNot run yet: {', '.join(missing)}.\n" if missing else ""
+def _not_run(args: Args, peers: list[Peer]) -> str:
+    """The sentences naming the peers not trained yet and the snapshots not flown yet."""
+    missing = [p.name for p in peers if not read_progress(run_folder(args.out, args.task, p.name))]
+    unflown = unflown_snapshots(args.out, args.task, peers)
+    text = f"\nNot run yet: {', '.join(missing)}.\n" if missing else ""
+    if unflown:
+        text += f"\nTaken, not flown yet: {', '.join(f'{n} at {m:g} min' for n, m in unflown)}.\n"
+    return text
 
 
 def _read_json(path: Path) -> dict:

@@ -82,7 +82,7 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
     _fake_run(tmp_path, "benchmarl_iql", {15.0: 0.9})
     _fake_run(tmp_path, "rllib_ppo", {15.0: 0.7, 30.0: 0.6})
     late = tmp_path / "runs" / "n4" / "rllib_ppo" / "progress.csv"  # saved between iterations
-    late.write_text("minutes_mark,minutes,frames\n15,15.9,100\n30,37.25,200\n")
+    late.write_text("minutes_mark,minutes,frames\n15,15.9,100\n20,20.5,150\n30,37.25,200\n")
     (late.parent / peers.SETTINGS_FILE).write_text(json.dumps({"frames_per_batch": 1000}))
     base = tmp_path / "baselines" / "n4"
     base.mkdir(parents=True)
@@ -99,6 +99,7 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
     )
     assert "| greedy | 0.5000 | 0.5000 |  |" in text
     assert "Not run yet: ours_ddqn_shared, ours_ddqn_independent, benchmarl_vdn" in text
+    assert "Taken, not flown yet: rllib_ppo at 20 min." in text  # no eval/ for 20 minutes
     assert '"ours_ddqn_shared"' not in text.split("## Versions")[1]  # no run, no versions
     assert '"torch": "2.13.0"' in text and "BenchMARL's defaults" in text
     assert (tmp_path / "curves_n4.png").stat().st_size > 0

@@ -289,14 +289,31 @@ def suite_scores(folder: Path) -> dict[str, float]:
         return {row["policy"]: float(row["mean_S"]) for row in csv.DictReader(handle)}
 
 
+def is_flown(run: Path, mark: float) -> bool:
+    """Whether the run's snapshot at ``mark`` has been flown by the suite."""
+    return (snapshot_folder(run, mark) / "eval" / "summary.csv").is_file()
+
+
+def unflown_snapshots(out: Path, task: str, peers: Sequence[Peer]) -> list[tuple[str, float]]:
+    """``(peer, mark)`` of each snapshot taken but not flown yet."""
+    found = []
+    for peer in peers:
+        run = run_folder(out, task, peer.name)
+        found += [(peer.name, row["minutes_mark"]) for row in read_progress(run)
+                  if not is_flown(run, row["minutes_mark"])]  # fmt: skip
+    return found
+
+
 def peer_rows(out: Path, task: str, peers: Sequence[Peer]) -> list[dict[str, Any]]:
-    """One row per evaluated snapshot: peer, mark, minutes, frames and the test maps'
-    mean S (the suite's main policy, its first row)."""
+    """One row per flown snapshot: peer, mark, minutes, frames and the test maps' mean S
+    (the suite's main policy, its first row)."""
     rows = []
     for peer in peers:
         run = run_folder(out, task, peer.name)
         for progress in read_progress(run):
             mark = progress["minutes_mark"]
+            if not is_flown(run, mark):
+                continue
             scores = suite_scores(snapshot_folder(run, mark) / "eval")
             rows.append({"peer": peer.name, **progress, "mean_S": next(iter(scores.values()))})
     return rows
