@@ -133,12 +133,15 @@ def train_peer(args: Args, peer: Peer, marks: list[float]) -> None:
 
 
 def evaluate_peer(args: Args, peer: Peer, task_file: Path) -> None:
-    """Fly each snapshot of ``peer`` that has no evaluation yet."""
+    """Fly each snapshot of ``peer`` that has no evaluation yet: the table's budgets first,
+    the last first (a library's snapshot can take ten minutes to fly, and a session cut
+    short still has the table's figures), then the curves' other marks."""
     run = run_folder(args.out, args.task, peer.name)
-    for row in read_progress(run):
-        if is_flown(run, row["minutes_mark"]):
+    marks = [row["minutes_mark"] for row in read_progress(run)]
+    for mark in sorted(marks, key=lambda m: (m not in args.budgets, -m)):
+        if is_flown(run, mark):
             continue
-        folder = snapshot_folder(run, row["minutes_mark"])
+        folder = snapshot_folder(run, mark)
         spec = snapshot_spec(peer, folder)
         suite = suite_command(
             args.task, spec, task_file, args.maps, args.workers, folder / "eval", args.steps

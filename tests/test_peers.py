@@ -149,3 +149,18 @@ def test_a_run_past_its_last_mark_is_not_trained_again(tmp_path: Path, monkeypat
     assert commands == []
     cli.train_peer(args, PEERS["ours_pqn_shared"], [5.0, 10.0, 60.0, 90.0])
     assert len(commands) == 1 and commands[0][commands[0].index("--marks") + 4] == "90.0"
+
+
+def test_the_budgets_snapshots_are_flown_first(tmp_path: Path, monkeypatch) -> None:
+    """The table's budgets, the last first, then the other marks; a flown one is not flown
+    again."""
+    commands: list[list[str]] = []
+    monkeypatch.setattr(cli, "_run", commands.append)
+    _fake_run(tmp_path, "ours_pqn_shared", {20.0: 0.4})
+    run = peers.run_folder(tmp_path, "n4", "ours_pqn_shared")
+    for mark in (5.0, 15.0, 30.0):
+        peers.record_snapshot(run, mark, mark + 0.1, 100)
+    args = cli.Args(peers=("ours_pqn_shared",), budgets=(15.0, 30.0), out=tmp_path)
+    cli.evaluate_peer(args, PEERS["ours_pqn_shared"], tmp_path / "n4.json")
+    flown = [c[c.index("--policy") + 1].split("/")[-2] for c in commands]
+    assert flown == ["m30", "m15", "m5"]
