@@ -181,7 +181,7 @@ def write_page(args: Args, peers: list[Peer], budgets: list[float], base: dict[s
         "the minutes of training shown (wall clock on this machine, one run at a time). "
         f"Task: `{json.dumps(PEER_TASKS[args.task])}`.\n",
         markdown_table(headers, table),
-        _not_run(args, peers),
+        _not_run(args, peers, rows),
         f"\n![mean S against minutes]({figure})\n",
         "## Configurations\n",
         markdown_table(["learner", "library", "algorithm", "configuration"], configs),
@@ -200,10 +200,11 @@ def _page_peers(peers: list[Peer], task: str) -> list[Peer]:
     return check_peers(compared, task) + [p for p in peers if p.name not in compared]
 
 
-def _not_run(args: Args, peers: list[Peer]) -> str:
+def _not_run(args: Args, peers: list[Peer], rows: list[dict]) -> str:
     """The sentences naming the peers not trained yet and the snapshots not flown yet."""
-    missing = [p.name for p in peers if not read_progress(run_folder(args.out, args.task, p.name))]
     unflown = unflown_snapshots(args.out, args.task, peers)
+    started = {r["peer"] for r in rows} | {name for name, _ in unflown}
+    missing = [p.name for p in peers if p.name not in started]
     text = f"\nNot run yet: {', '.join(missing)}.\n" if missing else ""
     if unflown:
         text += f"\nTaken, not flown yet: {', '.join(f'{n} at {m:g} min' for n, m in unflown)}.\n"
