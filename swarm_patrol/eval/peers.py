@@ -129,7 +129,9 @@ PEERS: dict[str, Peer] = {
         Peer("benchmarl_mappo", "benchmarl", "mappo", _BENCHMARL),
         Peer("benchmarl_ippo", "benchmarl", "ippo", _BENCHMARL),
         Peer("rllib_ppo", "rllib", "ppo", _RLLIB),
-        Peer("rllib_dqn", "rllib", "dqn", _RLLIB + _FITTED),
+        Peer("rllib_dqn", "rllib", "dqn", _RLLIB + "; a uniform replay (RLlib's prioritized "
+             "multi-agent one fails with four drones on one module) of what fits in a "
+             "quarter of memory"),
     )
 }  # fmt: skip
 
@@ -371,7 +373,15 @@ def curves_figure(
         axes.plot(*zip(*mine, strict=True), marker="o", markersize=3, linewidth=1, label=peer)
     for name, value in baselines.items():
         axes.axhline(value, linestyle="--", linewidth=1, color="grey")
-        axes.annotate(name, (0, value), fontsize=8, color="grey", va="bottom")
+        # At the left edge of the axes, whatever minutes the curves start at.
+        axes.annotate(
+            name,
+            (0.01, value),
+            xycoords=("axes fraction", "data"),
+            fontsize=8,
+            color="grey",
+            va="bottom",
+        )
     axes.set_xlabel("minutes of training (wall clock, this machine)")
     axes.set_ylabel("mean S on the test maps (lower is better)")
     axes.set_title(title, fontsize=10)

@@ -8,10 +8,14 @@ defaults, and why:
 
 - the env (:func:`swarm_patrol.integrations.rllib.register`) and one policy ``"shared"``
   for every drone, as parameter sharing needs;
-- DQN's replay is the multi-agent form of its default prioritized replay, which RLlib
-  requires for a multi-agent env, holding no more steps than fit in a quarter of the
-  machine's memory (:func:`swarm_patrol.eval.peers.replay_frames`; the default 50,000 steps
-  of four drones' images take 23 GB);
+- DQN's replay is RLlib's multi-agent episode buffer, uniform, where the default is
+  prioritized: RLlib needs a multi-agent buffer for a multi-agent env, and its prioritized
+  one fails when three or more drones share a module (its per-module trees hold twice the
+  capacity, rounded up to a power of two, of agent steps, while it evicts by env steps:
+  an IndexError at 4,096 env steps of four drones, before any eviction; RLlib 2.61). It
+  holds no more steps than fit in a quarter of the machine's memory
+  (:func:`swarm_patrol.eval.peers.replay_frames`; the default 50,000 steps of four drones'
+  images take 23 GB);
 - with ``frames_per_batch``, the frames each training iteration samples (and PPO's
   minibatch, where the default would be larger than the batch).
 
@@ -52,7 +56,7 @@ def algorithm_config(
 
         config = DQNConfig()
         default = config.replay_buffer_config
-        replay = {**default, "type": "MultiAgentPrioritizedEpisodeReplayBuffer",
+        replay = {**default, "type": "MultiAgentEpisodeReplayBuffer",
                   "capacity": min(default["capacity"], replay_frames(task_config))}  # fmt: skip
         config = config.training(replay_buffer_config=replay)
         if frames_per_batch is not None:

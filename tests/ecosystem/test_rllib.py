@@ -63,10 +63,27 @@ def test_an_rllib_dqn_peer_keeps_a_replay_that_fits_in_memory() -> None:
     from swarm_patrol.integrations.rllib_peer import algorithm_config
 
     replay = algorithm_config("dqn", PEER_TASKS["n4"], 0, None).replay_buffer_config
-    assert replay["type"] == "MultiAgentPrioritizedEpisodeReplayBuffer"
+    assert replay["type"] == "MultiAgentEpisodeReplayBuffer"
     assert replay["capacity"] == min(50_000, replay_frames(PEER_TASKS["n4"]))
     tiny = algorithm_config("dqn", {"n_drones": 1, "obs_size": 8}, 0, None)
     assert tiny.replay_buffer_config["capacity"] == 50_000  # RLlib's default where it fits
+
+
+def test_an_rllib_dqn_peer_of_four_drones_learns_past_a_full_replay(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Four drones share one module and the replay holds 16 env steps: the first iteration
+    (64 env steps) must evict from it and train on (RLlib's prioritized multi-agent buffer
+    stops there with an IndexError)."""
+    require("ray.rllib")
+    from swarm_patrol.eval.peers import read_progress
+    from swarm_patrol.integrations import rllib_peer
+
+    monkeypatch.setattr(rllib_peer, "replay_frames", lambda task, budget=None: 16)
+    task = {"n_drones": 4, "mode": "dynamic", "max_cycles": 16, "obs_size": 10}
+    folders = rllib_peer.train_for_minutes(task, "dqn", [0.001], tmp_path, frames_per_batch=64)
+    assert [f.name for f in folders] == ["m0.001"]
+    assert read_progress(tmp_path)[0]["frames"] >= 64
 
 
 @pytest.mark.parametrize("algorithm", ["ppo", "dqn"])
