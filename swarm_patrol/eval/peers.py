@@ -129,9 +129,8 @@ PEERS: dict[str, Peer] = {
         Peer("benchmarl_mappo", "benchmarl", "mappo", _BENCHMARL),
         Peer("benchmarl_ippo", "benchmarl", "ippo", _BENCHMARL),
         Peer("rllib_ppo", "rllib", "ppo", _RLLIB),
-        Peer("rllib_dqn", "rllib", "dqn", _RLLIB + "; a uniform replay (RLlib's prioritized "
-             "multi-agent one fails with four drones on one module) of what fits in a "
-             "quarter of memory"),
+        Peer("rllib_dqn", "rllib", "dqn", _RLLIB + _FITTED + ", uniform (RLlib's "
+             "prioritized multi-agent one fails with four drones on one module)"),
     )
 }  # fmt: skip
 
