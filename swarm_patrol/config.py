@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from swarm_patrol.checks import check_choice
+
 #: Margin, in degrees, by which ``phi_min_deg`` must exceed the half vertical field of view
 #: at ``f_min``. Without it the far footprint corners run off towards the horizon.
 TILT_MARGIN_DEG = 1.0
@@ -65,11 +67,6 @@ def _range(lo_name: str, lo: float, hi_name: str, hi: float) -> None:
             f"{lo_name} must be < {hi_name} (a non-empty range), got {lo_name}={lo!r}, "
             f"{hi_name}={hi!r}"
         )
-
-
-def _choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -247,7 +244,7 @@ class EnvConfig:
 
     def _validate(self) -> None:
         _integer("n_drones", self.n_drones, 1)
-        _choice("mode", self.mode, MODES)
+        check_choice("mode", self.mode, MODES)
         if self.max_cycles is not None:
             _integer("max_cycles", self.max_cycles, 1)
         _positive("width", self.width)
@@ -289,8 +286,8 @@ class EnvConfig:
                 f"k_corners must satisfy a0 <= a1 <= a2 <= a3 with a0 < a3, got {self.k_corners!r}"
             )
         _positive("reward_scale", self.reward_scale)
-        _choice("reward", self.reward, REWARDS)
-        _choice("temporal_update", self.temporal_update, TEMPORAL_UPDATES)
+        check_choice("reward", self.reward, REWARDS)
+        check_choice("temporal_update", self.temporal_update, TEMPORAL_UPDATES)
         _finite("mask_floor", self.mask_floor)
         if not 0.0 <= self.mask_floor < 1.0:
             raise ValueError(f"mask_floor must be in [0, 1), got {self.mask_floor!r}")
@@ -301,7 +298,7 @@ class EnvConfig:
         _finite("min_separation", self.min_separation)
         if self.min_separation < 0:
             raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
-        _choice("backend", self.backend, BACKENDS)
+        check_choice("backend", self.backend, BACKENDS)
         _integer("random_no_fly", self.random_no_fly, 0)
         self._validate_airspace()
         self._validate_bases()

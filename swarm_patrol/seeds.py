@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarm_patrol.checks import check_choice
+
 TRAIN = range(0, 1_000_000)
 VALIDATION = range(1_000_000, 1_001_000)
 TEST = range(2_000_000, 2_001_000)
@@ -54,8 +56,7 @@ def map_seeds(split: str, count: int) -> list[int]:
     Raises:
         ValueError: unknown split, or ``count`` out of range.
     """
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {sorted(SPLITS)}, got {split!r}")
+    check_choice("split", split, sorted(SPLITS))
     seeds = SPLITS[split]
     if not 1 <= count <= len(seeds):
         raise ValueError(f"count must be in [1, {len(seeds)}] for split {split!r}, got {count}")

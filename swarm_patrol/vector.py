@@ -20,6 +20,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from swarm_patrol.checks import check_int
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.kinematics import N_ACTIONS, Lattice
 from swarm_patrol.env import SwarmPatrolEnv
@@ -137,8 +138,7 @@ class BatchedSwarmPatrol:
         reset_all_lost: bool = False,
         **options: Any,
     ) -> None:
-        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        check_int("num_envs", num_envs)
         if config is None:
             config = EnvConfig.from_dict(options)
         elif options:
@@ -151,42 +151,50 @@ class BatchedSwarmPatrol:
         self.n_drones = config.n_drones
         self.possible_agents = [f"drone_{i}" for i in range(config.n_drones)]
         self.lattice = Lattice.from_config(config)
-        size = config.obs_size
-        self.single_observation_space = gymnasium.spaces.Box(
-            0.0, 1.0, (config.n_channels, size, size), np.float32
-        )
-        self.single_action_space = gymnasium.spaces.Discrete(N_ACTIONS)
-        self.observation_space = gymnasium.spaces.Box(
-            0.0, 1.0, (num_envs, config.n_drones, config.n_channels, size, size), np.float32
-        )
-        self.action_space = gymnasium.spaces.MultiDiscrete(
-            np.full((num_envs, config.n_drones), N_ACTIONS)
-        )
+        self._make_spaces()
         self.backend = resolve_backend(config.backend)
         self._copy = copy
         self._reset_all_lost = reset_all_lost
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._started = False
         if self.backend == "numba":
-            from swarm_patrol.fast.world import FastWorld
-
-            if threads is None:
-                if hasattr(os, "sched_getaffinity"):
-                    threads = len(os.sched_getaffinity(0))
-                else:
-                    threads = os.cpu_count() or 1
-            if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
-                raise ValueError(f"threads must be None or an int >= 1, got {threads!r}")
-            self._world = FastWorld(config, self.lattice, num_envs, threads=threads)
-            self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
-            self._episode_configs = [config] * num_envs
-            self._obs = self._world.new_observations()
+            self._start_world(threads)
         else:
             self._world = None
             self._envs = [
                 SwarmPatrolEnv(self._fixed_map, config=config.replace(backend="numpy"))
                 for _ in range(num_envs)
             ]
+
+    def _make_spaces(self) -> None:
+        """One drone's observation and action spaces, and those of every copy's drones."""
+        config, size = self.config, self.config.obs_size
+        self.single_observation_space = gymnasium.spaces.Box(
+            0.0, 1.0, (config.n_channels, size, size), np.float32
+        )
+        self.single_action_space = gymnasium.spaces.Discrete(N_ACTIONS)
+        self.observation_space = gymnasium.spaces.Box(
+            0.0, 1.0, (self.num_envs, config.n_drones, config.n_channels, size, size), np.float32
+        )
+        self.action_space = gymnasium.spaces.MultiDiscrete(
+            np.full((self.num_envs, config.n_drones), N_ACTIONS)
+        )
+
+    def _start_world(self, threads: int | None) -> None:
+        """The numba backend: every copy in one world, stepped by ``threads`` threads
+        (None: the CPUs this process may run on)."""
+        from swarm_patrol.fast.world import FastWorld
+
+        if threads is None:
+            if hasattr(os, "sched_getaffinity"):
+                threads = len(os.sched_getaffinity(0))
+            else:
+                threads = os.cpu_count() or 1
+        check_int("threads", threads)
+        self._world = FastWorld(self.config, self.lattice, self.num_envs, threads=threads)
+        self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._episode_configs = [self.config] * self.num_envs
+        self._obs = self._world.new_observations()
 
     # Views ------------------------------------------------------------------------------
 

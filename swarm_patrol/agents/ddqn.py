@@ -33,30 +33,9 @@ from torch import nn
 
 from swarm_patrol.agents.networks import NETWORKS, q_forward
 from swarm_patrol.agents.replay import ReplaySample, allowed_actions
+from swarm_patrol.checks import check_bools, check_choice, check_int, check_number
 
 LOSSES = ("mse", "huber")
-
-
-def _check_int(name: str, value: Any, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"DDQNConfig.{name} must be an int >= {low}, got {value!r}")
-
-
-def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-    ok = ok and math.isfinite(value) and (value > low if low_open else value >= low)
-    ok = ok and value <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise ValueError(
-            f"DDQNConfig.{name} must be a number in {bracket}{low}, {high}], got {value!r}"
-        )
-
-
-def _check_choice(name: str, value: Any, choices: Iterable[str]) -> None:
-    choices = tuple(choices)
-    if value not in choices:
-        raise ValueError(f"DDQNConfig.{name} must be one of {choices}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -105,27 +84,26 @@ class DDQNConfig:
     advantage_alpha: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_choice("network", self.network, sorted(NETWORKS))
-        _check_float("gamma", self.gamma, 0.0, 1.0)
-        _check_float("lr", self.lr, 0.0, 1.0, low_open=True)
-        _check_int("batch_size", self.batch_size, 1)
-        _check_float("tau", self.tau, 0.0, 1.0, low_open=True)
-        _check_choice("loss", self.loss, LOSSES)
-        _check_float("huber_delta", self.huber_delta, 0.0, math.inf, low_open=True)
+        check_choice("DDQNConfig.network", self.network, tuple(sorted(NETWORKS)))
+        check_number("DDQNConfig.gamma", self.gamma, 0.0, 1.0)
+        check_number("DDQNConfig.lr", self.lr, 0.0, 1.0, low_open=True)
+        check_int("DDQNConfig.batch_size", self.batch_size, 1)
+        check_number("DDQNConfig.tau", self.tau, 0.0, 1.0, low_open=True)
+        check_choice("DDQNConfig.loss", self.loss, LOSSES)
+        check_number("DDQNConfig.huber_delta", self.huber_delta, 0.0, low_open=True)
         if self.grad_clip is not None:
-            _check_float("grad_clip", self.grad_clip, 0.0, math.inf, low_open=True)
-        _check_float("eps_start", self.eps_start, 0.0, 1.0)
-        _check_float("eps_end", self.eps_end, 0.0, self.eps_start)
-        _check_float("eps_decay", self.eps_decay, 0.0, math.inf, low_open=True)
-        _check_int("replay_capacity", self.replay_capacity, 1)
-        _check_int("learning_starts", self.learning_starts, 0)
-        _check_int("actions_per_epoch", self.actions_per_epoch, 1)
-        _check_int("updates_per_epoch", self.updates_per_epoch, 1)
-        _check_float("advantage_alpha", self.advantage_alpha, 0.0, 1.0)
+            check_number("DDQNConfig.grad_clip", self.grad_clip, 0.0, low_open=True)
+        check_number("DDQNConfig.eps_start", self.eps_start, 0.0, 1.0)
+        check_number("DDQNConfig.eps_end", self.eps_end, 0.0, self.eps_start)
+        check_number("DDQNConfig.eps_decay", self.eps_decay, 0.0, low_open=True)
+        check_int("DDQNConfig.replay_capacity", self.replay_capacity, 1)
+        check_int("DDQNConfig.learning_starts", self.learning_starts, 0)
+        check_int("DDQNConfig.actions_per_epoch", self.actions_per_epoch, 1)
+        check_int("DDQNConfig.updates_per_epoch", self.updates_per_epoch, 1)
+        check_number("DDQNConfig.advantage_alpha", self.advantage_alpha, 0.0, 1.0)
         if self.advantage_alpha == 1.0:
             raise ValueError("DDQNConfig.advantage_alpha must be < 1 (in [0, 1)), got 1.0")
-        if not isinstance(self.fused_adam, bool):
-            raise ValueError(f"DDQNConfig.fused_adam must be a bool, got {self.fused_adam!r}")
+        check_bools(self, ("fused_adam",))
 
     def epsilon(self, step: int) -> float:
         """Exploration rate after ``step`` environment steps (see :func:`epsilon_at`)."""

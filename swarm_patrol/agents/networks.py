@@ -31,6 +31,8 @@ import torch.nn.functional as F
 from torch import nn
 from torch.func import functional_call, vmap
 
+from swarm_patrol.checks import check_choice, check_int
+
 OBS_SIZE = 64
 """Height and width of an observation (paper sec. 3.4: 64 x 64 crops)."""
 
@@ -126,10 +128,8 @@ NETWORKS: dict[str, Callable[[int, int], nn.Module]] = {
 
 
 def _check_sizes(in_channels: int, n_actions: int) -> None:
-    if not isinstance(in_channels, int) or in_channels < 1:
-        raise ValueError(f"in_channels must be an int >= 1, got {in_channels!r}")
-    if not isinstance(n_actions, int) or n_actions < 1:
-        raise ValueError(f"n_actions must be an int >= 1, got {n_actions!r}")
+    check_int("in_channels", in_channels)
+    check_int("n_actions", n_actions)
 
 
 def make_q_network(name: str, in_channels: int, n_actions: int = N_ACTIONS) -> nn.Module:
@@ -146,8 +146,7 @@ def make_q_network(name: str, in_channels: int, n_actions: int = N_ACTIONS) -> n
     Raises:
         ValueError: If ``name`` is not registered.
     """
-    if name not in NETWORKS:
-        raise ValueError(f"network must be one of {sorted(NETWORKS)}, got {name!r}")
+    check_choice("network", name, sorted(NETWORKS))
     return NETWORKS[name](in_channels, n_actions)
 
 
@@ -243,8 +242,7 @@ class QNetworkStack(nn.Module):
         device: torch.device | str = "cpu",
     ) -> None:
         super().__init__()
-        if not isinstance(n_copies, int) or n_copies < 1:
-            raise ValueError(f"n_copies must be an int >= 1, got {n_copies!r}")
+        check_int("n_copies", n_copies)
         self.name = name
         self.in_channels = in_channels
         self.n_actions = n_actions

@@ -45,6 +45,7 @@ from swarm_patrol.agents.ddqn import DDQNConfig
 from swarm_patrol.agents.networks import OBS_SIZE, QEnsemble, QNetworkStack
 from swarm_patrol.agents.q_learner import WEIGHTS, DroneQLearner, masked_q, policy_state
 from swarm_patrol.atomic import atomic_write
+from swarm_patrol.checks import check_choice
 
 CHECKPOINT_FORMAT = "swarm_patrol.agents.checkpoint"
 CHECKPOINT_VERSION = 2
@@ -427,8 +428,7 @@ class Policy:
         env_config: Mapping[str, Any] | None = None,
         extra: Mapping[str, Any] | None = None,
     ) -> None:
-        if weights not in WEIGHTS:
-            raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+        check_choice("weights", weights, WEIGHTS)
         expected = 1 if weights == "shared" else n_drones
         if network.n_copies != expected:
             raise ValueError(

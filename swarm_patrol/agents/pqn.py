@@ -35,6 +35,7 @@ from swarm_patrol.agents.ddqn import DDQNConfig, descend, strict_config, td_loss
 from swarm_patrol.agents.networks import N_ACTIONS, q_forward
 from swarm_patrol.agents.q_learner import DroneQLearner, policy_state
 from swarm_patrol.agents.replay import Transitions, allowed_actions, check_channels
+from swarm_patrol.checks import check_int, check_number
 
 #: Version of :meth:`MultiDronePQN.state_dict`'s layout.
 PQN_STATE_VERSION = 1
@@ -59,13 +60,9 @@ class PQNConfig:
     epochs: int = 2
 
     def __post_init__(self) -> None:
-        lam = self.q_lambda
-        if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam <= 1:
-            raise ValueError(f"PQNConfig.q_lambda must be a number in [0, 1], got {lam!r}")
+        check_number("PQNConfig.q_lambda", self.q_lambda, 0.0, 1.0)
         for name in ("rollout_steps", "epochs"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"PQNConfig.{name} must be an int >= 1, got {value!r}")
+            check_int(f"PQNConfig.{name}", getattr(self, name))
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-compatible dict of every field."""

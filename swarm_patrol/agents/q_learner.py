@@ -25,6 +25,7 @@ from torch import nn
 from swarm_patrol.agents.ddqn import DDQNConfig, make_adam
 from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
 from swarm_patrol.agents.replay import Transitions, check_transitions, mask_bits
+from swarm_patrol.checks import check_choice, check_int
 
 WEIGHTS = ("shared", "independent")
 
@@ -95,10 +96,8 @@ class DroneQLearner:
         seed: int | None,
         n_actions: int,
     ) -> None:
-        if isinstance(n_drones, bool) or not isinstance(n_drones, int) or n_drones < 1:
-            raise ValueError(f"n_drones must be an int >= 1, got {n_drones!r}")
-        if weights not in WEIGHTS:
-            raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+        check_int("n_drones", n_drones)
+        check_choice("weights", weights, WEIGHTS)
         self.config = config if config is not None else DDQNConfig()
         self.n_drones = n_drones
         self.in_channels = in_channels

@@ -32,6 +32,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from swarm_patrol.checks import check_int
+
 
 class ReplaySample(NamedTuple):
     """A mini-batch of transitions (s, a, r, s', done) as torch tensors.
@@ -217,16 +219,12 @@ class ReplayMemory:
         constant_channels: Sequence[int] = (),
         n_actions: int = MAX_ACTIONS,
     ) -> None:
-        if not isinstance(capacity, (int, np.integer)) or capacity < 1:
-            raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
+        check_int("capacity", capacity)
         obs_shape = tuple(int(v) for v in obs_shape)
         if len(obs_shape) != 3 or min(obs_shape) < 1:
             raise ValueError(f"obs_shape must be (C, H, W) with sizes >= 1, got {obs_shape}")
         n_channels, height, width = obs_shape
-        if isinstance(n_actions, bool) or not isinstance(n_actions, int):
-            raise ValueError(f"n_actions must be an int in [1, {MAX_ACTIONS}], got {n_actions!r}")
-        if not 1 <= n_actions <= MAX_ACTIONS:
-            raise ValueError(f"n_actions must be an int in [1, {MAX_ACTIONS}], got {n_actions!r}")
+        check_int("n_actions", n_actions, 1, MAX_ACTIONS)
         constant = check_channels("constant_channels", constant_channels, n_channels)
         if binary_channels is None:
             binary_channels = [c for c in range(1, n_channels) if c not in constant]

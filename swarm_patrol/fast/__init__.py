@@ -17,6 +17,7 @@ import functools
 import importlib.util
 import warnings
 
+from swarm_patrol.checks import check_choice
 from swarm_patrol.config import BACKENDS
 
 
@@ -28,8 +29,7 @@ def numba_available() -> bool:
 
 def resolve_backend(backend: str) -> str:
     """The backend an env will use: ``backend``, or ``"numpy"`` if numba is missing."""
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    check_choice("backend", backend, BACKENDS)
     if backend == "numba" and not numba_available():
         _warn_fallback()
         return "numpy"

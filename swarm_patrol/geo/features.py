@@ -16,6 +16,7 @@ import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
 
+from swarm_patrol.checks import check_choice
 from swarm_patrol.core.coverage import cell_centres
 
 #: How :func:`rasterise` combines the weights of the features that cover one cell.
@@ -62,8 +63,7 @@ def rasterise(
         combine: ``"sum"``: overlapping features add up; ``"max"``: a cell takes the largest
             weight of those that cover it.
     """
-    if combine not in COMBINE:
-        raise ValueError(f"combine must be one of {COMBINE}, got {combine!r}")
+    check_choice("combine", combine, COMBINE)
     rows, cols = shape
     x0, y0, x1, y1 = bounds if bounds is not None else (0.0, 0.0, float(cols), float(rows))
     xs, ys = cell_centres(x1 - x0, y1 - y0, shape)

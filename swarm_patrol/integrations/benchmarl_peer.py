@@ -51,6 +51,7 @@ except ImportError as err:  # pragma: no cover - exercised only without BenchMAR
         f"(docs/ecosystem/benchmarl.md); import failed with: {err}"
     ) from err
 
+from swarm_patrol.checks import check_choice
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.eval.peers import (
     check_marks,
@@ -103,8 +104,7 @@ class _BudgetSpent(KeyboardInterrupt):
 
 def check_algorithm(algorithm: str) -> type[AlgorithmConfig]:
     """BenchMARL's config class of ``algorithm``; ValueError naming the choices otherwise."""
-    if algorithm not in ALGORITHMS:
-        raise ValueError(f"algorithm must be one of {sorted(ALGORITHMS)}, got {algorithm!r}")
+    check_choice("algorithm", algorithm, sorted(ALGORITHMS))
     return ALGORITHMS[algorithm]
 
 

@@ -13,6 +13,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from swarm_patrol.checks import check_int
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import bound_relevance
 from swarm_patrol.core.camera import footprint, polygon_area
@@ -288,8 +289,7 @@ def exact_optimum(
         ``boundary`` or ``no_fly`` zones, only the positions a drone may hold count, and
         the map's relevance outside the boundary is 0, as in the env.
     """
-    if not isinstance(top, int) or top < 1:
-        raise ValueError(f"top must be an int >= 1, got {top!r}")
+    check_int("top", top)
     start = time.perf_counter()
     relevance = load_relevance_map(relevance_map)
     cfg = _resolve_config(relevance, K, config, options)

@@ -20,11 +20,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import numpy as np
 import tyro
 
 from swarm_patrol import seeds
 from swarm_patrol.agents import WEIGHTS, DDQNConfig, PQNConfig
+from swarm_patrol.checks import check_bools, check_choice, check_int, check_number
 from swarm_patrol.config import MODES, EnvConfig
 from swarm_patrol.teacher import TEACHERS
 
@@ -38,27 +38,6 @@ CPU_DDQN = DDQNConfig(network="cpu", batch_size=128, loss="huber", actions_per_e
 def _flag(name: str) -> Any:
     """The command-line flag of a sub-config field whose name is shorter in the code."""
     return tyro.conf.arg(name=name)
-
-
-def check_int(owner: str, name: str, value: Any, low: int = 1) -> None:
-    """Refuse anything but an int >= ``low`` (bools included), naming the field."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{owner}.{name} must be an int >= {low}, got {value!r}")
-
-
-def check_choice(owner: str, name: str, value: Any, allowed: tuple[str, ...]) -> None:
-    """Refuse a value outside ``allowed``, naming the field."""
-    if value not in allowed:
-        raise ValueError(f"{owner}.{name} must be one of {allowed}, got {value!r}")
-
-
-def check_bools(owner: Any, names: tuple[str, ...]) -> None:
-    """Refuse a non-bool in any of the fields ``names`` of the dataclass ``owner``."""
-    for name in names:
-        if not isinstance(getattr(owner, name), bool):
-            raise ValueError(
-                f"{type(owner).__name__}.{name} must be a bool, got {getattr(owner, name)!r}"
-            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,11 +58,9 @@ class TeacherConfig:
     """K of the exact optimum the teacher flies to (8: about 6 ms per map)."""
 
     def __post_init__(self) -> None:
-        check_choice("TeacherConfig", "kind", self.kind, TEACHERS)
-        prob = self.prob
-        if isinstance(prob, bool) or not isinstance(prob, (int, float)) or not 0 <= prob <= 1:
-            raise ValueError(f"TeacherConfig.prob must be a number in [0, 1], got {prob!r}")
-        check_int("TeacherConfig", "lattice", self.lattice, 2)
+        check_choice("TeacherConfig.kind", self.kind, TEACHERS)
+        check_number("TeacherConfig.prob", self.prob, 0.0, 1.0)
+        check_int("TeacherConfig.lattice", self.lattice, 2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,7 +88,7 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         for name in ("every", "maps", "starts"):
-            check_int("EvalConfig", name, getattr(self, name))
+            check_int(f"EvalConfig.{name}", getattr(self, name))
         if self.maps > len(seeds.VALIDATION):
             raise ValueError(
                 f"EvalConfig.maps must be <= {len(seeds.VALIDATION)} (the validation split), "
@@ -119,8 +96,8 @@ class EvalConfig:
             )
         for name in ("drones", "steps"):
             if getattr(self, name) is not None:
-                check_int("EvalConfig", name, getattr(self, name))
-        check_int("EvalConfig", "burn_in", self.burn_in, 0)
+                check_int(f"EvalConfig.{name}", getattr(self, name))
+        check_int("EvalConfig.burn_in", self.burn_in, 0)
         check_bools(self, ("greedy",))
 
 
@@ -174,10 +151,10 @@ class RunConfig:
             raise ValueError(
                 f"RunConfig.device must be 'auto', 'cpu', 'cuda' or 'cuda:N', got {device!r}"
             )
-        check_int("RunConfig", "checkpoint_every", self.checkpoint_every)
-        check_int("RunConfig", "keep_top", self.keep_top, 0)
+        check_int("RunConfig.checkpoint_every", self.checkpoint_every)
+        check_int("RunConfig.keep_top", self.keep_top, 0)
         if self.threads is not None:
-            check_int("RunConfig", "threads", self.threads)
+            check_int("RunConfig.threads", self.threads)
         limit = self.time_limit
         if limit is not None and (
             isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0
@@ -301,15 +278,15 @@ class TrainConfig:
             )
 
     def _check_types(self) -> None:
-        check_choice("TrainConfig", "algo", self.algo, ("ddqn", "pqn"))
-        check_int("TrainConfig", "n_drones", self.n_drones)
-        check_choice("TrainConfig", "weights", self.weights, WEIGHTS)
-        check_choice("TrainConfig", "mode", self.mode, MODES)
+        check_choice("TrainConfig.algo", self.algo, ("ddqn", "pqn"))
+        check_int("TrainConfig.n_drones", self.n_drones)
+        check_choice("TrainConfig.weights", self.weights, WEIGHTS)
+        check_choice("TrainConfig.mode", self.mode, MODES)
         if self.total_steps is not None:
-            check_int("TrainConfig", "total_steps", self.total_steps)
-        check_int("TrainConfig", "seed", self.seed, 0)
-        check_int("TrainConfig", "num_envs", self.num_envs)
-        check_int("TrainConfig", "episode_length", self.episode_length)
+            check_int("TrainConfig.total_steps", self.total_steps)
+        check_int("TrainConfig.seed", self.seed, 0)
+        check_int("TrainConfig.num_envs", self.num_envs)
+        check_int("TrainConfig.episode_length", self.episode_length)
         scale = self.reward_scale
         if (
             isinstance(scale, bool)

@@ -326,10 +326,10 @@ def test_agents_import_only_numpy_torch_and_stdlib() -> None:
             for name in names:
                 root = name.split(".")[0]
                 assert root in allowed | stdlib, f"{path.name} imports {name}"
-                if root == "swarm_patrol":  # the agents and the stdlib-only atomic writer
-                    assert name.startswith(("swarm_patrol.agents", "swarm_patrol.atomic")), (
-                        f"{path.name} imports {name}"
-                    )
+                # The agents, and the stdlib-only atomic writer and validators.
+                if root == "swarm_patrol":
+                    own = ("swarm_patrol.agents", "swarm_patrol.atomic", "swarm_patrol.checks")
+                    assert name.startswith(own), f"{path.name} imports {name}"
 
 
 def _scalar_obs(value: float) -> np.ndarray:
