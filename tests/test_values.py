@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_training import tiny
+from tiny_runs import tiny
 
 from swarm_patrol.agents import load_policy
 from swarm_patrol.config import EnvConfig

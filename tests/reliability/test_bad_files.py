@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tiny_runs import TINY
 
 from swarm_patrol.agents import (
     CheckpointError,
@@ -27,22 +28,6 @@ from swarm_patrol.agents import (
 )
 from swarm_patrol.reporting import prepare_out
 from swarm_patrol.train import from_flags, train
-
-TINY = {
-    "num_envs": 4,
-    "episode_length": 25,
-    "batch_size": 16,
-    "learning_starts": 50,
-    "replay_capacity": 1_000,
-    "eval_maps": 1,
-    "eval_starts": 2,
-    "eval_steps": 20,
-    "eval_every": 100,
-    "checkpoint_every": 100,
-    "eval_greedy": False,
-    "progress": False,
-    "threads": 1,
-}
 
 
 @pytest.fixture(scope="module")

@@ -21,29 +21,15 @@ import time
 from pathlib import Path
 
 import pytest
+from tiny_runs import TINY, cli_flags
 
 from swarm_patrol.agents import load_checkpoint
 from swarm_patrol.train import from_flags, train
 
 ROOT = Path(__file__).resolve().parents[2]
 CHILD = Path(__file__).with_name("_crash_child.py")
-TINY = {
-    "num_envs": 4,
-    "episode_length": 25,
-    "batch_size": 16,
-    "learning_starts": 50,
-    "replay_capacity": 1_000,
-    "eps_decay": 200.0,
-    "eval_maps": 1,
-    "eval_starts": 2,
-    "eval_steps": 20,
-    "eval_every": 100,
-    "checkpoint_every": 100,
-    "threads": 1,
-    "seed": 11,
-}
-ARGS = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
-ARGS += ["--no-eval-greedy", "--no-progress", "--save-replay"]
+RUN = {**TINY, "seed": 11, "save_replay": True}
+ARGS = cli_flags(RUN)
 SHORT = [("save", 2), ("update", 30), ("random", 0)]
 LONG = [("save", 2), ("random", 0), ("update", 30), ("random", 0), ("save", 1), ("random", 0)]
 
@@ -128,6 +114,5 @@ def test_sigkill_at_random_points_then_resume_reaches_the_plan(
     assert steps == list(range(0, total + 1, 100)), steps
 
     # save_replay makes every resume bit-exact: the same metrics as one unbroken run.
-    whole = train(from_flags(**TINY, total_steps=total, save_replay=True, eval_greedy=False,
-                              progress=False, out=tmp_path / "runs", run_name="whole"))  # fmt: skip
+    whole = train(from_flags(**RUN, total_steps=total, out=tmp_path / "runs", run_name="whole"))
     assert (run / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()

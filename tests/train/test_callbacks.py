@@ -5,14 +5,12 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+from tiny_runs import TINY
+
 from swarm_patrol.train import Callback, from_flags, train
 
-TINY = {
-    "num_envs": 4, "episode_length": 25, "batch_size": 16, "learning_starts": 50,
-    "replay_capacity": 1_000, "eval_maps": 1, "eval_starts": 2, "eval_steps": 20,
-    "eval_every": 100, "checkpoint_every": 200, "eval_greedy": False, "progress": False,
-    "threads": 1,
-}  # fmt: skip
+#: No checkpoint is due at step 100, so a run stopped there shows the one a stop writes.
+RUN = {**TINY, "checkpoint_every": 200}
 
 
 class Recorder(Callback):
@@ -49,8 +47,8 @@ def _steps(run: Path) -> list[int]:
 
 def test_hooks_come_in_order_and_a_user_callback_changes_nothing(tmp_path: Path) -> None:
     recorder = Recorder()
-    run = train(from_flags(**TINY, total_steps=200, out=tmp_path, run_name="a"), [recorder])
-    plain = train(from_flags(**TINY, total_steps=200, out=tmp_path, run_name="b"))
+    run = train(from_flags(**RUN, total_steps=200, out=tmp_path, run_name="a"), [recorder])
+    plain = train(from_flags(**RUN, total_steps=200, out=tmp_path, run_name="b"))
     assert (run / "metrics.csv").read_bytes() == (plain / "metrics.csv").read_bytes()
     calls = recorder.calls
     assert calls[0] == ("start", 0) and calls[-1] == ("end", 200)
@@ -63,7 +61,7 @@ def test_hooks_come_in_order_and_a_user_callback_changes_nothing(tmp_path: Path)
 
 def test_a_callback_can_stop_the_run_and_it_resumes(tmp_path: Path) -> None:
     recorder = Recorder(stop_at=100)
-    config = from_flags(**TINY, total_steps=400, out=tmp_path, run_name="stop")
+    config = from_flags(**RUN, total_steps=400, out=tmp_path, run_name="stop")
     run = train(config, [recorder])
     assert _steps(run) == [0, 100]
     assert ("latest.pt", 100) in recorder.calls  # written although no checkpoint was due

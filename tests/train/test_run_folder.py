@@ -4,21 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from tiny_runs import tiny
+
 from swarm_patrol.train import from_flags, train
 from swarm_patrol.train.checkpoints import remove_stale_temporaries
-
-TINY = {
-    "num_envs": 4, "episode_length": 25, "batch_size": 16, "learning_starts": 50,
-    "replay_capacity": 1_000, "eval_maps": 1, "eval_starts": 2, "eval_steps": 20,
-    "eval_every": 100, "checkpoint_every": 100, "eval_greedy": False, "progress": False,
-    "threads": 1, "total_steps": 200,
-}  # fmt: skip
 
 
 def test_a_folder_killed_before_its_first_checkpoint_restarts_from_step_zero(
     tmp_path: Path,
 ) -> None:
-    whole = train(from_flags(**TINY, out=tmp_path, run_name="whole"))
+    whole = train(tiny(tmp_path, "whole", total_steps=200))
     # What a kill after config.json and the step-0 row, before latest.pt, leaves behind.
     killed = tmp_path / "killed"
     (killed / "checkpoints").mkdir(parents=True)
@@ -35,7 +30,7 @@ def test_a_folder_killed_before_its_first_checkpoint_restarts_from_step_zero(
 
 
 def test_stale_temporary_files_are_removed_on_resume(tmp_path: Path) -> None:
-    run = train(from_flags(**{**TINY, "total_steps": 100}, out=tmp_path, run_name="r"))
+    run = train(tiny(tmp_path, "r", total_steps=100))
     stale = [run / "checkpoints" / ".latest.pt.x1.tmp", run / "checkpoints" / ".best.pt.x2.tmp"]
     for path in stale:
         path.write_bytes(b"cut short")

@@ -6,7 +6,7 @@ import csv
 from pathlib import Path
 
 import pytest
-from test_callbacks import TINY
+from tiny_runs import TINY
 
 from swarm_patrol.train import from_flags, train
 from swarm_patrol.train import snapshots as module
