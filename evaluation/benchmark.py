@@ -347,7 +347,8 @@ def row(
     )
 
 
-def main(args: Args) -> None:
+def print_throughput(args: Args) -> None:
+    """The env's speed figures: numba against the numpy reference, and the features' cost."""
     load = os.getloadavg()[0]
     print(
         f"swarm_patrol {swarm_patrol.__version__} benchmark: mode={args.mode}, random actions, "
@@ -370,40 +371,60 @@ def main(args: Args) -> None:
     feature_row("batched, batteries", batteries, "battery", 0.9)
     feature_row("  and observe_battery", batteries, "observed", 0.9)
     print(f"load average {os.getloadavg()[0]:.1f} at the end of the throughput figures")
-    if args.optimum_k:
-        k = args.optimum_k
-        fast, per_state, plain = optimum_figure(k, args.seed)
-        verdict = ""
-        if k == 32:
-            verdict = f"<= {OPTIMUM_SECONDS:.0f} s {'ok' if fast <= OPTIMUM_SECONDS else 'MISSED'}"
-        reference = f"{plain / 3600:,.1f} h" if plain >= 3600 else f"{plain:,.1f} s"
-        print(
-            f"{f'exact optimum, K={k}':<30} {'time per map':<14} {reference:>10} "
-            f"{f'{fast:.1f} s':>10} {plain / fast:>6,.0f}x  {verdict}  (reference: every "
-            f"lattice state by the numpy core, {1e6 * per_state:.0f} us each, extrapolated; "
-            "the paper estimated ~180 h)"
-        )
-    if args.training_rounds:
-        rates = training_figure(args.training_rounds, args.seed)
-        for unit, key in (("env steps/s", "env_steps_per_s"), ("updates/s", "updates_per_s")):
-            print(f"{'training, CPU network':<30} {unit:<14} {'-':>10} {rates[key]:>10,.1f}")
-        print(
-            f"  training: learner busy {rates['update_fraction']:.0%}, env busy "
-            f"{rates['env_fraction']:.0%}, learner waiting for the env "
-            f"{rates['wait_fraction']:.0%} of the round"
-        )
-    if args.startup:
-        imp, first_env, first_batch = startup_times(cold=False)
-        print(
-            f"startup, fresh process, kernels cached: import {imp:.2f} s, first env "
-            f"reset + step {first_env:.2f} s, first batched reset + step {first_batch:.2f} s"
-        )
-    if args.cold_compile:
-        imp, first_env, first_batch = startup_times(cold=True)
+
+
+def print_optimum(k: int, seed: int) -> None:
+    """The exact optimum's time per map against every lattice state by the numpy core."""
+    fast, per_state, plain = optimum_figure(k, seed)
+    verdict = ""
+    if k == 32:
+        verdict = f"<= {OPTIMUM_SECONDS:.0f} s {'ok' if fast <= OPTIMUM_SECONDS else 'MISSED'}"
+    reference = f"{plain / 3600:,.1f} h" if plain >= 3600 else f"{plain:,.1f} s"
+    print(
+        f"{f'exact optimum, K={k}':<30} {'time per map':<14} {reference:>10} "
+        f"{f'{fast:.1f} s':>10} {plain / fast:>6,.0f}x  {verdict}  (reference: every "
+        f"lattice state by the numpy core, {1e6 * per_state:.0f} us each, extrapolated; "
+        "the paper estimated ~180 h)"
+    )
+
+
+def print_training(rounds: int, seed: int) -> None:
+    """The training loop's env steps/s and updates/s, and how the round's time is shared."""
+    rates = training_figure(rounds, seed)
+    for unit, key in (("env steps/s", "env_steps_per_s"), ("updates/s", "updates_per_s")):
+        print(f"{'training, CPU network':<30} {unit:<14} {'-':>10} {rates[key]:>10,.1f}")
+    print(
+        f"  training: learner busy {rates['update_fraction']:.0%}, env busy "
+        f"{rates['env_fraction']:.0%}, learner waiting for the env "
+        f"{rates['wait_fraction']:.0%} of the round"
+    )
+
+
+def print_startup(cold: bool) -> None:
+    """A fresh process's import and first steps, with numba's cache kept or emptied."""
+    imp, first_env, first_batch = startup_times(cold=cold)
+    if cold:
         print(
             f"startup, empty numba cache (first run on a machine): import {imp:.2f} s, first "
             f"env reset + step {first_env:.1f} s, first batched reset + step {first_batch:.1f} s"
         )
+    else:
+        print(
+            f"startup, fresh process, kernels cached: import {imp:.2f} s, first env "
+            f"reset + step {first_env:.2f} s, first batched reset + step {first_batch:.2f} s"
+        )
+
+
+def main(args: Args) -> None:
+    print_throughput(args)
+    if args.optimum_k:
+        print_optimum(args.optimum_k, args.seed)
+    if args.training_rounds:
+        print_training(args.training_rounds, args.seed)
+    if args.startup:
+        print_startup(cold=False)
+    if args.cold_compile:
+        print_startup(cold=True)
     if args.gif_frames:
         rendered, written = gif_time(args.gif_frames)
         print(
@@ -411,11 +432,10 @@ def main(args: Args) -> None:
             f"write {written:.1f} s, total {rendered + written:.1f} s"
         )
     if args.learning_minutes:
-        time_to_level.main(
-            time_to_level.Args(
-                recipes=args.learning_recipes, minutes=args.learning_minutes, seed=args.seed + 1
-            )
+        learning = time_to_level.Args(
+            recipes=args.learning_recipes, minutes=args.learning_minutes, seed=args.seed + 1
         )
+        time_to_level.main(learning)
 
 
 if __name__ == "__main__":
