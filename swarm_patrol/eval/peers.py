@@ -365,7 +365,7 @@ def curves_figure(
 
     from swarm_patrol.reporting import save_figure_atomic
 
-    figure = Figure(figsize=(7.2, 4.2), dpi=100)
+    figure = Figure(figsize=(8.4, 4.2), dpi=100)
     axes = figure.subplots()
     for peer in dict.fromkeys(r["peer"] for r in rows):
         mine = sorted((r["minutes"], r["mean_S"]) for r in rows if r["peer"] == peer)
@@ -384,7 +384,8 @@ def curves_figure(
     axes.set_xlabel("minutes of training (wall clock, this machine)")
     axes.set_ylabel("mean S on the test maps (lower is better)")
     axes.set_title(title, fontsize=10)
-    axes.legend(fontsize=8)
+    # Beside the axes: inside, it hides whichever curve passes under it.
+    axes.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     figure.tight_layout()
     save_figure_atomic(figure, path)
     return Path(path)
