@@ -404,15 +404,13 @@ def print_startup(cold: bool) -> None:
     """A fresh process's import and first steps, with numba's cache kept or emptied."""
     imp, first_env, first_batch = startup_times(cold=cold)
     if cold:
-        print(
-            f"startup, empty numba cache (first run on a machine): import {imp:.2f} s, first "
-            f"env reset + step {first_env:.1f} s, first batched reset + step {first_batch:.1f} s"
-        )
+        label, digits = "empty numba cache (first run on a machine)", 1
     else:
-        print(
-            f"startup, fresh process, kernels cached: import {imp:.2f} s, first env "
-            f"reset + step {first_env:.2f} s, first batched reset + step {first_batch:.2f} s"
-        )
+        label, digits = "fresh process, kernels cached", 2
+    print(
+        f"startup, {label}: import {imp:.2f} s, first env reset + step {first_env:.{digits}f} s, "
+        f"first batched reset + step {first_batch:.{digits}f} s"
+    )
 
 
 def main(args: Args) -> None:
