@@ -90,14 +90,14 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
     args = cli.Args(peers=("ours_pqn_shared", "benchmarl_iql", "rllib_ppo"), marks=(15.0, 30.0),
                     budgets=(15.0, 30.0), out=tmp_path, report_only=True)  # fmt: skip
     text = cli.main(args).read_text()
-    assert "| ours_pqn_shared | 0.5000 | 0.4000 | 20.0% |" in text  # 1 - 0.4 / 0.5
-    assert "| benchmarl_iql | 0.9000 | - | - |" in text  # 30 minutes not reached yet
-    assert "| rllib_ppo | 0.7000 | 0.6000 (at 37.2 min) | -20.0% |" in text
+    assert "| ours_pqn_shared | 0.5000 | 0.4000 | 20.0% | 30,000 |" in text  # 1 - 0.4 / 0.5
+    assert "| benchmarl_iql | 0.9000 | - | - | - |" in text  # 30 minutes not reached yet
+    assert "| rllib_ppo | 0.7000 | 0.6000 (at 37.2 min) | -20.0% | 200 |" in text
     assert (
         "| rllib_ppo | rllib | ppo | RLlib's defaults, one module shared by the drones; "
         "1000 frames per batch |" in text
     )
-    assert "| greedy | 0.5000 | 0.5000 |  |" in text
+    assert "| greedy | 0.5000 | 0.5000 |  |  |" in text
     assert "Not run yet: ours_ddqn_shared, ours_ddqn_independent, benchmarl_vdn" in text
     assert "Taken, not flown yet: rllib_ppo at 20 min." in text  # no eval/ for 20 minutes
     assert '"ours_ddqn_shared"' not in text.split("## Versions")[1]  # no run, no versions

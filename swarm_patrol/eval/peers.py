@@ -8,7 +8,7 @@ the same policy interface. A run's folder::
 
     <out>/runs/<task>/<peer>/
         progress.csv               a row per snapshot: its mark, the minutes and the frames
-                                   (agent-steps for ours, env frames for the others) it
+                                   (environment steps, each one step of every drone) it
                                    was taken at
         versions.json              the packages the run used
         settings.json              its seed, threads, marks and frames per batch
@@ -324,24 +324,27 @@ def budget_table(
     rows: Sequence[Mapping[str, Any]], budgets: Sequence[float], baselines: Mapping[str, float]
 ) -> tuple[list[str], list[list[Any]]]:
     """Headers and rows of the results table: each peer's mean S at each budget (its
-    snapshot at that mark), then how far below greedy it is at the last budget; the
-    baselines' mean S beneath. A budget a peer has not reached yet shows "-"; a snapshot
-    taken later than its mark (a library that saves only between iterations) shows the
-    minutes it was taken at."""
+    snapshot at that mark), then how far below greedy it is at the last budget and the
+    environment steps it had made by then (learners differ by orders of magnitude in
+    steps a minute); the baselines' mean S beneath. A budget a peer has not reached yet
+    shows "-"; a snapshot taken later than its mark (a library that saves only between
+    iterations) shows the minutes it was taken at."""
     last = budgets[-1]
-    headers = ["learner", *[f"{b:g} min" for b in budgets], f"vs greedy at {last:g} min"]
+    headers = ["learner", *[f"{b:g} min" for b in budgets], f"vs greedy at {last:g} min",
+               f"env steps at {last:g} min"]  # fmt: skip
     table = []
     for peer in dict.fromkeys(r["peer"] for r in rows):
         mine = {r["minutes_mark"]: r for r in rows if r["peer"] == peer}
         below = (
-            1 - mine[last]["mean_S"] / baselines["greedy"]
+            f"{1 - mine[last]['mean_S'] / baselines['greedy']:.1%}"
             if last in mine and "greedy" in baselines
-            else None
+            else "-"
         )
+        steps = f"{int(mine[last]['frames']):,}" if last in mine else "-"
         cells = [_budget_cell(mine[b]) if b in mine else "-" for b in budgets]
-        table.append([peer, *cells, "-" if below is None else f"{below:.1%}"])
+        table.append([peer, *cells, below, steps])
     for name, value in baselines.items():
-        table.append([name, *[value] * len(budgets), ""])
+        table.append([name, *[value] * len(budgets), "", ""])
     return headers, table
 
 
