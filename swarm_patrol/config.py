@@ -247,6 +247,20 @@ class EnvConfig:
         check_choice("mode", self.mode, MODES)
         if self.max_cycles is not None:
             _integer("max_cycles", self.max_cycles, 1)
+        self._validate_area()
+        self._validate_camera()
+        self._validate_reward()
+        self._validate_observation()
+        _finite("min_separation", self.min_separation)
+        if self.min_separation < 0:
+            raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
+        check_choice("backend", self.backend, BACKENDS)
+        _integer("random_no_fly", self.random_no_fly, 0)
+        self._validate_airspace()
+        self._validate_bases()
+
+    def _validate_area(self) -> None:
+        """The area's sides, the map's grid and its family."""
         _positive("width", self.width)
         _positive("height", self.height)
         if len(self.map_shape) != 2:
@@ -254,6 +268,9 @@ class EnvConfig:
         for i, side in enumerate(self.map_shape):
             _integer(f"map_shape[{i}]", side, 1)
         self._validate_map_family()
+
+    def _validate_camera(self) -> None:
+        """The altitude, focal and tilt ranges, the sensor, the lattice and K's corners."""
         for name in ("z_min", "z_max", "f_min", "f_max", "sensor_width", "sensor_height"):
             _positive(name, getattr(self, name))
         _range("z_min", self.z_min, "z_max", self.z_max)
@@ -285,6 +302,9 @@ class EnvConfig:
             raise ValueError(
                 f"k_corners must satisfy a0 <= a1 <= a2 <= a3 with a0 < a3, got {self.k_corners!r}"
             )
+
+    def _validate_reward(self) -> None:
+        """The reward and the dynamic map's update (temporal mask)."""
         _positive("reward_scale", self.reward_scale)
         check_choice("reward", self.reward, REWARDS)
         check_choice("temporal_update", self.temporal_update, TEMPORAL_UPDATES)
@@ -294,14 +314,6 @@ class EnvConfig:
         _finite("mask_recovery", self.mask_recovery)
         if not 0.0 <= self.mask_recovery <= 1.0:
             raise ValueError(f"mask_recovery must be in [0, 1], got {self.mask_recovery!r}")
-        self._validate_observation()
-        _finite("min_separation", self.min_separation)
-        if self.min_separation < 0:
-            raise ValueError(f"min_separation must be >= 0 (0 = off), got {self.min_separation!r}")
-        check_choice("backend", self.backend, BACKENDS)
-        _integer("random_no_fly", self.random_no_fly, 0)
-        self._validate_airspace()
-        self._validate_bases()
 
     def _validate_bases(self) -> None:
         """Every charging base inside the area, where a drone may fly."""

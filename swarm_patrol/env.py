@@ -20,7 +20,12 @@ from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import forbidden_cells
 from swarm_patrol.core.battery import at_base, drain, home_distances
 from swarm_patrol.core.camera import footprint, polygon_area
-from swarm_patrol.core.coverage import footprint_masks, observed_relevance, penalty
+from swarm_patrol.core.coverage import (
+    exclusive_ctor,
+    footprint_masks,
+    observed_relevance,
+    penalty,
+)
 from swarm_patrol.core.kinematics import (
     N_ACTIONS,
     DroneStates,
@@ -172,6 +177,10 @@ class SwarmPatrolEnv(ParallelEnv):
         self._renderer = None
         self._relevance: np.ndarray | None = None
         self._mask: np.ndarray | None = None
+        self._start_backend(config)
+
+    def _start_backend(self, config: EnvConfig) -> None:
+        """The backend in use (:attr:`backend`) and what it keeps between steps."""
         #: The backend in use: config.backend, or "numpy" where numba is missing.
         self.backend = resolve_backend(config.backend)
         if config.battery is not None and self.backend == "numpy":  # FastWorld has its own
@@ -304,29 +313,11 @@ class SwarmPatrolEnv(ParallelEnv):
         current_map = self._relevance * self._mask  # M_t
         old_mask = self._mask
         old_masks, old_k = self._masks, self._k
-        new_states, blocked = propose(self._states, chosen, self.lattice, cfg)
-        if cfg.battery is not None and self._lost.any():  # a lost drone never moves again
-            lost = self._lost
-            new_states.xy[lost], new_states.index[lost] = (
-                self._states.xy[lost],
-                self._states.index[lost],
-            )
-            blocked = blocked & ~lost
-        new_states, blocked = enforce_separation(
-            self._states, new_states, blocked, self.lattice, cfg.min_separation
-        )
-        self._states = new_states
+        blocked = self._move(chosen)
         self._compute_views()
         rho = observed_relevance(self._masks, current_map)
         ctor = self._k * rho
-        if cfg.reward == "difference" and cfg.n_drones > 1:
-            gain = self._exclusive_ctor(self._masks, self._k, current_map) - self._exclusive_ctor(
-                old_masks, old_k, current_map
-            )
-        elif cfg.reward == "best":
-            gain = np.maximum(ctor - self._best, 0.0)
-        else:
-            gain = ctor - old_k * observed_relevance(old_masks, current_map)
+        gain = self._gain(ctor, current_map, old_masks, old_k)
         self._best = np.maximum(self._best, ctor)
         rewards = cfg.reward_scale * gain
         score = 1.0
@@ -354,6 +345,36 @@ class SwarmPatrolEnv(ParallelEnv):
         infos = self._infos(rho, ctor, blocked, score)
         reward_dict = {a: float(rewards[self._agent_index[a]]) for a in self.agents}
         return observations, reward_dict, infos
+
+    def _move(self, chosen: np.ndarray) -> np.ndarray:
+        """Move every drone by its action on the numpy core (a lost drone stays where it
+        is; moves that would break the separation are blocked); whether each was blocked."""
+        cfg = self.episode_config
+        new_states, blocked = propose(self._states, chosen, self.lattice, cfg)
+        if cfg.battery is not None and self._lost.any():  # a lost drone never moves again
+            lost = self._lost
+            new_states.xy[lost], new_states.index[lost] = (
+                self._states.xy[lost],
+                self._states.index[lost],
+            )
+            blocked = blocked & ~lost
+        self._states, blocked = enforce_separation(
+            self._states, new_states, blocked, self.lattice, cfg.min_separation
+        )
+        return blocked
+
+    def _gain(
+        self, ctor: np.ndarray, current_map: np.ndarray, old_masks: np.ndarray, old_k: np.ndarray
+    ) -> np.ndarray:
+        """Each drone's unscaled static reward for the step: its CTOR's change on M_t (its
+        exclusive CTOR's with ``reward="difference"``, its gain over its best with "best")."""
+        cfg = self.episode_config
+        if cfg.reward == "difference" and cfg.n_drones > 1:
+            now = exclusive_ctor(self._masks, self._k, current_map)
+            return now - exclusive_ctor(old_masks, old_k, current_map)
+        if cfg.reward == "best":
+            return np.maximum(ctor - self._best, 0.0)
+        return ctor - old_k * observed_relevance(old_masks, current_map)
 
     # The numba backend --------------------------------------------------------------------
 
@@ -436,13 +457,6 @@ class SwarmPatrolEnv(ParallelEnv):
     def _observed_masks(self) -> np.ndarray:
         """``(N, m, n)`` bool: the cells each drone observes now."""
         return self._masks if self._world is None else self._world.masks(0)
-
-    @staticmethod
-    def _exclusive_ctor(masks: np.ndarray, k: np.ndarray, relevance: np.ndarray) -> np.ndarray:
-        """k x the relevance of the cells each drone observes and no other drone does."""
-        count = masks.sum(axis=0)
-        alone = masks & (count == 1)
-        return k * observed_relevance(alone, relevance)
 
     def _observations(self) -> dict[str, np.ndarray]:
         cfg = self.episode_config

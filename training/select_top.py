@@ -104,39 +104,43 @@ def score(
         return float(next(csv.DictReader(f))[column])
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = tyro.cli(Args, args=argv, description=__doc__)
+def _selection(args: Args) -> tuple[TrainConfig, tuple[str, ...], list[str]]:
+    """The run's config, its map families and the networks to fly.
+
+    Raises:
+        ValueError: Saying why the run cannot be selected from with these options.
+    """
     config_file = args.run / "config.json"
     if not config_file.is_file():
-        print(f"error: {str(args.run)!r} is not a training run: no config.json", file=sys.stderr)
-        return 2
+        raise ValueError(f"{str(args.run)!r} is not a training run: no config.json")
     recorded = json.loads(config_file.read_text())
     config = TrainConfig.from_dict(recorded["train"])
     families = EnvConfig.from_dict(recorded["env"]).map_families
-    flown = math.ceil(args.maps / len(families)) * len(families)  # maps scored, all families
     if config.mode == "dynamic" and config.validation_drones != 1:
-        print(
-            f"error: the run validates {config.validation_drones} drones; this command "
-            "selects for one drone's patrol (--eval-drones 1) or the static task",
-            file=sys.stderr,
+        raise ValueError(
+            f"the run validates {config.validation_drones} drones; this command "
+            "selects for one drone's patrol (--eval-drones 1) or the static task"
         )
-        return 2
     if args.best is not None and args.best < 1:
-        print(f"error: --best must be at least 1, got {args.best}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--best must be at least 1, got {args.best}")
     names = candidates(args.run, config, args.best)
     if not names:
-        print(f"error: {str(args.run)!r} holds no best.pt and no top/ checkpoints", file=sys.stderr)
-        return 2
+        raise ValueError(f"{str(args.run)!r} holds no best.pt and no top/ checkpoints")
     wrong = [k for k in args.average if not 2 <= k <= len(names)]
     if wrong:
-        print(
-            f"error: --average {wrong[0]}: the run has {len(names)} networks to choose "
-            "from; K must be at least 2 and at most that",
-            file=sys.stderr,
+        raise ValueError(
+            f"--average {wrong[0]}: the run has {len(names)} networks to choose "
+            "from; K must be at least 2 and at most that"
         )
-        return 2
+    return config, families, names
+
+
+def _ranking(
+    args: Args, config: TrainConfig, families: tuple[str, ...], names: list[str]
+) -> list[dict]:
+    """Every network's score (and each requested average's), best first."""
     higher = config.mode == "static"
+    flown = math.ceil(args.maps / len(families)) * len(families)  # maps scored, all families
 
     def ranked(rows: list[dict]) -> list[dict]:
         return sorted(rows, key=lambda r: -r["score"] if higher else r["score"])
@@ -155,10 +159,20 @@ def main(argv: list[str] | None = None) -> int:
             value = score(args.run, name, config, args, Path(scratch) / "eval", families)
             rows.append({"checkpoint": name, "maps": flown, "score": value})
             print(f"{name} (mean of {', '.join(singles[:k])}): {value:.4f}", flush=True)
-    rows = ranked(rows)
+    return ranked(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = tyro.cli(Args, args=argv, description=__doc__)
+    try:
+        config, families, names = _selection(args)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    rows = _ranking(args, config, families, names)
     write_csv_atomic(args.run / "selection.csv", rows)
-    what = "fraction of the K = 8 optimum" if higher else "mean coverage score S"
-    print(f"best on {flown} validation maps ({what}): {rows[0]['checkpoint']}")
+    what = "fraction of the K = 8 optimum" if config.mode == "static" else "mean coverage score S"
+    print(f"best on {rows[0]['maps']} validation maps ({what}): {rows[0]['checkpoint']}")
     print(f"export: python -m training.export {args.run} --checkpoint {rows[0]['checkpoint']}")
     return 0
 

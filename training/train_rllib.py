@@ -68,11 +68,8 @@ class Args:
     """Run folder (created; its files are overwritten)."""
 
 
-def build_config(args: Args, env_config: dict):
-    """The RLlib ``AlgorithmConfig`` for ``args``."""
-    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
-    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-
+def _algorithm_config(args: Args):
+    """PPO's or DQN's config with the training settings of ``args``."""
     if args.algo == "PPO":
         from ray.rllib.algorithms.ppo import PPOConfig
 
@@ -100,6 +97,15 @@ def build_config(args: Args, env_config: dict):
             )
             .reporting(min_sample_timesteps_per_iteration=args.batch_size)
         )
+    return config
+
+
+def build_config(args: Args, env_config: dict):
+    """The RLlib ``AlgorithmConfig`` for ``args``."""
+    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+
+    config = _algorithm_config(args)
     agents = [f"drone_{i}" for i in range(args.n_drones)]
     module_ids = ["shared"] if args.policies == "shared" else agents
     model_config = {"conv_filters": CONV_FILTERS}

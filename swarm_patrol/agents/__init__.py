@@ -6,6 +6,12 @@ Only numpy and torch are needed: evaluation code can load a trained policy
 
 from __future__ import annotations
 
+from swarm_patrol.agents.checkpoint import (
+    CheckpointError,
+    export_policy,
+    load_checkpoint,
+    save_checkpoint,
+)
 from swarm_patrol.agents.ddqn import (
     DDQNConfig,
     advantage_correction,
@@ -25,16 +31,7 @@ from swarm_patrol.agents.networks import (
     count_parameters,
     make_q_network,
 )
-from swarm_patrol.agents.policy import (
-    CheckpointError,
-    Policy,
-    average_policies,
-    ensemble_policies,
-    export_policy,
-    load_checkpoint,
-    load_policy,
-    save_checkpoint,
-)
+from swarm_patrol.agents.policy import Policy, average_policies, ensemble_policies, load_policy
 from swarm_patrol.agents.pqn import MultiDronePQN, PQNConfig, q_lambda_returns
 from swarm_patrol.agents.q_learner import WEIGHTS, DroneQLearner, masked_q
 from swarm_patrol.agents.replay import ReplayMemory, ReplaySample

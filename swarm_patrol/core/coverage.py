@@ -89,3 +89,10 @@ def observed_relevance(masks: np.ndarray, relevance: np.ndarray) -> np.ndarray:
     """rho (eq. 18): the relevance summed over each mask's cells. ``(B, m, n) -> (B,)``."""
     flat = masks.reshape(masks.shape[0], -1)
     return flat.astype(np.float64) @ np.asarray(relevance, dtype=np.float64).ravel()
+
+
+def exclusive_ctor(masks: np.ndarray, k: np.ndarray, relevance: np.ndarray) -> np.ndarray:
+    """Each drone's CTOR over the cells it observes and no other drone does (what the
+    difference reward counts): k x their relevance summed. ``(N, m, n), (N,) -> (N,)``."""
+    alone = masks & (masks.sum(axis=0) == 1)
+    return k * observed_relevance(alone, relevance)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm_patrol.config import EnvConfig
 from swarm_patrol.eval import by_family, figures, texts
 from swarm_patrol.eval.args import (
     SwarmArgs,
@@ -19,8 +20,9 @@ from swarm_patrol.eval.args import (
     check_burn_in,
     task_options,
 )
-from swarm_patrol.eval.mapsets import suite_maps
+from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.patrol import (
+    DynamicTask,
     battery_blocks,
     dynamic_tasks,
     episode_columns,
@@ -84,6 +86,28 @@ def _summary_rows(rows: list[dict], sizes: tuple[int, ...], labels: list[str]) -
     return summary
 
 
+def _swarm_tasks(
+    args: SwarmArgs, maps: list[MapSpec], specs: tuple[str, ...]
+) -> tuple[EnvConfig, list[DynamicTask]]:
+    """The suite's task (its drone count aside) and the episodes to fly: every map for
+    every swarm size and every policy spec."""
+    saved = base_config(args)
+    base = saved.replace(
+        mode="dynamic",
+        max_cycles=args.steps,
+        temporal_update=args.temporal_update,
+        **task_options(args, saved.width),
+    )
+    tasks = [
+        task
+        for n in args.n_drones
+        for task in dynamic_tasks(
+            maps, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask
+        )
+    ]
+    return base, tasks
+
+
 def run_swarm(args: SwarmArgs) -> Path:
     """N = 1, 2, 4, 8 drones: shared vs independent weights against the baselines."""
     args = apply_battery(apply_quick(args))
@@ -94,21 +118,7 @@ def run_swarm(args: SwarmArgs) -> Path:
     maps = suite_maps(args.split, args.maps, args.families, args.map_dir)
     out = prepare_out(args.out, args.overwrite)
     started = time.perf_counter()
-    saved = base_config(args)
-    base = saved.replace(
-        mode="dynamic",
-        max_cycles=args.steps,
-        temporal_update=args.temporal_update,
-        **task_options(args, saved.width),
-    )
-    specs = tuple(dict.fromkeys(entries.values()))
-    tasks = [
-        task
-        for n in args.n_drones
-        for task in dynamic_tasks(
-            maps, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask
-        )
-    ]
+    base, tasks = _swarm_tasks(args, maps, tuple(dict.fromkeys(entries.values())))
     results = run_dynamic_tasks(tasks, args, "swarm tasks")
     seconds = time.perf_counter() - started
     rows = _episode_rows(results, entries, args.burn_in)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 from swarm_patrol.train.logs import read_metrics, validation_column
 from swarm_patrol.train.validation import OPTIMUM_K
@@ -22,26 +23,15 @@ def plot_learning_curve(
     greedy one-step baseline of the first run's ``validation.json`` as a reference line;
     dynamic runs the mean coverage score. Returns the path written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from swarm_patrol.reporting import save_figure_atomic
 
-    dirs = (
-        [Path(run_dirs)] if isinstance(run_dirs, (str, os.PathLike)) else list(map(Path, run_dirs))
-    )
-    if not dirs:
-        raise ValueError("give at least one run folder to plot")
-    if labels is not None and len(labels) != len(dirs):
-        raise ValueError(f"got {len(labels)} labels for {len(dirs)} runs")
-    configs = [json.loads((d / "config.json").read_text())["train"] for d in dirs]
+    dirs, configs = _plotted_runs(run_dirs, labels)
     static = configs[0]["mode"] == "static"
-    if any((c["mode"] == "static") != static for c in configs):
-        raise ValueError("cannot plot static and dynamic runs on one axis")
     key = validation_column(configs[0]["mode"])
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    fig = Figure(figsize=(6.4, 4.0), dpi=120)
+    ax = fig.subplots()
     for i, run_dir in enumerate(dirs):
         rows = [r for r in read_metrics(run_dir / "metrics.csv") if r[key] is not None]
         label = labels[i] if labels else run_dir.name
@@ -67,8 +57,25 @@ def plot_learning_curve(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_figure_atomic(fig, out)
-    plt.close(fig)
     return out
+
+
+def _plotted_runs(
+    run_dirs: str | os.PathLike[str] | list[str | os.PathLike[str]], labels: list[str] | None
+) -> tuple[list[Path], list[dict[str, Any]]]:
+    """The run folders to plot on one axis and their training configs, checked."""
+    dirs = (
+        [Path(run_dirs)] if isinstance(run_dirs, (str, os.PathLike)) else list(map(Path, run_dirs))
+    )
+    if not dirs:
+        raise ValueError("give at least one run folder to plot")
+    if labels is not None and len(labels) != len(dirs):
+        raise ValueError(f"got {len(labels)} labels for {len(dirs)} runs")
+    configs = [json.loads((d / "config.json").read_text())["train"] for d in dirs]
+    static = configs[0]["mode"] == "static"
+    if any((c["mode"] == "static") != static for c in configs):
+        raise ValueError("cannot plot static and dynamic runs on one axis")
+    return dirs, configs
 
 
 def reached(value: float, level: float, mode: str) -> bool:

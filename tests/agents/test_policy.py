@@ -9,19 +9,16 @@ import numpy as np
 import pytest
 import torch
 
-from swarm_patrol.agents.ddqn import DDQNConfig
-from swarm_patrol.agents.learner import MultiDroneDDQN
-from swarm_patrol.agents.policy import (
+from swarm_patrol.agents.checkpoint import (
     CheckpointError,
-    Policy,
     _digest,
-    average_policies,
-    ensemble_policies,
     export_policy,
     load_checkpoint,
-    load_policy,
     save_checkpoint,
 )
+from swarm_patrol.agents.ddqn import DDQNConfig
+from swarm_patrol.agents.learner import MultiDroneDDQN
+from swarm_patrol.agents.policy import Policy, average_policies, ensemble_policies, load_policy
 
 ENV_CONFIG = {"n_drones": 2, "map_size": [100, 100], "temporal_update": "resolution"}
 
@@ -188,16 +185,16 @@ def test_every_writer_goes_through_one_atomic_checksummed_writer(
     """save_checkpoint, export_policy, average_policies and ensemble_policies each write
     through the atomic writer a file that load_checkpoint reads and whose checksum is the
     content's; a changed weight in any of them fails that checksum."""
-    import swarm_patrol.agents.policy as policy_module
+    import swarm_patrol.agents.checkpoint as checkpoint_module
 
     written = []
-    real = policy_module.atomic_write
+    real = checkpoint_module.atomic_write
 
     def spy(path, mode="wb"):  # type: ignore[no-untyped-def]
         written.append(Path(path).name)
         return real(path, mode)
 
-    monkeypatch.setattr(policy_module, "atomic_write", spy)
+    monkeypatch.setattr(checkpoint_module, "atomic_write", spy)
     a = save_checkpoint(tmp_path / "a.pt", _learner("shared", seed=0), ENV_CONFIG, {"k": 1})
     b = save_checkpoint(tmp_path / "b.pt", _learner("shared", seed=1), ENV_CONFIG)
     outputs = {

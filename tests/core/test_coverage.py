@@ -15,6 +15,7 @@ from swarm_patrol.core.camera import footprint
 from swarm_patrol.core.coverage import (
     TIE_TOLERANCE,
     cell_centres,
+    exclusive_ctor,
     footprint_masks,
     observed_relevance,
     penalty,
@@ -373,3 +374,16 @@ def test_observed_relevance_equals_loop_sum() -> None:
     assert observed_relevance(np.ones((1, 7, 9), dtype=bool), relevance)[0] == pytest.approx(
         relevance.sum()
     )
+
+
+def test_exclusive_ctor_counts_only_the_cells_no_other_drone_sees() -> None:
+    relevance = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    masks = np.zeros((3, 2, 3), bool)
+    masks[0, 0, :2] = True  # cells of relevance 1 and 2
+    masks[1, 0, 1:] = True  # 2 and 3: the 2 is shared with drone 0
+    masks[2, 1, 2] = True  # 6, alone
+    k = np.array([1.0, 0.5, 2.0])
+    # by hand: drone 0 alone on 1, drone 1 alone on 3, drone 2 alone on 6
+    np.testing.assert_allclose(exclusive_ctor(masks, k, relevance), [1.0, 1.5, 12.0])
+    # one drone: every cell it sees is its own, its plain CTOR
+    np.testing.assert_allclose(exclusive_ctor(masks[:1], k[:1], relevance), [3.0])

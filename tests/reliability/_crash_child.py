@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-import swarm_patrol.agents.policy as policy
+import swarm_patrol.agents.checkpoint as checkpoint
 from swarm_patrol.agents.learner import MultiDroneDDQN
 from training.train import main
 
@@ -30,7 +30,7 @@ def _stall_at(kind: str, n: int) -> None:
             time.sleep(600)
 
     if kind == "save":
-        real_atomic_write = policy.atomic_write
+        real_atomic_write = checkpoint.atomic_write
 
         @contextlib.contextmanager
         def atomic_write(path, mode="wb"):  # type: ignore[no-untyped-def]
@@ -40,7 +40,7 @@ def _stall_at(kind: str, n: int) -> None:
                     handle.flush()
                     stall()
 
-        policy.atomic_write = atomic_write
+        checkpoint.atomic_write = atomic_write
     elif kind == "update":
         real_update = MultiDroneDDQN.update
 
