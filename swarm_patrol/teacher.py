@@ -30,7 +30,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_patrol.checks import check_int
+from swarm_patrol.checks import check_int, check_number
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.kinematics import N_ACTIONS, DroneStates, Lattice, neighbours
 from swarm_patrol.optimal import ctor_of_states, exact_optimum
@@ -129,8 +129,7 @@ class OptimumTeacher:
     def __init__(self, config: EnvConfig, goal_lattice: int = 8, min_progress: float = 0.25):
         _check_static(config, "optimum")
         check_int("goal_lattice", goal_lattice, 2)
-        if not min_progress > 0:
-            raise ValueError(f"min_progress must be > 0, got {min_progress!r}")
+        check_number("min_progress", min_progress, 0, low_open=True)
         self.config = config
         self.lattice = Lattice.from_config(config)
         self.goal_lattice = goal_lattice

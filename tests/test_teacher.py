@@ -117,6 +117,9 @@ def test_bad_use_is_refused_with_the_reason() -> None:
         OptimumTeacher(CFG.replace(mode="dynamic"))
     with pytest.raises(ValueError, match="goal_lattice"):
         OptimumTeacher(CFG, goal_lattice=1)
+    for bad in (0, -0.5, float("nan"), "1"):
+        with pytest.raises(ValueError, match=r"min_progress must be a number in \(0, "):
+            OptimumTeacher(CFG, min_progress=bad)
     teacher = OptimumTeacher(CFG)
     with pytest.raises(RuntimeError, match=r"set_maps\(\)"):
         teacher.actions(np.zeros((1, 1, 6)))

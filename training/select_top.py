@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import math
 import sys
 import tempfile
@@ -33,7 +32,7 @@ from swarm_patrol.eval.args import PatrolArgs, StaticArgs
 from swarm_patrol.eval.patrol import run_patrol
 from swarm_patrol.eval.static import run_static
 from swarm_patrol.reporting import write_csv_atomic
-from swarm_patrol.train import TrainConfig, read_metrics, validation_column
+from swarm_patrol.train import TrainConfig, read_metrics, read_run_record, validation_column
 
 
 @dataclasses.dataclass
@@ -110,10 +109,10 @@ def _selection(args: Args) -> tuple[TrainConfig, tuple[str, ...], list[str]]:
     Raises:
         ValueError: Saying why the run cannot be selected from with these options.
     """
-    config_file = args.run / "config.json"
-    if not config_file.is_file():
-        raise ValueError(f"{str(args.run)!r} is not a training run: no config.json")
-    recorded = json.loads(config_file.read_text())
+    try:
+        recorded = read_run_record(args.run)
+    except FileNotFoundError as err:
+        raise ValueError(str(err)) from err
     config = TrainConfig.from_dict(recorded["train"])
     families = EnvConfig.from_dict(recorded["env"]).map_families
     if config.mode == "dynamic" and config.validation_drones != 1:

@@ -19,7 +19,7 @@ from swarm_patrol.train.config import (
 )
 from swarm_patrol.train.curves import plot_learning_curve
 from swarm_patrol.train.export import export_run, train_command
-from swarm_patrol.train.logs import METRIC_FIELDS, read_metrics, validation_column
+from swarm_patrol.train.logs import METRIC_FIELDS, read_metrics, read_run_record, validation_column
 from swarm_patrol.train.loop import Run, train
 from swarm_patrol.train.recipes import read_recipe, recipe_names
 from swarm_patrol.train.validation import Validator, validation_map_seeds
@@ -39,6 +39,7 @@ __all__ = [
     "plot_learning_curve",
     "read_metrics",
     "read_recipe",
+    "read_run_record",
     "recipe_names",
     "train",
     "train_command",

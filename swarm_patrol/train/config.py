@@ -155,11 +155,8 @@ class RunConfig:
         check_int("RunConfig.keep_top", self.keep_top, 0)
         if self.threads is not None:
             check_int("RunConfig.threads", self.threads)
-        limit = self.time_limit
-        if limit is not None and (
-            isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0
-        ):
-            raise ValueError(f"RunConfig.time_limit must be a number of minutes > 0, got {limit!r}")
+        if self.time_limit is not None:  # minutes
+            check_number("RunConfig.time_limit", self.time_limit, 0, low_open=True)
         check_bools(self, ("save_replay", "deterministic", "progress"))
 
 
@@ -287,13 +284,7 @@ class TrainConfig:
         check_int("TrainConfig.seed", self.seed, 0)
         check_int("TrainConfig.num_envs", self.num_envs)
         check_int("TrainConfig.episode_length", self.episode_length)
-        scale = self.reward_scale
-        if (
-            isinstance(scale, bool)
-            or not isinstance(scale, (int, float))
-            or not math.isfinite(scale)
-        ):
-            raise ValueError(f"TrainConfig.reward_scale must be a finite number, got {scale!r}")
+        check_number("TrainConfig.reward_scale", self.reward_scale, -math.inf)
         flags = ("observe_others", "observe_base", "observe_camera", "best_reward", "action_mask")
         check_bools(self, flags)
         for name, kind in SECTIONS.items():

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from swarm_patrol.train.logs import read_metrics, validation_column
+from swarm_patrol.train.logs import read_metrics, read_run_record, validation_column
 from swarm_patrol.train.validation import OPTIMUM_K
 
 
@@ -71,7 +71,7 @@ def _plotted_runs(
         raise ValueError("give at least one run folder to plot")
     if labels is not None and len(labels) != len(dirs):
         raise ValueError(f"got {len(labels)} labels for {len(dirs)} runs")
-    configs = [json.loads((d / "config.json").read_text())["train"] for d in dirs]
+    configs = [read_run_record(d)["train"] for d in dirs]
     static = configs[0]["mode"] == "static"
     if any((c["mode"] == "static") != static for c in configs):
         raise ValueError("cannot plot static and dynamic runs on one axis")
@@ -94,7 +94,7 @@ def time_to_levels(
     so they depend on the machine and on what else ran beside the run.
     """
     run_dir = Path(run_dir)
-    mode = json.loads((run_dir / "config.json").read_text())["train"]["mode"]
+    mode = read_run_record(run_dir)["train"]["mode"]
     key = validation_column(mode)
     elapsed = {r["env_steps"]: r["elapsed_s"] for r in read_metrics(run_dir / "speed.csv")}
     rows = [r for r in read_metrics(run_dir / "metrics.csv") if r[key] is not None]

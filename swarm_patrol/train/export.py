@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -12,7 +11,7 @@ from swarm_patrol.agents import export_policy, load_checkpoint
 from swarm_patrol.reporting import write_text_atomic
 from swarm_patrol.train.config import TrainConfig, flag_of, flat_fields
 from swarm_patrol.train.curves import plot_learning_curve
-from swarm_patrol.train.logs import read_metrics, validation_column
+from swarm_patrol.train.logs import read_metrics, read_run_record, validation_column
 from swarm_patrol.train.recipes import read_recipe
 
 #: Fields that say where a run is written or how it is shown, not what it learns.
@@ -56,17 +55,17 @@ def export_run(
 
     Raises:
         FileNotFoundError: ``run`` lacks config.json or the checkpoint.
-        ValueError: ``out`` exists and is not a folder.
+        ValueError: Its config.json cannot be read (:func:`~swarm_patrol.train.logs.
+            read_run_record`), or ``out`` exists and is not a folder.
     """
     run, out = Path(run), Path(out)
     source = run / "checkpoints" / checkpoint
-    for path in (run / "config.json", source):
-        if not path.is_file():
-            raise FileNotFoundError(f"{str(run)!r} is not a finished training run: no {path}")
+    recorded = read_run_record(run)
+    if not source.is_file():
+        raise FileNotFoundError(f"{str(run)!r} is not a finished training run: no {source}")
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    recorded = json.loads((run / "config.json").read_text())
     config = TrainConfig.from_dict(recorded["train"])
     command = command or train_command(config)
     data = load_checkpoint(source)

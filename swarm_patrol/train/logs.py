@@ -1,9 +1,12 @@
-"""A run's CSV logs: ``metrics.csv`` (a function of the config alone) and ``speed.csv``."""
+"""A run's records: ``config.json`` (read here, written by :mod:`swarm_patrol.train.
+run_folder`) and its CSV logs, ``metrics.csv`` (a function of the config alone) and
+``speed.csv``."""
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 from collections.abc import Mapping
@@ -14,6 +17,8 @@ import numpy as np
 
 from swarm_patrol import atomic
 
+#: A run's record of its configs (train, env), name, device and torch version.
+CONFIG_FILE = "config.json"
 #: Columns of metrics.csv, in order. Every value is a function of the config alone.
 METRIC_FIELDS = (
     "env_steps",
@@ -117,3 +122,34 @@ def validation_column(mode: str) -> str:
     (static, the fraction of the K = 8 optimum, higher is better) or ``val_coverage``
     (dynamic, mean coverage score S, lower is better)."""
     return "val_ctor_frac" if mode == "static" else "val_coverage"
+
+
+def read_run_record(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """A training run's ``config.json``: a dict whose ``train`` and ``env`` are the run's
+    TrainConfig and EnvConfig as dicts (``TrainConfig.from_dict``, ``EnvConfig.from_dict``).
+
+    Raises:
+        FileNotFoundError: The folder holds no config.json: it is not a training run.
+        ValueError: The file is not JSON, not a run's record, or its training config is
+            not valid (naming the file).
+    """
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{str(run_dir)!r} is not a training run: no {CONFIG_FILE}")
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{str(path)!r} cannot be read as JSON: {err}") from err
+    found = record if isinstance(record, dict) else {}
+    missing = [key for key in ("train", "env") if not isinstance(found.get(key), dict)]
+    if missing:
+        raise ValueError(
+            f"{str(path)!r} is not a swarm_patrol run's record: no {' or '.join(missing)} config"
+        )
+    from swarm_patrol.train.config import TrainConfig  # it imports the learners (torch)
+
+    try:
+        TrainConfig.from_dict(record["train"])
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{str(path)!r} holds no valid training config: {err}") from err
+    return record

@@ -25,6 +25,7 @@ from swarm_patrol.core.maps import load_relevance_map
 from swarm_patrol.teacher import GreedyTeacher, OptimumTeacher, ReturnTeacher
 from swarm_patrol.train.checkpoints import RunState, check_recorded, remove_stale_temporaries
 from swarm_patrol.train.config import TrainConfig, flag_of, flat_fields, nested_fields
+from swarm_patrol.train.logs import CONFIG_FILE, read_run_record
 
 #: Options that ``--resume`` may change (dotted paths into TrainConfig); every other option
 #: comes from the saved run.
@@ -161,13 +162,7 @@ def _resumed_config(cli: TrainConfig, run_dir: Path) -> TrainConfig:
     Options given with ``--resume`` that differ from their defaults must either be in
     :data:`RESUME_OVERRIDES` or equal the saved value.
     """
-    path = run_dir / "config.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"--resume {str(run_dir)!r}: no config.json in that folder")
-    try:
-        saved = TrainConfig.from_dict(json.loads(path.read_text())["train"])
-    except (KeyError, TypeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{str(path)!r} is not a swarm_patrol training config ({err})") from err
+    saved = TrainConfig.from_dict(read_run_record(run_dir)["train"])
     given, defaults, recorded = flat_fields(cli), flat_fields(TrainConfig()), flat_fields(saved)
     changes: dict[str, Any] = {}
     for name, value in given.items():
@@ -197,6 +192,6 @@ def run_files(run: Any, device: str) -> None:
             "torch": torch.__version__,
             "round_steps": run.config.round_steps,
         }
-        atomic.write_text(run.run_dir / "config.json", json.dumps(record, indent=2) + "\n")
+        atomic.write_text(run.run_dir / CONFIG_FILE, json.dumps(record, indent=2) + "\n")
     text = json.dumps(run.validator.describe(), indent=2) + "\n"
     atomic.write_text(run.run_dir / "validation.json", text)

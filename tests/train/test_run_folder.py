@@ -39,3 +39,46 @@ def test_stale_temporary_files_are_removed_on_resume(tmp_path: Path) -> None:
     train(from_flags(resume=run, total_steps=200, progress=False))
     assert not any(p.exists() for p in stale) and keep.exists()
     assert remove_stale_temporaries(tmp_path / "missing") == []
+
+
+def test_a_missing_or_damaged_config_json_is_named_by_every_reader(tmp_path: Path) -> None:
+    """resume, export, select_top and the curves read config.json through one reader, which
+    names the file and what is wrong with it."""
+    import json
+
+    import pytest
+
+    from swarm_patrol.train import export_run, plot_learning_curve, read_run_record
+    from training.select_top import main as select_main
+
+    run = train(tiny(tmp_path, "r", total_steps=100))
+    record = read_run_record(run)
+    assert record["train"]["total_steps"] == 100 and record["env"]["n_drones"] == 1
+    path = run / "config.json"
+    good = path.read_text()
+    damaged = {
+        "{not json": "cannot be read as JSON",
+        "[1, 2]": "no train or env config",
+        json.dumps({"train": record["train"]}): "no env config",
+        json.dumps({**record, "train": {**record["train"], "total_steps": -5}}): "total_steps",
+        json.dumps({**record, "train": {**record["train"], "warp": 9}}): "warp",
+    }
+    readers = [
+        lambda: read_run_record(run),
+        lambda: train(from_flags(resume=run, progress=False)),
+        lambda: export_run(run, tmp_path / "shipped"),
+        lambda: plot_learning_curve(run, tmp_path / "curve.png"),
+    ]
+    for text, why in damaged.items():
+        path.write_text(text)
+        for read in readers:
+            with pytest.raises(ValueError, match=why) as caught:
+                read()
+            assert str(path) in str(caught.value)
+        assert select_main([str(run)]) == 2
+    path.write_text(good)
+    path.unlink()
+    for read in readers:
+        with pytest.raises(FileNotFoundError, match=r"is not a training run: no config\.json"):
+            read()
+    assert select_main([str(run)]) == 2

@@ -154,6 +154,11 @@ def test_the_optimum_teacher_leads_the_behaviour_and_resumes_exactly(tmp_path: P
         ({"teacher": "optimum", "mode": "dynamic"}, r"needs mode='static'"),
         ({"teacher": "optimum", "teacher_prob": 1.5}, r"TeacherConfig\.prob must be a number in"),
         ({"teacher_lattice": 1}, r"TeacherConfig\.lattice"),
+        ({"time_limit": 0}, r"RunConfig\.time_limit must be a number in \(0, "),
+        ({"time_limit": float("nan")}, r"RunConfig\.time_limit .* got nan"),
+        ({"time_limit": "10"}, r"RunConfig\.time_limit .* got '10'"),
+        ({"reward_scale": float("inf")}, r"TrainConfig\.reward_scale .* got inf"),
+        ({"reward_scale": True}, r"TrainConfig\.reward_scale .* got True"),
     ],
 )
 def test_bad_teacher_options_are_refused(changes: dict, match: str) -> None:
