@@ -32,6 +32,7 @@ from swarm_patrol.eval.peers import (
     compared_on,
     curves_figure,
     is_flown,
+    left_out_on,
     peer_rows,
     read_progress,
     run_folder,
@@ -201,13 +202,16 @@ def _page_peers(peers: list[Peer], task: str) -> list[Peer]:
 
 
 def _not_run(args: Args, peers: list[Peer], rows: list[dict]) -> str:
-    """The sentences naming the peers not trained yet and the snapshots not flown yet."""
+    """The sentences naming the peers not trained yet, the snapshots not flown yet and the
+    peers the task leaves out (with why)."""
     unflown = unflown_snapshots(args.out, args.task, peers)
     started = {r["peer"] for r in rows} | {name for name, _ in unflown}
     missing = [p.name for p in peers if p.name not in started]
     text = f"\nNot run yet: {', '.join(missing)}.\n" if missing else ""
     if unflown:
         text += f"\nTaken, not flown yet: {', '.join(f'{n} at {m:g} min' for n, m in unflown)}.\n"
+    for name, why in left_out_on(args.task).items():
+        text += f"\nLeft out: {name}, since {why}.\n"
     return text
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -36,8 +37,12 @@ def test_our_peers_train_on_the_tasks_env(name: str) -> None:
 
 def test_the_compared_peers_are_the_ones_each_task_can_train() -> None:
     assert peers.compared_on("n4") == list(peers.COMPARED)
-    # one drone: nothing to be independent of
-    assert peers.compared_on("n1") == [n for n in peers.COMPARED if n != "ours_ddqn_independent"]
+    # one drone: nothing to be independent of, nothing to mix
+    left_out = {"ours_ddqn_independent", "benchmarl_vdn"}
+    assert set(peers.left_out_on("n1")) == left_out and peers.left_out_on("n4") == {}
+    assert peers.compared_on("n1") == [n for n in peers.COMPARED if n not in left_out]
+    # left out of the comparison, it can still be trained there by name
+    assert check_peers(["benchmarl_vdn"], "n1") == [PEERS["benchmarl_vdn"]]
     assert {PEERS[n].library for n in peers.COMPARED} == {"ours", "benchmarl", "rllib"}
 
 
@@ -102,7 +107,14 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
     assert "Taken, not flown yet: rllib_ppo at 20 min." in text  # no eval/ for 20 minutes
     assert '"ours_ddqn_shared"' not in text.split("## Versions")[1]  # no run, no versions
     assert '"torch": "2.13.0"' in text and "BenchMARL's defaults" in text
+    assert "Left out" not in text  # n4 leaves nobody out
     assert (tmp_path / "curves_n4.png").stat().st_size > 0
+    (tmp_path / "baselines" / "n1").mkdir()
+    (tmp_path / "baselines" / "n1" / "summary.csv").write_text(
+        "n_drones,policy,mean_S\n1,greedy,0.7\n1,zigzag,0.8\n"
+    )
+    one = cli.main(dataclasses.replace(args, task="n1", peers=("ours_pqn_shared",))).read_text()
+    assert "Left out: benchmarl_vdn, since with one drone, VDN is IQL" in one
 
 
 def test_one_of_our_peers_end_to_end(tmp_path: Path, monkeypatch) -> None:

@@ -84,6 +84,8 @@ class Peer:
         about: its configuration, as the results page states it.
         recipes: ours only: the recipe per task (a task without one is not run).
         overrides: ours only: TrainConfig fields changed from the recipe.
+        not_compared: the tasks where the comparison leaves it out, each with why (it
+            would repeat another peer there); it can still be trained there by name.
     """
 
     name: str
@@ -92,6 +94,7 @@ class Peer:
     about: str
     recipes: Mapping[str, str] = dataclasses.field(default_factory=dict)
     overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    not_compared: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
     def runs_on(self, task: str) -> bool:
         """Whether this peer has a configuration for ``task``."""
@@ -122,9 +125,13 @@ PEERS: dict[str, Peer] = {
         Peer("ours_ddqn_independent", "ours", "ddqn",
              "the Double DQN recipe with independent weights on the task's maps",
              {"n4": "swarm"}, {**_FAMILIES_ENV, "weights": "independent",
-                               "ddqn": {"replay_capacity": 50_000, "actions_per_epoch": 32}}),
+                               "ddqn": {"replay_capacity": 50_000, "actions_per_epoch": 32}},
+             not_compared={"n1": "with one drone, independent weights are shared ones"}),
         Peer("benchmarl_iql", "benchmarl", "iql", _BENCHMARL + _FITTED),
-        Peer("benchmarl_vdn", "benchmarl", "vdn", _BENCHMARL + _FITTED),
+        Peer("benchmarl_vdn", "benchmarl", "vdn", _BENCHMARL + _FITTED,
+             not_compared={"n1": "with one drone, VDN is IQL: its mixer sums one Q-value, "
+                           "its team reward is the mean of one reward, and its defaults "
+                           "are IQL's"}),
         Peer("benchmarl_qmix", "benchmarl", "qmix", _BENCHMARL + _FITTED),
         Peer("benchmarl_mappo", "benchmarl", "mappo", _BENCHMARL),
         Peer("benchmarl_ippo", "benchmarl", "ippo", _BENCHMARL),
@@ -141,8 +148,16 @@ COMPARED = ("ours_pqn_shared", "ours_ddqn_shared", "ours_ddqn_independent", "ben
 
 
 def compared_on(task: str) -> list[str]:
-    """The peers of :data:`COMPARED` that have a configuration for ``task``."""
-    return [name for name in COMPARED if PEERS[name].runs_on(task)]
+    """The peers of :data:`COMPARED` that have a configuration for ``task`` and that the
+    comparison does not leave out there."""
+    return [name for name in COMPARED
+            if PEERS[name].runs_on(task) and task not in PEERS[name].not_compared]  # fmt: skip
+
+
+def left_out_on(task: str) -> dict[str, str]:
+    """``{peer: why}`` of the peers of :data:`COMPARED` left out on ``task``."""
+    return {name: PEERS[name].not_compared[task] for name in COMPARED
+            if task in PEERS[name].not_compared}  # fmt: skip
 
 
 def check_peers(names: Sequence[str], task: str) -> list[Peer]:
@@ -387,8 +402,8 @@ def curves_figure(
     axes.set_xlabel("minutes of training (wall clock, this machine)")
     axes.set_ylabel("mean S on the test maps (lower is better)")
     axes.set_title(title, fontsize=10)
-    # Beside the axes: inside, it hides whichever curve passes under it.
-    axes.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    if rows:  # beside the axes: inside, it hides whichever curve passes under it
+        axes.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     figure.tight_layout()
     save_figure_atomic(figure, path)
     return Path(path)

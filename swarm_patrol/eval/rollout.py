@@ -234,9 +234,11 @@ def _copy_infos(
 _Chooser = Callable[[np.ndarray, Mapping[str, Any]], np.ndarray]
 
 
-def _network_policy(policy: Any, seed: int, n_drones: int) -> Policy | None:
-    """The :class:`~swarm_patrol.agents.Policy` that acts for every copy at once: ``policy``
-    itself, or the one its spec loads; None for a policy that acts copy by copy."""
+def _network_policy(policy: Any, seed: int, n_drones: int) -> Any:
+    """The network policy that acts for every copy at once: ``policy`` itself, or the one
+    its spec loads where that has ``act_batch`` and ``env_config`` (a
+    :class:`~swarm_patrol.agents.Policy`, a BenchMARL snapshot's); None for a policy that
+    acts copy by copy."""
     from swarm_patrol.agents.policy import Policy
 
     if isinstance(policy, Policy):
@@ -249,10 +251,10 @@ def _network_policy(policy: Any, seed: int, n_drones: int) -> Policy | None:
     if is_baseline(policy):
         return None
     made = make_policy(policy, None, seed, n_drones)
-    return made if isinstance(made, Policy) else None
+    return made if hasattr(made, "act_batch") and hasattr(made, "env_config") else None
 
 
-def _network_chooser(network: Policy, action_mask: bool) -> _Chooser:
+def _network_chooser(network: Any, action_mask: bool) -> _Chooser:
     """Every drone of every copy in one forward pass."""
 
     def choose(obs: np.ndarray, infos: Mapping[str, Any]) -> np.ndarray:
@@ -327,7 +329,8 @@ def run_episodes(
 
     Episode ``e`` is what :func:`run_episode` records for ``policy`` with
     ``relevance_maps[e]``, ``starts[e]`` and ``seed=seeds[e]`` (tested equal). A checkpoint
-    policy (a path, or a ``Policy`` given as is) sees its own view of the task
+    policy (a path, or a ``Policy`` given as is; also a BenchMARL snapshot's folder) sees
+    its own view of the task
     (:func:`~swarm_patrol.eval.policies.observed_as`) and acts for every drone of every
     copy in one forward pass; greedy on one shared static map scores all its lookahead
     states in one call; other policies act copy by copy.

@@ -479,6 +479,8 @@ class BenchMARLPolicy:
     per-drone ``(C, H, W)`` observations and infos, it returns each drone's action: the
     greedy one (IQL, VDN, QMIX) or the mode (MAPPO, IPPO), among the actions that
     ``infos[agent]["action_mask"]`` allows (all of them where the infos carry no mask).
+    :meth:`act_batch` acts for every drone of many env copies in one forward pass, as the
+    suites fly it.
 
     Attributes:
         env_config: The task config it was trained on (its view of the task).
@@ -501,40 +503,69 @@ class BenchMARLPolicy:
     def reset(self, seed: int | None = None) -> None:
         """Nothing to reset: the policy keeps no state between steps."""
 
-    def _inputs(
-        self, observations: Mapping[str, np.ndarray], infos: Mapping[str, Mapping]
-    ) -> TensorDict:
-        if set(observations) != set(self.agents):
+    def _check_agents(self, agents: Sequence[str]) -> None:
+        if set(agents) != set(self.agents):
             raise ValueError(
-                f"{self.path}: trained for the drones {self.agents}, "
-                f"got observations of {sorted(observations)}"
+                f"{self.path}: trained for the drones {self.agents}, got observations of "
+                f"{sorted(agents)}"
             )
-        stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in self.agents])
-        if stacked.shape[1:] != self.observation_shape:
+
+    def _check_shape(self, shape: tuple[int, ...]) -> None:
+        if tuple(shape) != self.observation_shape:
             raise ValueError(
                 f"{self.path}: trained on observations of shape {self.observation_shape}, got "
-                f"{stacked.shape[1:]}: fly it in its own view of the task "
+                f"{tuple(shape)}: fly it in its own view of the task "
                 "(swarm_patrol.eval.policies.observed_as(config, policy.env_config))"
             )
-        images = torch.from_numpy(stacked).permute(0, 2, 3, 1).contiguous()  # (N, H, W, C)
-        masks = [(infos.get(a) or {}).get("action_mask") for a in self.agents]
-        n_actions = N_ACTIONS if masks[0] is None else len(masks[0])
-        mask = np.stack(
-            [np.ones(n_actions, bool) if m is None else np.asarray(m, bool) for m in masks]
-        )
-        group = TensorDict(
-            {"observation": images, "action_mask": torch.from_numpy(mask)},
-            batch_size=[len(self.agents)],
-        )
-        return TensorDict({GROUP: group}, batch_size=[])
+
+    def _act(self, observations: np.ndarray, action_mask: np.ndarray | None) -> np.ndarray:
+        """The actions ``(..., N)`` of ``(..., N, C, H, W)`` observations, each drone among
+        those its ``(..., N, n_actions)`` mask allows (every action without a mask)."""
+        images = torch.from_numpy(np.asarray(observations, dtype=np.float32))
+        images = images.movedim(-3, -1).contiguous()  # BenchMARL's CNN takes (..., H, W, C)
+        batch = list(images.shape[:-3])
+        if action_mask is None:
+            mask = torch.ones((*batch, N_ACTIONS), dtype=torch.bool)
+        else:
+            mask = torch.from_numpy(np.array(action_mask, dtype=bool))
+        group = TensorDict({"observation": images, "action_mask": mask}, batch_size=batch)
+        inputs = TensorDict({GROUP: group}, batch_size=batch[:-1])
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            actions = self._module(inputs)[GROUP, "action"]
+        return actions.numpy().astype(np.int64)
+
+    def act_batch(
+        self, observations: np.ndarray, action_mask: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The actions ``(E, N)`` of E copies' ``(E, N, C, H, W)`` observations (as
+        :class:`swarm_patrol.vector.BatchedSwarmPatrol` returns them, drones in the order
+        of :attr:`agents`), in one forward pass; with ``action_mask (E, N, n_actions)``,
+        each among the actions its mask allows."""
+        observations = np.asarray(observations)
+        if observations.ndim != 5:
+            raise ValueError(
+                f"observations must have shape (E, N, C, H, W), got {observations.shape}"
+            )
+        agents = [f"drone_{i}" for i in range(observations.shape[1])]
+        self._check_agents(agents)
+        if agents != self.agents:  # BenchMARL's group keeps the env's order: drone_0 first
+            raise ValueError(f"{self.path}: its drones are in the order {self.agents}")
+        self._check_shape(observations.shape[2:])
+        return self._act(observations, action_mask)
 
     def __call__(
         self, observations: Mapping[str, np.ndarray], infos: Mapping[str, Mapping]
     ) -> dict[str, int]:
         """Each drone's action, as a Python int."""
-        inputs = self._inputs(observations, infos)
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            actions = self._module(inputs)[GROUP, "action"]
+        self._check_agents(list(observations))
+        stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in self.agents])
+        self._check_shape(stacked.shape[1:])
+        masks = [(infos.get(a) or {}).get("action_mask") for a in self.agents]
+        n_actions = N_ACTIONS if masks[0] is None else len(masks[0])
+        mask = np.stack(
+            [np.ones(n_actions, bool) if m is None else np.asarray(m, bool) for m in masks]
+        )
+        actions = self._act(stacked, mask)
         return {a: int(x) for a, x in zip(self.agents, actions.tolist(), strict=True)}
 
     def __repr__(self) -> str:

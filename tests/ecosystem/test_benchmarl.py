@@ -202,13 +202,47 @@ def test_a_snapshot_flies_as_a_policy_within_the_mask(peer) -> None:
     relevance, start = random_relevance_map(config.map_shape, 5), start_states(0, 5, 0, config)
     episode = run_episode(env, checker, relevance, start, seed=0)
     assert checker.steps == len(episode.actions) == 8
-    # Deterministic, and the suites' batched runner (a spec, made per copy) flies it alike.
-    plain = run_episode(env, policy, relevance, start, seed=0)
-    batched = run_episodes(config, str(folders[-1]), [relevance], [start], [0])[0]
-    assert np.array_equal(batched.actions, plain.actions)
+    # Deterministic, and the suites' batched runner flies every copy in one forward pass
+    # (act_batch) as run_episode flies each copy alone.
+    seeds = (5, 6, 7)
+    maps = [random_relevance_map(config.map_shape, s) for s in seeds]
+    starts = [start_states(0, s, 0, config) for s in seeds]
+    batched = run_episodes(config, str(folders[-1]), maps, starts, [0, 1, 2])
+    for e, episode in enumerate(batched):
+        plain = run_episode(env, policy, maps[e], starts[e], seed=e)
+        assert np.array_equal(episode.actions, plain.actions)
     blind = SwarmPatrolEnv(config=config.replace(observe_others=False))
     with pytest.raises(ValueError, match="its own view"):
         policy(*blind.reset(seed=0))
+
+
+def test_a_snapshot_acts_for_many_copies_within_their_masks(peer) -> None:
+    import numpy as np
+
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.eval.policies import make_policy
+    from swarm_patrol.vector import BatchedSwarmPatrol
+
+    _, _, folders = peer
+    policy = make_policy(str(folders[-1]), None, 0, 2)
+    batch = BatchedSwarmPatrol(3, config=EnvConfig.from_dict(PEER_TASK), threads=1)
+    obs, infos = batch.reset(seed=[0, 1, 2])
+    free = policy.act_batch(obs, infos["action_mask"])
+    assert free.shape == (3, 2) and free.dtype == np.int64
+    assert np.take_along_axis(infos["action_mask"], free[..., None], -1).all()
+    only = np.zeros_like(infos["action_mask"], dtype=bool)
+    only[0, 0, 3] = only[0, 1, 5] = True
+    only[1:, :, 7] = True
+    assert policy.act_batch(obs, only).tolist() == [[3, 5], [7, 7], [7, 7]]
+    for e in range(3):  # each copy as the per-drone call sees it
+        alone = {f"drone_{i}": obs[e, i] for i in range(2)}
+        masks = {a: {"action_mask": infos["action_mask"][e, i]} for i, a in enumerate(alone)}
+        assert list(policy(alone, masks).values()) == free[e].tolist()
+    with pytest.raises(ValueError, match=r"shape \(E, N, C, H, W\)"):
+        policy.act_batch(obs[0])
+    with pytest.raises(ValueError, match="trained for the drones"):
+        policy.act_batch(obs[:, :1])
+    batch.close()
 
 
 def test_a_peer_refuses_an_unknown_algorithm(tmp_path: Path) -> None:
