@@ -142,6 +142,16 @@ def test_one_of_our_peers_end_to_end(tmp_path: Path, monkeypatch) -> None:
     assert list(peers.suite_scores(evaluated)) == ["policy"]  # no baseline flown beside it
 
 
+def test_a_snapshot_gone_from_a_finished_run_says_how_to_take_it_again(tmp_path: Path) -> None:
+    _fake_run(tmp_path, "ours_pqn_shared", {15.0: 0.5})
+    run = peers.run_folder(tmp_path, "n4", "ours_pqn_shared")
+    peers.record_snapshot(run, 30.0, 30.1, 3000)  # taken, never flown, and not in git
+    args = cli.Args(peers=("ours_pqn_shared",), marks=(15.0, 30.0), budgets=(15.0, 30.0),
+                    out=tmp_path)  # fmt: skip
+    with pytest.raises(FileNotFoundError, match=r"m30/policy\.pt is gone .* delete .*ours_pqn"):
+        cli.main(args)
+
+
 def test_a_missing_venv_says_how_to_make_it(tmp_path: Path) -> None:
     args = cli.Args(peers=("rllib_ppo",), python_rllib=tmp_path / "none", out=tmp_path)
     with pytest.raises(FileNotFoundError, match=r"--python-rllib.*pip install -e \."):
@@ -172,6 +182,8 @@ def test_the_budgets_snapshots_are_flown_first(tmp_path: Path, monkeypatch) -> N
     run = peers.run_folder(tmp_path, "n4", "ours_pqn_shared")
     for mark in (5.0, 15.0, 30.0):
         peers.record_snapshot(run, mark, mark + 0.1, 100)
+        peers.snapshot_folder(run, mark).mkdir(parents=True)
+        (peers.snapshot_folder(run, mark) / "policy.pt").write_bytes(b"")
     args = cli.Args(peers=("ours_pqn_shared",), budgets=(15.0, 30.0), out=tmp_path)
     cli.evaluate_peer(args, PEERS["ours_pqn_shared"], tmp_path / "n4.json")
     flown = [c[c.index("--policy") + 1].split("/")[-2] for c in commands]

@@ -199,8 +199,20 @@ def snapshot_folder(run: Path, mark: float) -> Path:
 
 def snapshot_spec(peer: Peer, folder: Path) -> str:
     """What the suites load for a snapshot (``--policy``): ours' ``policy.pt``, the folder
-    of the other libraries."""
-    return str(folder / "policy.pt") if peer.library == "ours" else str(folder)
+    of the other libraries.
+
+    Raises:
+        FileNotFoundError: The snapshot is gone (snapshots are not kept in git, so a fresh
+            clone has a run's progress and evaluations but not its unflown snapshots).
+    """
+    spec = folder / "policy.pt" if peer.library == "ours" else folder
+    if not spec.exists():
+        run = folder.parent.parent
+        raise FileNotFoundError(
+            f"{peer.name}: the snapshot {spec} is gone (snapshots are not kept in git); "
+            f"to fly it, train the run again: delete {run} and run the same command"
+        )
+    return str(spec)
 
 
 def read_progress(run: Path) -> list[dict[str, float]]:
