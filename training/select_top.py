@@ -110,11 +110,10 @@ def _selection(args: Args) -> tuple[TrainConfig, tuple[str, ...], list[str]]:
         ValueError: Saying why the run cannot be selected from with these options.
     """
     try:
-        recorded = read_run_record(args.run)
+        config, saved = read_run_record(args.run)
     except FileNotFoundError as err:
         raise ValueError(str(err)) from err
-    config = TrainConfig.from_dict(recorded["train"])
-    families = EnvConfig.from_dict(recorded["env"]).map_families
+    families = EnvConfig.from_dict(saved["env"]).map_families
     if config.mode == "dynamic" and config.validation_drones != 1:
         raise ValueError(
             f"the run validates {config.validation_drones} drones; this command "

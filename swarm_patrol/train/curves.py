@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
 
+from swarm_patrol.train.config import TrainConfig
 from swarm_patrol.train.logs import read_metrics, read_run_record, validation_column
 from swarm_patrol.train.validation import OPTIMUM_K
 
@@ -28,8 +28,8 @@ def plot_learning_curve(
     from swarm_patrol.reporting import save_figure_atomic
 
     dirs, configs = _plotted_runs(run_dirs, labels)
-    static = configs[0]["mode"] == "static"
-    key = validation_column(configs[0]["mode"])
+    static = configs[0].mode == "static"
+    key = validation_column(configs[0].mode)
     fig = Figure(figsize=(6.4, 4.0), dpi=120)
     ax = fig.subplots()
     for i, run_dir in enumerate(dirs):
@@ -51,7 +51,7 @@ def plot_learning_curve(
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right" if static else "upper right", fontsize=8)
     runs = reference.get("starts_per_map", 0) * len(reference.get("optima") or [1])
-    maps = configs[0]["eval"]["maps"]
+    maps = configs[0].eval.maps
     ax.set_title(title or f"validation: {maps} held-out maps, {runs} runs", fontsize=10)
     fig.tight_layout()
     out = Path(out)
@@ -62,7 +62,7 @@ def plot_learning_curve(
 
 def _plotted_runs(
     run_dirs: str | os.PathLike[str] | list[str | os.PathLike[str]], labels: list[str] | None
-) -> tuple[list[Path], list[dict[str, Any]]]:
+) -> tuple[list[Path], list[TrainConfig]]:
     """The run folders to plot on one axis and their training configs, checked."""
     dirs = (
         [Path(run_dirs)] if isinstance(run_dirs, (str, os.PathLike)) else list(map(Path, run_dirs))
@@ -71,9 +71,9 @@ def _plotted_runs(
         raise ValueError("give at least one run folder to plot")
     if labels is not None and len(labels) != len(dirs):
         raise ValueError(f"got {len(labels)} labels for {len(dirs)} runs")
-    configs = [read_run_record(d)["train"] for d in dirs]
-    static = configs[0]["mode"] == "static"
-    if any((c["mode"] == "static") != static for c in configs):
+    configs = [read_run_record(d).config for d in dirs]
+    static = configs[0].mode == "static"
+    if any((c.mode == "static") != static for c in configs):
         raise ValueError("cannot plot static and dynamic runs on one axis")
     return dirs, configs
 
@@ -94,7 +94,7 @@ def time_to_levels(
     so they depend on the machine and on what else ran beside the run.
     """
     run_dir = Path(run_dir)
-    mode = read_run_record(run_dir)["train"]["mode"]
+    mode = read_run_record(run_dir).config.mode
     key = validation_column(mode)
     elapsed = {r["env_steps"]: r["elapsed_s"] for r in read_metrics(run_dir / "speed.csv")}
     rows = [r for r in read_metrics(run_dir / "metrics.csv") if r[key] is not None]

@@ -60,24 +60,23 @@ def export_run(
     """
     run, out = Path(run), Path(out)
     source = run / "checkpoints" / checkpoint
-    recorded = read_run_record(run)
+    config, saved = read_run_record(run)
     if not source.is_file():
         raise FileNotFoundError(f"{str(run)!r} is not a finished training run: no {source}")
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    config = TrainConfig.from_dict(recorded["train"])
     command = command or train_command(config)
     data = load_checkpoint(source)
     # The run's config.json, not the checkpoint's copy of it, so that both shipped
     # files say the same (a run moved before export has its config.json's out changed).
-    extra = {"train_command": command, "checkpoint": checkpoint, "train_config": recorded["train"]}
+    extra = {"train_command": command, "checkpoint": checkpoint, "train_config": saved["train"]}
     policy = export_policy(source, out / "policy.pt", extra)
     for name in _RECORDS:
         if (run / name).is_file():
             write_text_atomic(out / name, (run / name).read_text())
     plot_learning_curve(run, out / "learning_curve.png", labels=[out.name])
-    text = _readme(out.name, run, config, recorded, command, checkpoint, data, policy)
+    text = _readme(out.name, run, config, saved, command, checkpoint, data, policy)
     write_text_atomic(out / "README.md", text)
     return out
 

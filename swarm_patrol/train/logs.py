@@ -11,11 +11,12 @@ import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from swarm_patrol import atomic
+from swarm_patrol.train.config import TrainConfig
 
 #: A run's record of its configs (train, env), name, device and torch version.
 CONFIG_FILE = "config.json"
@@ -124,9 +125,17 @@ def validation_column(mode: str) -> str:
     return "val_ctor_frac" if mode == "static" else "val_coverage"
 
 
-def read_run_record(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """A training run's ``config.json``: a dict whose ``train`` and ``env`` are the run's
-    TrainConfig and EnvConfig as dicts (``TrainConfig.from_dict``, ``EnvConfig.from_dict``).
+class RunRecord(NamedTuple):
+    """A training run's ``config.json``, read by :func:`read_run_record`."""
+
+    config: TrainConfig
+    """Its training config, parsed."""
+    saved: dict[str, Any]
+    """The file as saved: ``train`` and ``env`` (``EnvConfig.from_dict``) among its keys."""
+
+
+def read_run_record(run_dir: str | os.PathLike[str]) -> RunRecord:
+    """A training run's ``config.json``, checked: its TrainConfig and the saved dict.
 
     Raises:
         FileNotFoundError: The folder holds no config.json: it is not a training run.
@@ -146,10 +155,8 @@ def read_run_record(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         raise ValueError(
             f"{str(path)!r} is not a swarm_patrol run's record: no {' or '.join(missing)} config"
         )
-    from swarm_patrol.train.config import TrainConfig  # it imports the learners (torch)
-
     try:
-        TrainConfig.from_dict(record["train"])
+        config = TrainConfig.from_dict(record["train"])
     except (TypeError, ValueError) as err:
         raise ValueError(f"{str(path)!r} holds no valid training config: {err}") from err
-    return record
+    return RunRecord(config, record)

@@ -162,7 +162,7 @@ def _resumed_config(cli: TrainConfig, run_dir: Path) -> TrainConfig:
     Options given with ``--resume`` that differ from their defaults must either be in
     :data:`RESUME_OVERRIDES` or equal the saved value.
     """
-    saved = TrainConfig.from_dict(read_run_record(run_dir)["train"])
+    saved = read_run_record(run_dir).config
     given, defaults, recorded = flat_fields(cli), flat_fields(TrainConfig()), flat_fields(saved)
     changes: dict[str, Any] = {}
     for name, value in given.items():

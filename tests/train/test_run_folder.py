@@ -52,8 +52,8 @@ def test_a_missing_or_damaged_config_json_is_named_by_every_reader(tmp_path: Pat
     from training.select_top import main as select_main
 
     run = train(tiny(tmp_path, "r", total_steps=100))
-    record = read_run_record(run)
-    assert record["train"]["total_steps"] == 100 and record["env"]["n_drones"] == 1
+    config, record = read_run_record(run)
+    assert config.total_steps == 100 and record["env"]["n_drones"] == 1
     path = run / "config.json"
     good = path.read_text()
     damaged = {
