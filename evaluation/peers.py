@@ -205,11 +205,16 @@ def _not_run(args: Args, peers: list[Peer], rows: list[dict]) -> str:
     """The sentences naming the peers not trained yet, the snapshots not flown yet and the
     peers the task leaves out (with why)."""
     unflown = unflown_snapshots(args.out, args.task, peers)
-    started = {r["peer"] for r in rows} | {name for name, _ in unflown}
+    started = {r["peer"] for r in rows} | {name for name, _, _ in unflown}
     missing = [p.name for p in peers if p.name not in started]
     text = f"\nNot run yet: {', '.join(missing)}.\n" if missing else ""
-    if unflown:
-        text += f"\nTaken, not flown yet: {', '.join(f'{n} at {m:g} min' for n, m in unflown)}.\n"
+    kept = ", ".join(f"{n} at {m:g} min" for n, m, here in unflown if here)
+    gone = ", ".join(f"{n} at {m:g} min" for n, m, here in unflown if not here)
+    if kept:
+        text += f"\nTaken, not flown yet: {kept}.\n"
+    if gone:
+        text += (f"\nTaken, not flown, and gone (snapshots are not kept in git; to fly them, "
+                 f"train the run again): {gone}.\n")  # fmt: skip
     for name, why in left_out_on(args.task).items():
         text += f"\nLeft out: {name}, since {why}.\n"
     return text

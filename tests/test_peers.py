@@ -89,6 +89,9 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
     late = tmp_path / "runs" / "n4" / "rllib_ppo" / "progress.csv"  # saved between iterations
     late.write_text("minutes_mark,minutes,frames\n15,15.9,100\n20,20.5,150\n30,37.25,200\n")
     (late.parent / peers.SETTINGS_FILE).write_text(json.dumps({"frames_per_batch": 1000}))
+    peers.snapshot_folder(late.parent, 20.0).mkdir(parents=True)  # taken, still here
+    iql = peers.run_folder(tmp_path, "n4", "benchmarl_iql")
+    peers.record_snapshot(iql, 30.0, 30.1, 30_000)  # taken, its folder gone as in a clone
     base = tmp_path / "baselines" / "n4"
     base.mkdir(parents=True)
     (base / "summary.csv").write_text("n_drones,policy,mean_S\n4,greedy,0.5\n4,zigzag,0.6\n")
@@ -96,7 +99,7 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
                     budgets=(15.0, 30.0), out=tmp_path, report_only=True)  # fmt: skip
     text = cli.main(args).read_text()
     assert "| ours_pqn_shared | 0.5000 | 0.4000 | 20.0% | 30,000 |" in text  # 1 - 0.4 / 0.5
-    assert "| benchmarl_iql | 0.9000 | - | - | - |" in text  # 30 minutes not reached yet
+    assert "| benchmarl_iql | 0.9000 | - | - | - |" in text  # 30 minutes not flown
     assert "| rllib_ppo | 0.7000 | 0.6000 (at 37.2 min) | -20.0% | 200 |" in text
     assert (
         "| rllib_ppo | rllib | ppo | RLlib's defaults, one module shared by the drones; "
@@ -105,6 +108,7 @@ def test_the_page_shows_each_budget_and_the_margin_below_greedy(tmp_path: Path) 
     assert "| greedy | 0.5000 | 0.5000 |  |  |" in text
     assert "Not run yet: ours_ddqn_shared, ours_ddqn_independent, benchmarl_vdn" in text
     assert "Taken, not flown yet: rllib_ppo at 20 min." in text  # no eval/ for 20 minutes
+    assert "train the run again): benchmarl_iql at 30 min." in text
     assert '"ours_ddqn_shared"' not in text.split("## Versions")[1]  # no run, no versions
     assert '"torch": "2.13.0"' in text and "BenchMARL's defaults" in text
     assert "Left out" not in text  # n4 leaves nobody out

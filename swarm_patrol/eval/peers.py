@@ -197,6 +197,10 @@ def snapshot_folder(run: Path, mark: float) -> Path:
     return Path(run) / "snapshots" / f"m{mark:g}"
 
 
+def _snapshot_path(peer: Peer, folder: Path) -> Path:
+    return folder / "policy.pt" if peer.library == "ours" else folder
+
+
 def snapshot_spec(peer: Peer, folder: Path) -> str:
     """What the suites load for a snapshot (``--policy``): ours' ``policy.pt``, the folder
     of the other libraries.
@@ -205,7 +209,7 @@ def snapshot_spec(peer: Peer, folder: Path) -> str:
         FileNotFoundError: The snapshot is gone (snapshots are not kept in git, so a fresh
             clone has a run's progress and evaluations but not its unflown snapshots).
     """
-    spec = folder / "policy.pt" if peer.library == "ours" else folder
+    spec = _snapshot_path(peer, folder)
     if not spec.exists():
         run = folder.parent.parent
         raise FileNotFoundError(
@@ -322,13 +326,17 @@ def is_flown(run: Path, mark: float) -> bool:
     return (snapshot_folder(run, mark) / "eval" / "summary.csv").is_file()
 
 
-def unflown_snapshots(out: Path, task: str, peers: Sequence[Peer]) -> list[tuple[str, float]]:
-    """``(peer, mark)`` of each snapshot taken but not flown yet."""
+def unflown_snapshots(out: Path, task: str, peers: Sequence[Peer]) -> list[tuple[str, float, bool]]:
+    """``(peer, mark, kept)`` of each snapshot taken but not flown yet, ``kept`` saying
+    whether the snapshot is still here (a fresh clone has none: they are not in git)."""
     found = []
     for peer in peers:
         run = run_folder(out, task, peer.name)
-        found += [(peer.name, row["minutes_mark"]) for row in read_progress(run)
-                  if not is_flown(run, row["minutes_mark"])]  # fmt: skip
+        for row in read_progress(run):
+            mark = row["minutes_mark"]
+            if not is_flown(run, mark):
+                kept = _snapshot_path(peer, snapshot_folder(run, mark)).exists()
+                found.append((peer.name, mark, kept))
     return found
 
 
