@@ -28,21 +28,26 @@ def _checkpoint(tmp_path: Path, n: int, weights: str) -> str:
     return str(save_checkpoint(tmp_path / f"{weights}.pt", learner, env_config=config))
 
 
-def _compare(config: EnvConfig, spec: str, map_seeds: list[int], idleness: bool) -> None:
+def _compare(
+    config: EnvConfig, spec: str, map_seeds: list[int], idleness: bool, epsilon: float = 0.0
+) -> list:
     maps = [random_relevance_map(config.map_shape, s) for s in map_seeds]
     starts = [start_states(0, s, run, config) for run, s in enumerate(map_seeds)]
     seeds = [3 + run for run in range(len(map_seeds))]
-    batched = run_episodes(config, spec, maps, starts, seeds, idleness=idleness)
+    batched = run_episodes(config, spec, maps, starts, seeds, idleness=idleness, epsilon=epsilon)
     env = SwarmPatrolEnv(config=config)
     policy = make_policy(spec, env, 0, config.n_drones)
     for e, got in enumerate(batched):
-        want = run_episode(env, policy, maps[e], starts[e], seed=seeds[e], idleness=idleness)
+        want = run_episode(
+            env, policy, maps[e], starts[e], seed=seeds[e], idleness=idleness, epsilon=epsilon
+        )
         fields = FIELDS + (("idleness_mean", "idleness_worst") if idleness else ())
         for field in fields:
             assert np.array_equal(getattr(got, field), getattr(want, field)), (spec, e, field)
         assert len(got.actions) == config.episode_length
     # The runs are not all alike (else equality would prove little).
     assert len({ep.states[-1].tobytes() for ep in batched}) > 1
+    return batched
 
 
 @pytest.mark.parametrize("spec", ["greedy", "random", "policy"])
@@ -59,6 +64,37 @@ def test_dynamic_swarm_runs_on_several_maps_match_the_reference(spec: str, tmp_p
     if spec in ("shared", "independent"):
         spec = _checkpoint(tmp_path, 2, spec)
     _compare(config, spec, [2_000_000, 2_000_001, 2_000_002], idleness=True)
+
+
+@pytest.mark.parametrize("spec", ["shared", "independent", "greedy"])
+def test_exploring_runs_match_the_reference_and_leave_the_greedy_actions(
+    spec: str, tmp_path: Path
+) -> None:
+    """With epsilon each batched copy draws what its one-episode run draws, and every
+    flight leaves the greedy one from the same start."""
+    config = EnvConfig(mode="dynamic", n_drones=2, max_cycles=60)
+    if spec != "greedy":
+        spec = _checkpoint(tmp_path, 2, spec)
+    seeds = [2_000_000, 2_000_001, 2_000_002]
+    exploring = _compare(config, spec, seeds, idleness=False, epsilon=0.3)
+    greedy = _compare(config, spec, seeds, idleness=False)
+    pairs = zip(exploring, greedy, strict=True)
+    assert all(np.any(a.actions != b.actions) for a, b in pairs)
+
+
+def test_exploring_is_refused_out_of_range_and_with_a_battery() -> None:
+    config = EnvConfig(mode="dynamic", max_cycles=5)
+    relevance = random_relevance_map(config.map_shape, 0)
+    start = start_states(0, 0, 0, config)
+    with pytest.raises(ValueError, match=r"epsilon must be a number in \[0.0, 1.0\]"):
+        run_episodes(config, "greedy", [relevance], [start], [0], epsilon=1.5)
+    battery = config.replace(battery={"bases": [(50.0, 0.0)]})
+    start = start_states(0, 0, 0, battery)
+    with pytest.raises(ValueError, match="not available with a battery"):
+        run_episodes(battery, "greedy", [relevance], [start], [0], epsilon=0.1)
+    env = SwarmPatrolEnv(config=battery)
+    with pytest.raises(ValueError, match="not available with a battery"):
+        run_episode(env, make_policy("greedy", env, 0), relevance, start, epsilon=0.1)
 
 
 def test_bad_arguments_are_refused() -> None:

@@ -20,6 +20,7 @@ from swarm_patrol.agents.ddqn import (
     soft_update_,
     td_loss,
 )
+from swarm_patrol.agents.exploration import EpsilonGreedy
 from swarm_patrol.agents.learner import MultiDroneDDQN
 from swarm_patrol.agents.networks import (
     NETWORKS,
@@ -44,6 +45,7 @@ __all__ = [
     "CpuQNetwork",
     "DDQNConfig",
     "DroneQLearner",
+    "EpsilonGreedy",
     "MultiDroneDDQN",
     "MultiDronePQN",
     "PQNConfig",

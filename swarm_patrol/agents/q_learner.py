@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from swarm_patrol.agents.ddqn import DDQNConfig, make_adam
+from swarm_patrol.agents.exploration import epsilon_greedy
 from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
 from swarm_patrol.agents.replay import Transitions, check_transitions, mask_bits
 from swarm_patrol.checks import check_choice, check_int
@@ -203,23 +204,17 @@ class DroneQLearner:
         if not 0.0 <= eps <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
         lead = np.asarray(obs).shape[:-3]
-        # Draw the same random numbers whatever epsilon is, so runs stay comparable.
-        explore = self.rng.random(lead) < eps
         allowed = None
-        if action_mask is None:
-            random_actions = self.rng.integers(0, self.n_actions, size=lead)
-        else:
+        if action_mask is not None:
             allowed = allowed_mask(action_mask, (*lead, self.n_actions))
-            # The k-th allowed action, k uniform in [0, count): one draw per drone.
-            k = (self.rng.random(lead) * allowed.sum(axis=-1)).astype(np.int64)
-            random_actions = (np.cumsum(allowed, axis=-1) > k[..., None]).argmax(axis=-1)
         if eps >= 1.0:
             self._obs_batch(obs)  # validate only
-            return random_actions.astype(np.int64)
-        q = self.q_values(obs)
-        if allowed is not None:
-            q = masked_q(q, allowed)
-        return np.where(explore, random_actions, q.argmax(axis=-1)).astype(np.int64)
+            greedy = np.zeros(lead, dtype=np.int64)
+        else:
+            q = self.q_values(obs)
+            greedy = (q if allowed is None else masked_q(q, allowed)).argmax(axis=-1)
+        # The same random numbers whatever epsilon is, so runs stay comparable.
+        return epsilon_greedy(greedy, eps, self.rng, self.n_actions, allowed)
 
     # ------------------------------------------------------------ transitions
 

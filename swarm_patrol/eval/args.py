@@ -65,7 +65,17 @@ class StaticArgs(CommonArgs):
 
 
 @dataclasses.dataclass
-class PatrolArgs(CommonArgs):
+class DynamicArgs(CommonArgs):
+    """What the two dynamic suites share."""
+
+    epsilon: float = 0.0
+    """Flight-time exploration of the learned policies (not the baselines): each step a
+    drone takes a uniform action among those its mask allows with this probability
+    (docs/agents.md); 0 flies them greedily."""
+
+
+@dataclasses.dataclass
+class PatrolArgs(DynamicArgs):
     """Dynamic maps, paper Fig. 7."""
 
     out: Path = Path("runs/evaluation/patrol")
@@ -90,7 +100,7 @@ class PatrolArgs(CommonArgs):
 
 
 @dataclasses.dataclass
-class SwarmArgs(CommonArgs):
+class SwarmArgs(DynamicArgs):
     """N drones on one dynamic map."""
 
     out: Path = Path("runs/evaluation/swarm")

@@ -32,6 +32,7 @@ from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.policies import (
     base_config,
     check_policy_spec,
+    is_baseline,
     policy_label,
     policy_list,
     training_families,
@@ -60,6 +61,7 @@ class DynamicTask:
     policies: tuple[str, ...]
     runs: int
     action_mask: bool = True
+    epsilon: float = 0.0  # the learned policies' (run_episodes); baselines fly as they are
 
 
 def dynamic_tasks(
@@ -69,10 +71,13 @@ def dynamic_tasks(
     policies: tuple[str, ...],
     runs: int,
     action_mask: bool = True,
+    epsilon: float = 0.0,
 ) -> list[DynamicTask]:
     """The ``maps`` in tasks of :data:`MAPS_PER_TASK` maps."""
     chunks = [tuple(maps[i : i + MAPS_PER_TASK]) for i in range(0, len(maps), MAPS_PER_TASK)]
-    return [DynamicTask(chunk, seed, config, policies, runs, action_mask) for chunk in chunks]
+    return [
+        DynamicTask(chunk, seed, config, policies, runs, action_mask, epsilon) for chunk in chunks
+    ]
 
 
 def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
@@ -95,6 +100,7 @@ def dynamic_task(task: DynamicTask) -> list[dict[str, Any]]:
         episodes = run_episodes(
             cfg, spec, [maps[i] for i, _ in keys], starts, run_seeds, idleness=True,
             action_mask=task.action_mask, zones=zones,
+            epsilon=0.0 if is_baseline(spec) else task.epsilon,
         )  # fmt: skip
         for (i, run), ep in zip(keys, episodes, strict=True):
             out[i]["episodes"][spec].append(
@@ -241,7 +247,7 @@ def run_patrol(args: PatrolArgs) -> Path:
         temporal_update=args.temporal_update,
         **task_options(args, base.width),
     )
-    tasks = dynamic_tasks(maps, args.seed, cfg, policies, args.runs, args.action_mask)
+    tasks = dynamic_tasks(maps, args.seed, cfg, policies, args.runs, args.action_mask, args.epsilon)
     results = run_dynamic_tasks(tasks, args, "patrol maps")
     seconds = time.perf_counter() - started
     rows = _episode_rows(results, policies, args.burn_in)
@@ -354,7 +360,7 @@ def _report(
             maps=n_maps, runs=args.runs, steps=args.steps, first=args.burn_in + 1,
             burn_in=args.burn_in, temporal_update=args.temporal_update, floor=cfg.mask_floor,
             recovery=cfg.mask_recovery, reward=cfg.reward, reward_scale=cfg.reward_scale,
-        ),
+        ) + texts.exploration_line(args.epsilon),
         t["summary"],
         markdown_table(_SUMMARY_HEADERS, summary),
         t["per_map"],

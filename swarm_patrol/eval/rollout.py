@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from swarm_patrol.checks import check_number
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.airspace import Polygon
 from swarm_patrol.core.kinematics import DroneStates, Lattice
@@ -64,6 +65,14 @@ def start_states(seed: int, map_seed: int, run: int, config: EnvConfig) -> np.nd
     space = config.airspace
     starts = None if space is None else space.start_cells(config.width, config.height, lattice.size)
     return DroneStates.random(config.n_drones, lattice, rng, starts).as_array(lattice)
+
+
+def _check_epsilon(epsilon: float, config: EnvConfig) -> None:
+    """Refuse an epsilon outside [0, 1], and any with a battery: the return rule has the
+    last word on a drone's action, and a random one could strand it."""
+    check_number("epsilon", epsilon, 0.0, 1.0)
+    if epsilon > 0 and config.battery is not None:
+        raise ValueError("epsilon > 0 is not available with a battery; fly it with epsilon 0")
 
 
 def _reset_policy(policy: Any, seed: int) -> None:
@@ -162,12 +171,20 @@ def run_episode(
     seed: int = 0,
     idleness: bool = False,
     action_mask: bool = True,
+    epsilon: float = 0.0,
 ) -> Episode:
     """One episode of ``env.config.episode_length`` steps from ``start`` on ``relevance``.
 
     ``policy(obs, infos)`` chooses the actions; with ``action_mask=False`` its infos lack
-    ``action_mask``, so a checkpoint policy takes the argmax over every action."""
+    ``action_mask``, so a checkpoint policy takes the argmax over every action. With
+    ``epsilon`` > 0 it flies as :class:`~swarm_patrol.agents.exploration.EpsilonGreedy`
+    (a uniform action among those the mask allows with that probability)."""
     cfg: EnvConfig = env.config
+    _check_epsilon(epsilon, cfg)
+    if epsilon > 0:
+        from swarm_patrol.agents.exploration import EpsilonGreedy
+
+        policy = EpsilonGreedy(policy, epsilon, env.action_space(env.possible_agents[0]).n)
     obs, infos = env.reset(seed=seed, options={"relevance_map": relevance, "states": start})
     _reset_policy(policy, seed)
     agents = list(env.possible_agents)
@@ -277,6 +294,28 @@ def _coming_home(choose: _Chooser, batch: Any, action_mask: bool) -> _Chooser:
     return choose_home
 
 
+def _exploring(
+    choose: _Chooser, epsilon: float, seeds: Sequence[int], batch: Any, action_mask: bool
+) -> _Chooser:
+    """``choose`` flown as :class:`~swarm_patrol.agents.exploration.EpsilonGreedy` in
+    every copy, each with its own generator (so copy ``e`` draws what its run_episode
+    draws)."""
+    from swarm_patrol.agents.exploration import epsilon_greedy, explore_rng
+
+    rngs = [explore_rng(int(seed)) for seed in seeds]
+    n_actions = batch.single_action_space.n
+
+    def choose_exploring(obs: np.ndarray, infos: Mapping[str, Any]) -> np.ndarray:
+        greedy = choose(obs, infos)
+        allowed = infos["action_mask"].astype(bool) if action_mask else [None] * len(rngs)
+        return np.stack(
+            [epsilon_greedy(greedy[e], epsilon, rng, n_actions, allowed[e])
+             for e, rng in enumerate(rngs)]
+        )  # fmt: skip
+
+    return choose_exploring
+
+
 def _copy_chooser(
     spec: str, batch: Any, relevance_maps: Sequence[np.ndarray], seeds: Sequence[int],
     action_mask: bool,
@@ -324,6 +363,7 @@ def run_episodes(
     action_mask: bool = True,
     on_step: StepHook | None = None,
     zones: Sequence[Sequence[Polygon]] | None = None,
+    epsilon: float = 0.0,
 ) -> list[Episode]:
     """E episodes of ``config.episode_length`` steps stepped together, one per map/start.
 
@@ -348,6 +388,10 @@ def run_episodes(
             (:data:`StepHook`), before the environment steps.
         zones: One list of no-fly zones per copy, beside ``config.no_fly``
             (:func:`~swarm_patrol.episodes.map_zones`); needed with ``random_no_fly``.
+        epsilon: Probability that a drone takes a uniform action among those the mask
+            allows instead of the policy's, per step; each copy draws from
+            :func:`~swarm_patrol.agents.exploration.explore_rng` of its seed, as
+            :func:`run_episode` does.
 
     Raises:
         ValueError: If the maps, starts and seeds differ in number or are empty.
@@ -361,8 +405,11 @@ def run_episodes(
             "config.random_no_fly needs each episode's zones: zones=[map_zones(config, seed) "
             "for each map seed] (swarm_patrol.episodes.map_zones)"
         )
+    _check_epsilon(epsilon, config)
     episodes = {"relevance_map": list(relevance_maps), "states": list(starts), "no_fly": zones}
     batch, obs, infos, choose = _start(config, policy, episodes, seeds, action_mask)
+    if epsilon > 0:
+        choose = _exploring(choose, epsilon, seeds, batch, action_mask)
     steps = batch.config.episode_length
     record = _Recorder(batch.config, count, steps, idleness)
     record.start(infos, batch.relevance_maps)

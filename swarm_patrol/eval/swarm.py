@@ -102,7 +102,7 @@ def _swarm_tasks(
         task
         for n in args.n_drones
         for task in dynamic_tasks(
-            maps, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask
+            maps, args.seed, base.replace(n_drones=n), specs, 1, args.action_mask, args.epsilon
         )
     ]
     return base, tasks
@@ -134,7 +134,7 @@ def run_swarm(args: SwarmArgs) -> Path:
         sizes=list(args.n_drones), maps=len(maps), steps=args.steps,
         temporal_update=args.temporal_update, first=args.burn_in + 1, reward=base.reward,
         reward_scale=base.reward_scale,
-    )  # fmt: skip
+    ) + texts.exploration_line(args.epsilon)  # fmt: skip
     table = [[r["n_drones"], r["policy"], *[r[k] for k in _KEYS]] for r in summary]
     blocks = [t["title"], intro, markdown_table(_HEADERS, table),
               t["figure"].format(figure=figure.name)]  # fmt: skip

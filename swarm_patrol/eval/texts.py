@@ -223,6 +223,17 @@ def settings_block(args: Any, config: EnvConfig, seeds: list[int], seconds: floa
     )
 
 
+def exploration_line(epsilon: float) -> str:
+    """What a report says of ``--epsilon``: nothing at 0."""
+    if epsilon <= 0:
+        return ""
+    return (
+        f"The learned policies fly with exploration epsilon = {epsilon:g}: at each step a "
+        "drone takes a uniform action among those its mask allows with that probability "
+        "(seeded per episode; the baselines fly as they are).\n"
+    )
+
+
 def join(blocks: list[str]) -> str:
     """A report's text from its blocks (paragraphs, tables, figure links) in order."""
     return "\n".join(blocks)
