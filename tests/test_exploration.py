@@ -83,3 +83,9 @@ def test_a_flight_is_seeded_stays_in_its_mask_and_resets_its_policy() -> None:
 def test_an_epsilon_outside_zero_one_is_refused(epsilon: float) -> None:
     with pytest.raises(ValueError, match="epsilon must be a number in"):
         EpsilonGreedy(_Always(0), epsilon)
+
+
+def test_a_mask_that_forbids_every_action_is_refused() -> None:
+    infos = {"drone_0": {"action_mask": np.zeros(12, dtype=np.int8)}}
+    with pytest.raises(ValueError, match="forbids every action"):
+        EpsilonGreedy(_Always(0), 0.5)({"drone_0": np.zeros(1)}, infos)

@@ -1,5 +1,6 @@
-"""Epsilon-greedy choice (eq. 8): the one draw that training's acting and a policy flown
-with a little exploration (:class:`EpsilonGreedy`) share.
+"""Epsilon-greedy choice (eq. 8): the one draw, and the one reading of an action mask,
+that training's acting and a policy flown with a little exploration
+(:class:`EpsilonGreedy`) share.
 
 A greedy policy is deterministic, so where its observation comes back after a few steps
 (a drone that sees nothing worth a move turns left, then right, then left ...) it repeats
@@ -19,6 +20,21 @@ from swarm_patrol.checks import check_number
 #: Second word of the seed of a flight's exploration generator, ``[seed, EXPLORE_STREAM]``,
 #: so that its draws are not those of the env or a baseline seeded with ``seed``.
 EXPLORE_STREAM = 0x5EED
+
+
+def allowed_mask(action_mask: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``action_mask`` (0/1, ``shape`` = ``(..., A)``) as bool, checked.
+
+    Raises:
+        ValueError: If the shape differs or a mask forbids every action.
+    """
+    mask = np.asarray(action_mask)
+    if mask.shape != tuple(shape):
+        raise ValueError(f"action_mask has shape {mask.shape}, expected {tuple(shape)}")
+    allowed = mask.astype(bool)
+    if not allowed.any(axis=-1).all():
+        raise ValueError("action_mask forbids every action of some drone")
+    return allowed
 
 
 def explore_rng(seed: int) -> np.random.Generator:
@@ -85,6 +101,8 @@ class EpsilonGreedy:
         agents = list(observations)
         greedy = np.array([int(chosen[a]) for a in agents], dtype=np.int64)
         masks = [(infos or {}).get(a, {}).get("action_mask") for a in agents]
-        allowed = None if any(m is None for m in masks) else np.asarray(masks).astype(bool)
+        allowed = None
+        if all(m is not None for m in masks):
+            allowed = allowed_mask(np.asarray(masks), (len(agents), self.n_actions))
         actions = epsilon_greedy(greedy, self.epsilon, self.rng, self.n_actions, allowed)
         return {a: int(actions[i]) for i, a in enumerate(agents)}

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from swarm_patrol.agents.ddqn import DDQNConfig, make_adam
-from swarm_patrol.agents.exploration import epsilon_greedy
+from swarm_patrol.agents.exploration import allowed_mask, epsilon_greedy
 from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
 from swarm_patrol.agents.replay import Transitions, check_transitions, mask_bits
 from swarm_patrol.checks import check_choice, check_int
@@ -46,21 +46,6 @@ def policy_state(state: Mapping[str, Any]) -> dict[str, Any]:
 def seed_int(seq: np.random.SeedSequence) -> int:
     """One 64-bit integer seed drawn from ``seq``."""
     return int(seq.generate_state(1, dtype=np.uint64)[0])
-
-
-def allowed_mask(action_mask: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """``action_mask`` (0/1, ``shape`` = ``(..., A)``) as bool, checked.
-
-    Raises:
-        ValueError: If the shape differs or a mask forbids every action.
-    """
-    mask = np.asarray(action_mask)
-    if mask.shape != tuple(shape):
-        raise ValueError(f"action_mask has shape {mask.shape}, expected {tuple(shape)}")
-    allowed = mask.astype(bool)
-    if not allowed.any(axis=-1).all():
-        raise ValueError("action_mask forbids every action of some drone")
-    return allowed
 
 
 def masked_q(q: np.ndarray, action_mask: np.ndarray) -> np.ndarray:

@@ -300,14 +300,16 @@ def _exploring(
     """``choose`` flown as :class:`~swarm_patrol.agents.exploration.EpsilonGreedy` in
     every copy, each with its own generator (so copy ``e`` draws what its run_episode
     draws)."""
-    from swarm_patrol.agents.exploration import epsilon_greedy, explore_rng
+    from swarm_patrol.agents.exploration import allowed_mask, epsilon_greedy, explore_rng
 
     rngs = [explore_rng(int(seed)) for seed in seeds]
     n_actions = batch.single_action_space.n
 
     def choose_exploring(obs: np.ndarray, infos: Mapping[str, Any]) -> np.ndarray:
         greedy = choose(obs, infos)
-        allowed = infos["action_mask"].astype(bool) if action_mask else [None] * len(rngs)
+        allowed = [None] * len(rngs)
+        if action_mask:
+            allowed = allowed_mask(infos["action_mask"], (*greedy.shape, n_actions))
         return np.stack(
             [epsilon_greedy(greedy[e], epsilon, rng, n_actions, allowed[e])
              for e, rng in enumerate(rngs)]
