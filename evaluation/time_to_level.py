@@ -6,7 +6,9 @@ validation maps, docs/design.md section 9) has reached every level of its task o
 minutes have passed, and prints for each: environment steps/s,
 updates/s, and the minutes (validations included) and environment steps at which each
 level was first reached. Static recipes are measured at ``--static-levels`` of the K = 8
-optimum, patrol recipes at ``--patrol-levels`` of the coverage score S (lower is better).
+optimum, patrol recipes validated on one drone at ``--patrol-levels`` of the coverage score S
+(lower is better), and swarm recipes validated on several drones at ``--swarm-levels`` of
+the same S.
 
 Minutes are wall-clock: they differ between machines and with what else runs, so the
 recipes to compare are trained in the same invocation, under the same load. The table is
@@ -14,7 +16,8 @@ also written as ``time_to_level.csv`` in ``--out``. ``NAME:MINUTES`` gives one r
 own budget.
 
     python -m evaluation.time_to_level --recipes static static_pqn --minutes 12
-    python -m evaluation.time_to_level --parallel 2 --recipes static static_pqn paper:8
+    python -m evaluation.time_to_level --parallel 2 --threads 1 --recipes static static_pqn paper:8
+    python -m evaluation.time_to_level --recipes swarm_pqn:14 --weights independent
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import tempfile
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import tyro
@@ -37,14 +40,15 @@ from swarm_patrol.train import Callback, TrainConfig, read_metrics, read_recipe,
 from swarm_patrol.train.curves import reached, time_to_levels
 from swarm_patrol.train.logs import validation_column
 
+#: The paper's learner, then each task's Double DQN recipe beside its PQN one.
+RECIPES = ("paper", "static", "static_pqn", "patrol", "patrol_pqn", "swarm", "swarm_pqn")
+
 
 @dataclasses.dataclass
 class Args:
     """Options of the time-to-level benchmark."""
 
-    recipes: list[str] = dataclasses.field(
-        default_factory=lambda: ["paper", "static", "static_pqn", "patrol", "patrol_pqn"]
-    )
+    recipes: list[str] = dataclasses.field(default_factory=lambda: list(RECIPES))
     """Recipes of training/recipes (or JSON files) to train, in this order; NAME:MINUTES
     gives one its own budget."""
     minutes: float = 12.0
@@ -55,9 +59,15 @@ class Args:
     static_levels: list[float] = dataclasses.field(default_factory=lambda: [0.85, 0.90, 0.92])
     """Levels of a static run's best CTOR over the K = 8 optimum (higher is better)."""
     patrol_levels: list[float] = dataclasses.field(default_factory=lambda: [0.72, 0.70])
-    """Levels of a patrol run's mean coverage score S (lower is better)."""
-    threads: int = 1
-    """Torch threads of each run (the env copies step in one more thread)."""
+    """Levels of a patrol run's mean coverage score S, one drone validated (lower is better)."""
+    swarm_levels: list[float] = dataclasses.field(default_factory=lambda: [0.3622, 0.3543])
+    """Levels of S for a run validated on several drones: by default the best validations of the
+    first four-drone policies, trained by the swarm recipe with independent and shared weights
+    (docs/performance.md)."""
+    threads: int = 2
+    """Torch threads of each run (the env copies step in one more thread); 1 with --parallel 2."""
+    weights: Literal["shared", "independent"] | None = None
+    """Weights of every run's drones; None: each recipe's own."""
     seed: int = 1
     out: Path | None = None
     """Folder for the runs and time_to_level.csv; None: a temporary folder, deleted."""
@@ -81,7 +91,9 @@ class StopAtLevels(Callback):
 
 def levels_of(config: TrainConfig, args: Args) -> list[float]:
     """The levels a recipe's task is measured at."""
-    return args.static_levels if config.mode == "static" else args.patrol_levels
+    if config.mode == "static":
+        return args.static_levels
+    return args.patrol_levels if config.validation_drones == 1 else args.swarm_levels
 
 
 def split_budget(spec: str, minutes: float) -> tuple[str, float]:
@@ -104,7 +116,10 @@ def measure(spec: str, args: Args, out: Path) -> dict[str, Any]:
     config = read_recipe(recipe)
     run = {"out": str(out), "run_name": Path(recipe).stem, "time_limit": minutes,
            "threads": args.threads, "progress": False}  # fmt: skip
-    config = TrainConfig.merged(config, {"seed": args.seed, "run": run})
+    overrides = {"seed": args.seed, "run": run}
+    if args.weights is not None:
+        overrides["weights"] = args.weights
+    config = TrainConfig.merged(config, overrides)
     levels = levels_of(config, args)
     run_dir = train(config, callbacks=[StopAtLevels(levels)])
     speed = [r for r in read_metrics(run_dir / "speed.csv") if r["env_steps_per_s"] is not None]
@@ -112,6 +127,7 @@ def measure(spec: str, args: Args, out: Path) -> dict[str, Any]:
         "recipe": Path(recipe).stem,
         "algo": config.algo,
         "task": config.mode,
+        "weights": config.weights,
         "budget_min": minutes,
         "env_steps_per_s": float(np.mean([r["env_steps_per_s"] for r in speed])),
         "updates_per_s": float(np.mean([r["updates_per_s"] for r in speed])),
@@ -136,6 +152,8 @@ def measure_in_processes(args: Args, out: Path) -> list[dict[str, Any]]:
                        "--minutes", str(args.minutes), "--threads", str(args.threads),
                        "--seed", str(args.seed), "--out", str(out / f"run{index}"),
                        *_levels_flags(args)]  # fmt: skip
+            if args.weights is not None:
+                command += ["--weights", args.weights]
             running.append((index, subprocess.Popen(command, cwd=_ROOT)))
         time.sleep(1.0)
         for item in [r for r in running if r[1].poll() is not None]:
@@ -152,13 +170,17 @@ _ROOT = Path(__file__).resolve().parents[1]
 
 def _levels_flags(args: Args) -> list[str]:
     return ["--static-levels", *map(str, args.static_levels),
-            "--patrol-levels", *map(str, args.patrol_levels)]  # fmt: skip
+            "--patrol-levels", *map(str, args.patrol_levels),
+            "--swarm-levels", *map(str, args.swarm_levels)]  # fmt: skip
+
+
+_TEXT_FIELDS = ("recipe", "algo", "task", "weights")
 
 
 def _read_row(path: Path) -> dict[str, Any]:
     with path.open(newline="") as handle:
         (row,) = csv.DictReader(handle)
-    return {k: v if k in ("recipe", "algo", "task") else (float(v) if v else None)
+    return {k: v if k in _TEXT_FIELDS else (float(v) if v else None)
             for k, v in row.items()}  # fmt: skip
 
 
@@ -169,7 +191,8 @@ def table(rows: list[dict[str, Any]]) -> str:
     head = ["recipe", "algo", "env steps/s", "updates/s", *(c[7:] for c in columns)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [r["recipe"], r["algo"], f"{r['env_steps_per_s']:.0f}", f"{r['updates_per_s']:.1f}"]
+        recipe = r["recipe"] + (", independent" if r.get("weights") == "independent" else "")
+        cells = [recipe, r["algo"], f"{r['env_steps_per_s']:.0f}", f"{r['updates_per_s']:.1f}"]
         for c in columns:
             if c not in r:
                 cells.append("")

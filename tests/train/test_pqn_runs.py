@@ -10,7 +10,7 @@ import pytest
 
 from evaluation import time_to_level
 from swarm_patrol.agents import load_checkpoint, load_policy
-from swarm_patrol.train import from_flags, train
+from swarm_patrol.train import from_flags, read_recipe, train
 from swarm_patrol.train.curves import time_to_levels
 
 TINY = {
@@ -87,8 +87,8 @@ def test_time_to_level_stops_a_run_at_its_levels_and_tables_it(tmp_path: Path) -
     run = tmp_path / "ttl" / "tiny_pqn"
     assert time_to_levels(run, [0.0, 2.0]) == {0.0: (0.0, 0), 2.0: None}
     lines = (tmp_path / "ttl" / "time_to_level.csv").read_text().splitlines()
-    assert lines[0].startswith("recipe,algo,task,budget_min,env_steps_per_s") and len(lines) == 2
-    assert lines[1].startswith("tiny_pqn,pqn,static,5.0,")
+    assert lines[0].startswith("recipe,algo,task,weights,budget_min,env_steps_per_s")
+    assert lines[1].startswith("tiny_pqn,pqn,static,shared,5.0,") and len(lines) == 2
     table = time_to_level.table([row | {"min_to_0.9": None}])
     assert "| 0 | 0.9 |" in table and "> 5" in table
 
@@ -96,15 +96,30 @@ def test_time_to_level_stops_a_run_at_its_levels_and_tables_it(tmp_path: Path) -
 def test_time_to_level_runs_recipes_side_by_side_each_with_its_budget(tmp_path: Path) -> None:
     recipe = tmp_path / "tiny_pqn.json"
     config = {k: v for k, v in tiny(tmp_path, "x").to_dict().items() if k not in ("run",)}
-    recipe.write_text(json.dumps({"summary": "tiny", "config": config | {"total_steps": 80}}))
+    config |= {"total_steps": 80, "n_drones": 2}
+    recipe.write_text(json.dumps({"summary": "tiny", "config": config}))
     args = time_to_level.Args(
-        recipes=[str(recipe), f"{recipe}:0.5"], static_levels=[2.0], parallel=2,
-        out=tmp_path / "ttl",
+        recipes=[str(recipe), f"{recipe}:0.5"], static_levels=[2.0], parallel=2, threads=1,
+        weights="independent", out=tmp_path / "ttl",
     )  # fmt: skip
     rows = time_to_level.main(args)
     assert [r["budget_min"] for r in rows] == [12.0, 0.5]
+    assert [r["weights"] for r in rows] == ["independent", "independent"]
     assert all(r["min_to_2"] is None and r["steps_to_2"] is None for r in rows)
-    assert "> 0.5" in time_to_level.table(rows)
+    assert "> 0.5" in time_to_level.table(
+        rows
+    ) and "tiny_pqn, independent |" in time_to_level.table(rows)
+
+
+def test_each_task_is_measured_at_its_own_levels() -> None:
+    args = time_to_level.Args()
+    levels = {
+        name: time_to_level.levels_of(read_recipe(name), args) for name in time_to_level.RECIPES
+    }
+    assert levels["static"] == levels["static_pqn"] == levels["paper"] == [0.85, 0.90, 0.92]
+    # Patrol recipes train four drones but validate one, so they meet one drone's levels.
+    assert levels["patrol"] == levels["patrol_pqn"] == [0.72, 0.70]
+    assert levels["swarm"] == levels["swarm_pqn"] == [0.3622, 0.3543]
 
 
 @pytest.mark.parametrize("spec", ["static:soon", "static:0", "static:-1"])
