@@ -32,6 +32,9 @@ COMMANDS = {
     "patrol_families": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt "
     "--maps 50 --families blobs roads parcels points outlines terrain mixture rasters "
     "--workers 2 --out results/patrol_families",
+    "patrol_families_epsilon": "python -m evaluation.patrol --policy "
+    "models/dynamic_n1/policy.pt --maps 50 --families blobs roads parcels points outlines "
+    "terrain mixture rasters --workers 2 --epsilon 0.05 --out results/patrol_families_epsilon",
     "swarm": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
     "--maps 20 --n-drones 1 2 4 8 --workers 2 --out results/swarm",
     "swarm_n4": "python -m evaluation.swarm --policy models/dynamic_n4_shared/policy.pt "
@@ -196,6 +199,35 @@ def _families(results: Path) -> list[str]:
         "One map of each family:\n\n![one map of each family](../docs/images/families.png)\n",
         f"[patrol_families/report.md](patrol_families/report.md) · "
         f"`{COMMANDS['patrol_families']}`\n",
+    ]
+
+
+def _worse_than_zigzag(table: list[dict[str, str]]) -> int:
+    """Episodes of the main policy worse than zig-zag's from the same start, all families."""
+    mine = [r for r in table if r["policy"] not in ("greedy", "zigzag")]
+    return round(sum(float(r["worse_than_zigzag"]) * int(r["runs"]) for r in mine))
+
+
+def _episodes(table: list[dict[str, str]]) -> int:
+    """Episodes of the main policy, all families."""
+    return sum(int(r["runs"]) for r in table if r["policy"] not in ("greedy", "zigzag"))
+
+
+def _families_epsilon(results: Path) -> list[str]:
+    table = _rows(results / "patrol_families_epsilon" / "families.csv")
+    greedy_flight = _rows(results / "patrol_families" / "families.csv")
+    _, by_side = _family_table(table, _family_row, (5, 6))
+    means = [f"{side}: {g:.1%} below greedy and {z:.1%} below zig-zag"
+             for side, (g, z) in by_side.items()]  # fmt: skip
+    return [
+        "The same flights with flight-time exploration, epsilon 0.05 (chosen on the "
+        "validation maps; docs/agents.md), which frees a drone caught in a loop of turns. "
+        f"Means over the families, {'; '.join(means)}. Episodes worse than zig-zag: "
+        f"{_worse_than_zigzag(table)} of {_episodes(table)}, "
+        f"against {_worse_than_zigzag(greedy_flight)} flown greedily (round thirty-three in "
+        "docs/research/training_rounds.md). The pages above fly greedily.\n",
+        f"[patrol_families_epsilon/report.md](patrol_families_epsilon/report.md) · "
+        f"`{COMMANDS['patrol_families_epsilon']}`\n",
     ]
 
 
@@ -376,15 +408,15 @@ GIF_NAME = "patrol_4_drones_shared.gif"
 #: The recipes behind the targets, and where the record of how they were reached is.
 HOW = """## How the targets were reached
 
-The static policy is two networks of the `static` recipe (the optimum teacher's roll-in,
-a 200 m view, the best-so-far reward, advantage learning, action masks) trained side by
-side, acting on the mean of their Q-values. The patrol policy is a four-drone network of
-the `patrol_families` recipe (PQN on the coverage-score reward, on four map families),
-flown alone over the actions its mask allows. The four-drone policies are the
-`swarm_families` recipe: the same learner, each drone seeing the others' footprints, with
-shared or independent weights. The zone policies are the `patrol_zones` and
-`swarm_zones` recipes: those two with three random no-fly zones per episode and the zones
-channel. What was tried on the way is in
+The static policy is one network of the `static_pqn` recipe (PQN on the optimum
+teacher's roll-in, a 200 m view, the best-so-far reward, advantage learning, action
+masks), trained for an hour alone on the two-core machine. The patrol policy is a
+four-drone network of the `patrol_families` recipe (PQN on the coverage-score reward, on
+four map families), flown alone over the actions its mask allows. The four-drone policies
+are the `swarm_families` recipe: the same learner, each drone seeing the others'
+footprints, with shared or independent weights. The zone policies are the `patrol_zones`
+and `swarm_zones` recipes: those two with three random no-fly zones per episode and the
+zones channel. What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """
@@ -400,15 +432,14 @@ def main(args: Args) -> Path:
         "test maps (seeds 2,000,000 on) never used in training or tuning; policies act "
         "greedily on their own observations, over the actions their drone's action mask "
         "allows (those no range blocks). The policies are in `models/` (each with its "
-        "training command; the static one is an ensemble of two networks, trained side by "
-        "side in one hour of the two-core machine, acting on the mean of their Q-values); "
-        "the exact optimum and the greedy baseline read the whole map "
+        "training command); the exact optimum and the greedy baseline read the whole map "
         "and are references, not policies. The static suite's per-run table is kept "
         "gzipped (`static/runs.csv.gz`).\n",
         *_static(results),
         *_patrol(results, "patrol", PATROL_TITLE),
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
         *_families(results),
+        *_families_epsilon(results),
         *_swarm(results),
         *_swarm_families(results),
         *_zones(results),

@@ -33,11 +33,17 @@ def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
             {"policy": "zigzag", "mean_S": 0.8},
             {"policy": "greedy", "mean_S": 0.7},
         ])  # fmt: skip
-    _write(root / "patrol_families" / "families.csv", [
-        {"family": f, "policy": p, "mean_S": v, "protocol": side}
-        for f, side, policy_s in (("roads", "training", 0.55), ("rasters", "held-out", 0.63))
-        for p, v in (("policy (x.pt)", policy_s), ("zigzag", 0.8), ("greedy", 0.7))
-    ])  # fmt: skip
+    for name, roads, rasters, worse in (
+        ("patrol_families", 0.55, 0.63, 0.04),
+        ("patrol_families_epsilon", 0.5, 0.6, 0.01),
+    ):
+        _write(root / name / "families.csv", [
+            {"family": f, "policy": p, "runs": 50, "mean_S": v, "protocol": side,
+             "worse_than_zigzag": worse if p.startswith("policy") else "nan"}
+            for f, side, policy_s in (("roads", "training", roads),
+                                      ("rasters", "held-out", rasters))
+            for p, v in (("policy (x.pt)", policy_s), ("zigzag", 0.8), ("greedy", 0.7))
+        ])  # fmt: skip
     _write(root / "swarm_n4" / "summary.csv", [
         {"n_drones": 4, "policy": p, "mean_S": s}
         for p, s in (("shared", shared_s), ("independent", 0.38), ("zigzag", 0.6), ("greedy", 0.4))
@@ -89,6 +95,11 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     assert "| rasters | held-out | 0.6300 | 0.7000 | 0.8000 | 0.1000 | 0.2125 | missed by 0.050" \
         " / missed by 0.037 |" in text  # fmt: skip
     assert "training: 21.4% below greedy" in text and "held-out: 10.0% below greedy" in text
+    # With exploration: roads 1 - 0.5/0.7 = 28.6%, 1 - 0.5/0.8 = 37.5%; rasters 1 - 0.6/0.7 =
+    # 14.3%, 1 - 0.6/0.8 = 25%; worse than zig-zag 0.01 x 50 x 2 = 1 of 100 (greedily 4).
+    assert "training: 28.6% below greedy and 37.5% below zig-zag; held-out: 14.3% below " \
+        "greedy and 25.0% below zig-zag" in text  # fmt: skip
+    assert "Episodes worse than zig-zag: 1 of 100, against 4 flown greedily" in text
     # Four drones by family: blobs 1 - 0.34/0.4 = 15% (met); terrain (held out) 1 - 0.36/0.4
     # = 10%, 2 short of 12%; independent 1 - 0.38/0.4 = 5% on both.
     assert (

@@ -73,13 +73,13 @@ def test_masked_policy_never_repeats_a_blocked_action(name: str) -> None:
     policy = load_policy(ROOT / "models" / name / "policy.pt")
     n = SHIPPED[name][0]
     config = EnvConfig.from_dict(policy.env_config).replace(n_drones=n, max_cycles=100)
-    seeds = map_seeds("validation", 2)
+    seeds = map_seeds("validation", 4)
     maps = [random_relevance_map(config.map_shape, s) for s in seeds for _ in range(4)]
     starts = [start_states(0, s, run, config) for s in seeds for run in range(4)]
     path = str(ROOT / "models" / name / "policy.pt")
     zones = [map_zones(config, s) for s in seeds for _ in range(4)]
-    masked = run_episodes(config, path, maps, starts, list(range(8)), zones=zones)
+    masked = run_episodes(config, path, maps, starts, list(range(16)), zones=zones)
     assert not any(episode.blocked.any() for episode in masked)
     if name == "static_n1":
-        plain = run_episodes(config, path, maps, starts, list(range(8)), action_mask=False)
+        plain = run_episodes(config, path, maps, starts, list(range(16)), action_mask=False)
         assert any(episode.blocked.any() for episode in plain)
