@@ -180,11 +180,15 @@ def _family_table(
     return rows, means
 
 
+def _side_means(by_side: dict[str, list[float]]) -> str:
+    """Each side's mean improvements against greedy and zig-zag, as a clause."""
+    return "; ".join(f"{side}: {g:.1%} below greedy and {z:.1%} below zig-zag"
+                     for side, (g, z) in by_side.items())  # fmt: skip
+
+
 def _families(results: Path) -> list[str]:
     table = _rows(results / "patrol_families" / "families.csv")
     rows, by_side = _family_table(table, _family_row, (5, 6))
-    means = [f"{side}: {g:.1%} below greedy and {z:.1%} below zig-zag"
-             for side, (g, z) in by_side.items()]  # fmt: skip
     headers = ["family", "side", "policy S", "greedy S", "zig-zag S", "vs greedy",
                "vs zig-zag", "targets (greedy / zig-zag)"]  # fmt: skip
     return [
@@ -194,7 +198,7 @@ def _families(results: Path) -> list[str]:
         "first time (docs/maps.md). Targets per family: 20% below greedy and 30% below "
         "zig-zag on a training family, 15% and 25% on a held-out one.\n",
         markdown_table(headers, rows),
-        f"\nMeans over the families, {'; '.join(means)}.\n",
+        f"\nMeans over the families, {_side_means(by_side)}.\n",
         "![the policy and the baselines by family](patrol_families/families.png)\n",
         "One map of each family:\n\n![one map of each family](../docs/images/families.png)\n",
         f"[patrol_families/report.md](patrol_families/report.md) · "
@@ -202,29 +206,24 @@ def _families(results: Path) -> list[str]:
     ]
 
 
-def _worse_than_zigzag(table: list[dict[str, str]]) -> int:
-    """Episodes of the main policy worse than zig-zag's from the same start, all families."""
+def _worse_than_zigzag(table: list[dict[str, str]]) -> tuple[int, int]:
+    """The main policy's episodes worse than zig-zag's from the same start, and all of its
+    episodes, over every family."""
     mine = [r for r in table if r["policy"] not in ("greedy", "zigzag")]
-    return round(sum(float(r["worse_than_zigzag"]) * int(r["runs"]) for r in mine))
-
-
-def _episodes(table: list[dict[str, str]]) -> int:
-    """Episodes of the main policy, all families."""
-    return sum(int(r["runs"]) for r in table if r["policy"] not in ("greedy", "zigzag"))
+    worse = round(sum(float(r["worse_than_zigzag"]) * int(r["runs"]) for r in mine))
+    return worse, sum(int(r["runs"]) for r in mine)
 
 
 def _families_epsilon(results: Path) -> list[str]:
     table = _rows(results / "patrol_families_epsilon" / "families.csv")
-    greedy_flight = _rows(results / "patrol_families" / "families.csv")
     _, by_side = _family_table(table, _family_row, (5, 6))
-    means = [f"{side}: {g:.1%} below greedy and {z:.1%} below zig-zag"
-             for side, (g, z) in by_side.items()]  # fmt: skip
+    worse, episodes = _worse_than_zigzag(table)
+    greedily, _ = _worse_than_zigzag(_rows(results / "patrol_families" / "families.csv"))
     return [
         "The same flights with flight-time exploration, epsilon 0.05 (chosen on the "
         "validation maps; docs/agents.md), which frees a drone caught in a loop of turns. "
-        f"Means over the families, {'; '.join(means)}. Episodes worse than zig-zag: "
-        f"{_worse_than_zigzag(table)} of {_episodes(table)}, "
-        f"against {_worse_than_zigzag(greedy_flight)} flown greedily (round thirty-three in "
+        f"Means over the families, {_side_means(by_side)}. Episodes worse than zig-zag: "
+        f"{worse} of {episodes}, against {greedily} flown greedily (round thirty-three in "
         "docs/research/training_rounds.md). The pages above fly greedily.\n",
         f"[patrol_families_epsilon/report.md](patrol_families_epsilon/report.md) · "
         f"`{COMMANDS['patrol_families_epsilon']}`\n",

@@ -151,9 +151,7 @@ def measure_in_processes(args: Args, out: Path) -> list[dict[str, Any]]:
             command = [sys.executable, "-m", "evaluation.time_to_level", "--recipes", spec,
                        "--minutes", str(args.minutes), "--threads", str(args.threads),
                        "--seed", str(args.seed), "--out", str(out / f"run{index}"),
-                       *_levels_flags(args)]  # fmt: skip
-            if args.weights is not None:
-                command += ["--weights", args.weights]
+                       *_forwarded_flags(args)]  # fmt: skip
             running.append((index, subprocess.Popen(command, cwd=_ROOT)))
         time.sleep(1.0)
         for item in [r for r in running if r[1].poll() is not None]:
@@ -168,10 +166,12 @@ def measure_in_processes(args: Args, out: Path) -> list[dict[str, Any]]:
 _ROOT = Path(__file__).resolve().parents[1]
 
 
-def _levels_flags(args: Args) -> list[str]:
-    return ["--static-levels", *map(str, args.static_levels),
-            "--patrol-levels", *map(str, args.patrol_levels),
-            "--swarm-levels", *map(str, args.swarm_levels)]  # fmt: skip
+def _forwarded_flags(args: Args) -> list[str]:
+    """The options a run's own process needs beside its recipe, budget, threads, seed and out."""
+    flags = ["--static-levels", *map(str, args.static_levels),
+             "--patrol-levels", *map(str, args.patrol_levels),
+             "--swarm-levels", *map(str, args.swarm_levels)]  # fmt: skip
+    return flags if args.weights is None else [*flags, "--weights", args.weights]
 
 
 _TEXT_FIELDS = ("recipe", "algo", "task", "weights")

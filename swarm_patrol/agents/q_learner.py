@@ -26,7 +26,7 @@ from swarm_patrol.agents.ddqn import DDQNConfig, make_adam
 from swarm_patrol.agents.exploration import allowed_mask, epsilon_greedy
 from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
 from swarm_patrol.agents.replay import Transitions, check_transitions, mask_bits
-from swarm_patrol.checks import check_choice, check_int
+from swarm_patrol.checks import check_choice, check_int, check_number
 
 WEIGHTS = ("shared", "independent")
 
@@ -186,8 +186,7 @@ class DroneQLearner:
             int64 actions of shape ``(N,)`` or ``(E, N)``.
         """
         eps = self.epsilon if epsilon is None else float(epsilon)
-        if not 0.0 <= eps <= 1.0:
-            raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        check_number("epsilon", eps, 0.0, 1.0)
         lead = np.asarray(obs).shape[:-3]
         allowed = None
         if action_mask is not None:
