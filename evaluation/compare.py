@@ -25,6 +25,17 @@ from swarm_patrol.reporting import markdown_table, write_text_atomic
 COMMANDS = {
     "static": "python -m evaluation.static --policy models/static_n1/policy.pt --maps 100 "
     "--workers 2 --out results/static",
+    "static_families": "python -m evaluation.static --policy models/static_n1/policy.pt "
+    "--maps 50 --runs 10 --optimum-k 8 --compare greedy --families blobs roads parcels points "
+    "outlines terrain mixture rasters --workers 2 --out results/static_families",
+    "static_area_60x60": "python -m evaluation.static --policy models/static_n1/policy.pt "
+    "--env-config evaluation/configs/area_60x60.json --maps 50 --runs 10 --optimum-k 8 "
+    "--compare greedy --families blobs roads parcels points outlines terrain mixture rasters "
+    "--workers 2 --out results/static_area_60x60",
+    "static_area_200x150": "python -m evaluation.static --policy models/static_n1/policy.pt "
+    "--env-config evaluation/configs/area_200x150.json --maps 50 --runs 10 --optimum-k 8 "
+    "--compare greedy --families blobs roads parcels points outlines terrain mixture rasters "
+    "--workers 2 --out results/static_area_200x150",
     "patrol": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt --maps 100 "
     "--workers 2 --out results/patrol",
     "patrol_paper": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt "
@@ -128,6 +139,63 @@ def _static(results: Path) -> list[str]:
     ]
 
 
+#: The static targets by family, of the K = 8 optimum: on the 100 m area per side of the
+#: protocol, on the other areas for every family; and the share of runs allowed to end below
+#: greedy's run from the same start.
+STATIC_FAMILY_TARGETS = {"training": 0.95, "held-out": 0.90}
+STATIC_AREA_TARGET = 0.90
+STATIC_BELOW_GREEDY = 0.05
+#: The static suite's by-family folders: the 100 x 100 m area, then the two others.
+STATIC_AREAS = {
+    "static_families": "100 x 100 m (100 x 100 cells)",
+    "static_area_60x60": "60 x 60 m (60 x 60 cells)",
+    "static_area_200x150": "200 x 150 m (150 x 200 cells)",
+}
+
+
+def _static_family_row(table: list[dict[str, str]], family: str, target: float | None) -> list:
+    """One family's line: its side, the policy's and greedy's CTOR over the K = 8 optimum,
+    the share of the policy's runs below greedy's, and the verdicts (``target`` None: the
+    target of the family's side)."""
+    mine = [r for r in table if r["family"] == family]
+    policy = next(r for r in mine if r["policy"] != "greedy")
+    greedy = next(r for r in mine if r["policy"] == "greedy")
+    side, k8 = policy["protocol"], float(policy["ratio_k8"])
+    below = float(policy["worse_than_greedy"])
+    target = STATIC_FAMILY_TARGETS[side] if target is None else target
+    verdict = f"{_verdict(k8, target, True)} / {_verdict(below, STATIC_BELOW_GREEDY, False)}"
+    return [family, side, k8, float(greedy["ratio_k8"]), f"{below:.1%}", target, verdict]
+
+
+def _static_families(results: Path) -> list[str]:
+    headers = ["family", "side", "policy / K=8", "greedy / K=8", "runs below greedy's",
+               "target", "targets hold (CTOR / below greedy)"]  # fmt: skip
+    text = [
+        "## Static maps by map family and area\n",
+        "The static policy file on 50 test maps per family x 10 random lattice starts, 200 "
+        "actions each, on three areas. It was trained on blob maps of the 100 m area only, so "
+        "every other family is held out for it. Targets: 0.95 of the K = 8 optimum on a "
+        "training family and 0.90 on a held-out one (their mean 0.92) on the 100 m area, 0.90 "
+        "on every family of the other areas, and under 5% of runs ending below greedy's run "
+        "from the same start.\n",
+    ]
+    for folder, area in STATIC_AREAS.items():
+        table = _rows(results / folder / "families.csv")
+        target = None if folder == "static_families" else STATIC_AREA_TARGET
+        rows, means = _family_table(
+            table, lambda t, f, target=target: _static_family_row(t, f, target), (2,)
+        )
+        text += [
+            f"### {area}\n",
+            markdown_table(headers, rows),
+            "\nMeans over the families: "
+            + "; ".join(f"{side} {m:.4f}" for side, (m,) in means.items())
+            + ".\n",
+            f"[{folder}/report.md]({folder}/report.md) · `{COMMANDS[folder]}`\n",
+        ]
+    return text
+
+
 def _patrol(results: Path, name: str, title: str) -> list[str]:
     rows = _rows(results / name / "summary.csv")
     policy, zigzag, greedy = rows[0], _pick(rows, "zigzag"), _pick(rows, "greedy")
@@ -170,13 +238,14 @@ def _family_table(
     table: list[dict[str, str]], make_row: Any, columns: tuple[int, int]
 ) -> tuple[list[list[Any]], dict[str, list[float]]]:
     """Each family's row (``make_row(table, family)``; training families first) and, per
-    side of the protocol, the mean of the two ``columns`` over its families."""
+    side of the protocol that has families, the mean of the ``columns`` over them."""
     rows = [make_row(table, f) for f in dict.fromkeys(r["family"] for r in table)]
     rows.sort(key=lambda r: r[1] != "training")
     means = {}
     for side in ("training", "held-out"):
         mine = [r for r in rows if r[1] == side]
-        means[side] = [sum(r[i] for r in mine) / len(mine) for i in columns]
+        if mine:
+            means[side] = [sum(r[i] for r in mine) / len(mine) for i in columns]
     return rows, means
 
 
@@ -435,6 +504,7 @@ def main(args: Args) -> Path:
         "and are references, not policies. The static suite's per-run table is kept "
         "gzipped (`static/runs.csv.gz`).\n",
         *_static(results),
+        *_static_families(results),
         *_patrol(results, "patrol", PATROL_TITLE),
         *_patrol(results, "patrol_paper", "Patrolling, one drone, the paper's eq. 21 update"),
         *_families(results),

@@ -27,6 +27,14 @@ def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
     root = tmp_path / "results"
     _write(root / "static" / "summary.csv", [_static_row("policy (policy.pt)", 0.96, 1.6),
            _static_row("greedy", 0.80, 1.2), _static_row("random", 0.3, 3.5)])  # fmt: skip
+    for name in ("static_families", "static_area_60x60", "static_area_200x150"):
+        _write(root / name / "families.csv", [
+            {"family": f, "policy": p, "runs": 500, "best_ctor": 0.1, "ratio_k8": k8,
+             "worse_than_greedy": below, "protocol": side}
+            for f, side, mine, below in (("blobs", "training", 0.96, 0.04),
+                                         ("points", "held-out", 0.85, 0.2))
+            for p, k8 in (("policy (policy.pt)", mine), ("greedy", 0.7))
+        ])  # fmt: skip
     for name in ("patrol", "patrol_paper"):
         _write(root / name / "summary.csv", [
             {"policy": "models/x.pt", "mean_S": patrol_s},
@@ -81,6 +89,15 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     # Static: 0.96 >= 0.95 met; actions 1.6 > 1.5 missed by 0.1.
     assert "| CTOR / optimum K=8 | 92.27% | >= 0.95 | 0.9600 | 0.8000 | 0.3000 | met |" in text
     assert "missed by 0.100" in text
+    # Static by family: blobs (training) 0.96 >= 0.95 on the 100 m area, points (held out)
+    # 0.05 short of 0.90 with 20% of its runs below greedy's (15 points over 5%); on the
+    # other areas every family's target is 0.90.
+    assert "| blobs | training | 0.9600 | 0.7000 | 4.0% | 0.9500 | met / met |" in text
+    assert "| points | held-out | 0.8500 | 0.7000 | 20.0% | 0.9000 | missed by 0.050 / " \
+        "missed by 0.150 |" in text  # fmt: skip
+    assert text.count("| blobs | training | 0.9600 | 0.7000 | 4.0% | 0.9000 | met / met |") == 2
+    assert text.count("Means over the families: training 0.9600; held-out 0.8500.") == 3
+    assert "--env-config evaluation/configs/area_200x150.json" in text
     # Patrol: 1 - 0.6/0.8 = 25% vs zig-zag (met), 1 - 0.6/0.7 = 14.3% vs greedy (met).
     assert "| improvement vs zig-zag | ~20% | >= 25% | 0.2500 | 0.1250 | - | met |" in text
     assert "| improvement vs greedy | - | >= 10% | 0.1429 | - | - | met |" in text
