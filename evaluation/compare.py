@@ -145,21 +145,23 @@ def _static(results: Path) -> list[str]:
 STATIC_FAMILY_TARGETS = {"training": 0.95, "held-out": 0.90}
 STATIC_AREA_TARGET = 0.90
 STATIC_BELOW_GREEDY = 0.05
-#: The static suite's by-family folders: the 100 x 100 m area, then the two others.
+#: The static suite's by-family folders, each with its area and its target for every family
+#: (None: the target of the family's side): the 100 x 100 m area, then the two others.
 STATIC_AREAS = {
-    "static_families": "100 x 100 m (100 x 100 cells)",
-    "static_area_60x60": "60 x 60 m (60 x 60 cells)",
-    "static_area_200x150": "200 x 150 m (150 x 200 cells)",
+    "static_families": ("100 x 100 m (100 x 100 cells)", None),
+    "static_area_60x60": ("60 x 60 m (60 x 60 cells)", STATIC_AREA_TARGET),
+    "static_area_200x150": ("200 x 150 m (150 x 200 cells)", STATIC_AREA_TARGET),
 }
 
 
-def _static_family_row(table: list[dict[str, str]], family: str, target: float | None) -> list:
+def _static_family_row(
+    table: list[dict[str, str]], family: str, target: float | None
+) -> list[object]:
     """One family's line: its side, the policy's and greedy's CTOR over the K = 8 optimum,
     the share of the policy's runs below greedy's, and the verdicts (``target`` None: the
     target of the family's side)."""
-    mine = [r for r in table if r["family"] == family]
-    policy = next(r for r in mine if r["policy"] != "greedy")
-    greedy = next(r for r in mine if r["policy"] == "greedy")
+    policy = next(r for r in table if r["family"] == family)
+    greedy = _pick(table, "greedy", family=family)
     side, k8 = policy["protocol"], float(policy["ratio_k8"])
     below = float(policy["worse_than_greedy"])
     target = STATIC_FAMILY_TARGETS[side] if target is None else target
@@ -179,9 +181,8 @@ def _static_families(results: Path) -> list[str]:
         "on every family of the other areas, and under 5% of runs ending below greedy's run "
         "from the same start.\n",
     ]
-    for folder, area in STATIC_AREAS.items():
+    for folder, (area, target) in STATIC_AREAS.items():
         table = _rows(results / folder / "families.csv")
-        target = None if folder == "static_families" else STATIC_AREA_TARGET
         rows, means = _family_table(
             table, lambda t, f, target=target: _static_family_row(t, f, target), (2,)
         )

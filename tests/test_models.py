@@ -78,8 +78,9 @@ def test_masked_policy_never_repeats_a_blocked_action(name: str) -> None:
     starts = [start_states(0, s, run, config) for s in seeds for run in range(4)]
     path = str(ROOT / "models" / name / "policy.pt")
     zones = [map_zones(config, s) for s in seeds for _ in range(4)]
-    masked = run_episodes(config, path, maps, starts, list(range(16)), zones=zones)
+    ids = list(range(len(maps)))
+    masked = run_episodes(config, path, maps, starts, ids, zones=zones)
     assert not any(episode.blocked.any() for episode in masked)
     if name == "static_n1":
-        plain = run_episodes(config, path, maps, starts, list(range(16)), action_mask=False)
+        plain = run_episodes(config, path, maps, starts, ids, action_mask=False)
         assert any(episode.blocked.any() for episode in plain)
