@@ -218,13 +218,31 @@ def battery_figure(args: Args) -> dict[str, list[float]]:
     return batched_rates(batches, args)
 
 
-def feature_row(name: str, figures: dict[str, list[float]], feature: str, target: float) -> None:
-    """One table line of a feature's cost: without and with it, and their ratio."""
+def pixels_figure(args: Args) -> dict[str, list[float]]:
+    """The batched env (one thread) with the whole-map view's 3.125 m pixels, nearest
+    samples and window means (``obs_sampling="mean"``, 5 x 5 cells)."""
+    e, n = args.batch_envs, args.batch_drones
+    view = {"mode": args.mode, "threads": 1, "obs_pixel": 3.125}
+    batches = {
+        "none": BatchedSwarmPatrol(e, n_drones=n, **view),
+        "mean": BatchedSwarmPatrol(e, n_drones=n, **view, obs_sampling="mean"),
+    }
+    return batched_rates(batches, args)
+
+
+def feature_row(
+    name: str, figures: dict[str, list[float]], feature: str, target: float | None
+) -> None:
+    """One table line of a feature's cost: without and with it, and their ratio (None: a
+    feature without a target)."""
     ratio = max(figures[feature]) / max(figures["none"])
+    verdict = "(reported)"
+    if target is not None:
+        verdict = f">= {target}x of none {'ok' if ratio >= target else 'MISSED'}"
     print(
         f"{name:<30} {'agent-steps/s':<14} {max(figures['none']):>10,.0f} "
-        f"{max(figures[feature]):>10,.0f} {ratio:>6.2f}x  >= {target}x of none "
-        f"{'ok' if ratio >= target else 'MISSED'}  (numba both; the first column without)"
+        f"{max(figures[feature]):>10,.0f} {ratio:>6.2f}x  {verdict}  "
+        "(numba both; the first column without)"
     )
 
 
@@ -370,6 +388,7 @@ def print_throughput(args: Args) -> None:
     batteries = battery_figure(args)
     feature_row("batched, batteries", batteries, "battery", 0.9)
     feature_row("  and observe_battery", batteries, "observed", 0.9)
+    feature_row("batched, mean pixels", pixels_figure(args), "mean", None)
     print(f"load average {os.getloadavg()[0]:.1f} at the end of the throughput figures")
 
 

@@ -27,6 +27,7 @@ MODES = ("static", "dynamic")
 REWARDS = ("individual", "difference", "best", "coverage")
 TEMPORAL_UPDATES = ("resolution", "paper")
 BACKENDS = ("numba", "numpy")
+OBS_SAMPLINGS = ("nearest", "mean")
 #: Observation channels a battery adds: the level and the home plane.
 BATTERY_CHANNELS = 2
 
@@ -155,6 +156,12 @@ class EnvConfig:
     """Side of the square observation crop, pixels."""
     obs_pixel: float | None = None
     """Metres per observation pixel; None means one map cell (the smaller cell side)."""
+    obs_sampling: str = "nearest"
+    """How a pixel reads the maps of channel 0 and of ``observe_base``: "nearest" (the
+    paper's: the value of the cell under its sample point) or "mean" (the mean over the
+    window of :attr:`obs_window` cells centred there, cells beyond the edge reading 0,
+    over the peak of that mean of R), so that a line or a point narrower than a pixel
+    never falls between the samples."""
     observe_others: bool = False
     """Add a third observation channel with the other drones' footprints."""
     observe_base: bool = False
@@ -358,6 +365,7 @@ class EnvConfig:
         _integer("obs_size", self.obs_size, 8)
         if self.obs_pixel is not None:
             _positive("obs_pixel", self.obs_pixel)
+        check_choice("obs_sampling", self.obs_sampling, OBS_SAMPLINGS)
         for name in (
             "observe_others",
             "observe_camera",
@@ -491,6 +499,22 @@ class EnvConfig:
             return self.obs_pixel
         rows, cols = self.map_shape
         return min(self.width / cols, self.height / rows)
+
+    @property
+    def obs_window(self) -> tuple[int, int]:
+        """Rows and columns of cells a pixel averages with ``obs_sampling="mean"``, (1, 1)
+        with "nearest": ``2 h + 1`` with ``h = floor(1/2 + p / (sqrt(2) c))`` for pixels of
+        ``p`` metres and cells of ``c`` along the axis. Every point lies within
+        ``p / sqrt(2)`` of a pixel's sample along each axis, at any heading, so each cell is
+        in some pixel's window: no cell, however small, falls between pixels."""
+        if self.obs_sampling == "nearest":
+            return 1, 1
+        rows, cols = self.map_shape
+        reach = self.pixel_size / math.sqrt(2.0)
+        return tuple(  # type: ignore[return-value]
+            2 * math.floor(0.5 + reach / cell) + 1
+            for cell in (self.height / rows, self.width / cols)
+        )
 
     # Construction and serialisation ------------------------------------------------------
 

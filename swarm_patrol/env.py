@@ -36,7 +36,14 @@ from swarm_patrol.core.kinematics import (
     parse_actions,
     propose,
 )
-from swarm_patrol.core.observation import camera_values, crop_indices, crop_offsets, gather
+from swarm_patrol.core.observation import (
+    camera_values,
+    crop_indices,
+    crop_offsets,
+    gather,
+    observation_peak,
+    observed_map,
+)
 from swarm_patrol.core.temporal import coverage_score, coverage_shares, temporal_update
 from swarm_patrol.episodes import (
     MapLike,
@@ -247,6 +254,7 @@ class SwarmPatrolEnv(ParallelEnv):
         cfg = self.episode_config = episode_config(self.config, self.np_random, options)
         self._relevance = episode_map(cfg, self._fixed_map, self.np_random, options)
         self._max_relevance = float(self._relevance.max())
+        self._obs_peak = observation_peak(self._relevance, cfg.obs_window)
         states = episode_states(cfg, self.lattice, self.np_random, options.get("states"))
         levels = episode_levels(cfg, self.np_random, options.get("battery"))
         self.agents = list(self.possible_agents)
@@ -471,13 +479,15 @@ class SwarmPatrolEnv(ParallelEnv):
         size = cfg.obs_size
         n = cfg.n_drones
         obs = np.empty((n, cfg.n_channels, size * size), dtype=np.float32)
-        obs[:, 0] = gather(self._relevance * self._mask / self._max_relevance, index, inside)
+        window, peak = cfg.obs_window, self._obs_peak
+        obs[:, 0] = gather(observed_map(self._relevance * self._mask, window, peak), index, inside)
         obs[:, 1] = gather(self._masks, index, inside)
         if cfg.observe_others:
             others = (self._masks.sum(axis=0)[None] - self._masks) > 0
             obs[:, 2] = gather(others, index, inside)
         if cfg.base_channel is not None:
-            obs[:, cfg.base_channel] = gather(self._relevance / self._max_relevance, index, inside)
+            base = observed_map(self._relevance, window, peak)
+            obs[:, cfg.base_channel] = gather(base, index, inside)
         if cfg.zones_channel is not None:  # 1 beyond the area's edge, where no drone flies
             allowed = 1.0 - forbidden_cells(cfg)
             obs[:, cfg.zones_channel] = 1.0 - gather(allowed, index, inside)

@@ -21,7 +21,7 @@ def test_benchmark_prints_every_figure() -> None:
     ).stdout
     figures = ("env API, N=1", "env API, N=2", "batched E=2 x N=2, 2 threads", "startup")
     figures += ("exact optimum, K=8", "training, CPU network", "learner waiting for the env")
-    figures += ("batched, 20 no-fly zones", "batched, batteries")
+    figures += ("batched, 20 no-fly zones", "batched, batteries", "batched, mean pixels")
     for figure in figures:
         assert figure in out, out
     ratios = re.findall(r"\d[\d,]*(?:\.\d+)?x(?=\s|$)", out, re.MULTILINE)

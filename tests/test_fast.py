@@ -261,6 +261,14 @@ EPISODES = {
         observe_others=True, observe_base=True, observe_camera=True,
     ),
     "n1-dynamic-base": dict(n_drones=1, mode="dynamic", observe_base=True),
+    "n2-dynamic-mean-pixels-base": dict(
+        n_drones=2, mode="dynamic", obs_sampling="mean", obs_pixel=3.125, observe_base=True,
+        map_family="points",
+    ),
+    "n1-mean-pixels-nonsquare-cells": dict(
+        width=90.0, height=60.0, map_shape=(40, 30), obs_sampling="mean", obs_pixel=5.0,
+        map_family="roads",
+    ),
     "n3-best-reward-camera": dict(
         n_drones=3, reward="best", observe_best=True, observe_camera=True, reward_scale=100.0
     ),

@@ -105,9 +105,9 @@ def test_bad_arguments_are_refused() -> None:
 
 
 def test_a_checkpoint_policy_sees_its_own_view_in_the_suites_task(tmp_path: Path) -> None:
-    """Two policies trained with different views (here the camera channels and a 2 m pixel)
-    are compared on one task: each runs with its own observation options."""
-    view = {"observe_camera": True, "obs_pixel": 2.0}
+    """Two policies trained with different views (here the camera channels and 2 m pixels
+    of window means) are compared on one task: each runs with its own observation options."""
+    view = {"observe_camera": True, "obs_pixel": 2.0, "obs_sampling": "mean"}
     learner = MultiDroneDDQN(2, 5, DDQNConfig(), seed=12)
     spec = str(
         save_checkpoint(
@@ -128,8 +128,12 @@ def test_a_checkpoint_policy_sees_its_own_view_in_the_suites_task(tmp_path: Path
 
 
 def test_an_older_checkpoint_without_the_view_fields_gets_the_default_view() -> None:
-    wide = EnvConfig(observe_camera=True, obs_pixel=2.0)
-    old = {k: v for k, v in EnvConfig().to_dict().items() if k not in ("observe_camera",)}
+    wide = EnvConfig(observe_camera=True, obs_pixel=2.0, obs_sampling="mean")
+    old = {
+        k: v
+        for k, v in EnvConfig().to_dict().items()
+        if k not in ("observe_camera", "obs_sampling")
+    }
     assert observed_as(wide, old) == EnvConfig()
     assert observed_as(EnvConfig(), wide.to_dict()) == wide
     # A policy that records no env config (one built from a learner) keeps the task's view.

@@ -69,3 +69,37 @@ def camera_values(index: np.ndarray, lattice_size: int) -> np.ndarray:
     ``index / (K - 1)`` of lattice indices ``(..., 4)`` (z, psi, phi, f)."""
     chosen = np.asarray(index)[..., list(CAMERA_INDEX_COLUMNS)]
     return (chosen / float(lattice_size - 1)).astype(np.float32)
+
+
+def window_mean(values: np.ndarray, window: tuple[int, int]) -> np.ndarray:
+    """The mean of a map ``(m, n)`` over a centred window of ``(rows, cols)`` cells (odd
+    counts), the cells beyond the map's edge reading 0: what a pixel shows with
+    ``obs_sampling="mean"``. Summed along each row first, then down the columns, each in
+    the window's order, as the compiled backend sums, so that both give the same
+    observations bit for bit."""
+    wr, wc = window
+    m, n = values.shape
+    padded = np.pad(values, ((0, 0), (wc // 2, wc // 2)))
+    across = np.zeros((m, n))
+    for dc in range(wc):
+        across += padded[:, dc : dc + n]
+    padded = np.pad(across, ((wr // 2, wr // 2), (0, 0)))
+    total = np.zeros((m, n))
+    for dr in range(wr):
+        total += padded[dr : dr + m]
+    return total / (wr * wc)
+
+
+def observation_peak(relevance: np.ndarray, window: tuple[int, int]) -> float:
+    """The value that channel 0 divides by: max(R), or the peak of its window mean."""
+    if window == (1, 1):
+        return float(relevance.max())
+    return float(window_mean(relevance, window).max())
+
+
+def observed_map(values: np.ndarray, window: tuple[int, int], peak: float) -> np.ndarray:
+    """The map ``(m, n)`` that the crop samples: ``values / peak`` with one cell per sample,
+    else their window mean over ``peak``."""
+    if window == (1, 1):
+        return values / peak
+    return window_mean(values, window) / peak

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 OBSERVATION_FIELDS = (
     "obs_size",
     "obs_pixel",
+    "obs_sampling",
     "observe_others",
     "observe_base",
     "observe_camera",

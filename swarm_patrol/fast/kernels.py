@@ -22,9 +22,10 @@ in those sums, which may be reordered and fused.
 
 Array layout: ``E`` env copies, ``N`` drones, a map of ``m x n`` cells; spans ``lo, hi``
 ``(E, N, m)`` hold the observed columns ``lo <= c < hi`` of each row (empty: ``lo = hi``).
-``grids (E, 2, m n + 1)`` float32 holds, per copy, the flat map ``M / max(R)`` that channel
-0 samples and a scratch grid of one drone's footprint for channel 1, each with a last
-cell that stays 0 for the samples outside the map.
+``grids (E, 2, m n + 1)`` float32 holds, per copy, the flat map ``M / max(R)`` (or its
+window mean, :mod:`swarm_patrol.fast.pixels`) that channel 0 samples and a scratch grid of
+one drone's footprint for channel 1, each with a last cell that stays 0 for the samples
+outside the map.
 Kernels are compiled on first use and cached on disk (``cache=True``): the first run on
 a machine compiles for about 10 s, later processes load the cache in well under a
 second.
@@ -40,6 +41,7 @@ import numpy as np
 from swarm_patrol.fast.airspace import allowed as _allowed
 from swarm_patrol.fast.battery import dark as _dark
 from swarm_patrol.fast.battery import drain as _drain
+from swarm_patrol.fast.pixels import mean_plane as _mean_plane
 
 # Layout of the float parameter vector ``par``.
 WIDTH, HEIGHT, CELL_W, CELL_H, TOL, DELTA, EDGE_X, EDGE_Y = range(8)
@@ -48,8 +50,10 @@ AIR_TOL, BASE_R2, HOVER, CHARGE = 19, 20, 21, 22
 N_PAR = 23
 # Layout of the integer flag vector ``flags``.
 # BATTERY_OBS: the battery-level channel (the home plane follows it); 0 without.
+# WINDOW_R, WINDOW_C: EnvConfig.obs_window, the cells a pixel averages (1, 1: nearest).
 DYNAMIC, PAPER_RULE, DIFFERENCE, OTHERS, BASE, ZONES, BATTERY, BATTERY_OBS = range(8)
-N_FLAGS = 8
+WINDOW_R, WINDOW_C = 8, 9
+N_FLAGS = 10
 # Columns of the per-drone results ``values (E, N, 5)``.
 AREA, K_PEN, RHO, CTOR, REWARD = range(5)
 N_VALUES = 5
@@ -332,7 +336,7 @@ def _separate(e, old_xy, old_idx, lat, separation, xy, idx, blocked):
 
 
 @_jit
-def _temporal(e, par, paper, lo, hi, values, relevance, max_rel, sum_rel, mask_in, mask_out, grids):
+def _temporal(e, par, paper, lo, hi, values, relevance, peaks, sum_rel, mask_in, mask_out, grids):
     """temporal.temporal_update of copy ``e`` (not in place); refreshes the map grid.
 
     Returns the coverage score ``sum(R S') / sum(R)``.
@@ -341,7 +345,7 @@ def _temporal(e, par, paper, lo, hi, values, relevance, max_rel, sum_rel, mask_i
     floor, recovery = par[FLOOR], par[RECOVERY]
     k_max = np.empty(cols)
     column_sums = np.zeros(cols)  # of R S', summed at the end: no reduction in the loop
-    peak = max_rel[e]
+    peak = peaks[e]
     for r in range(rows):
         k_max[:] = -1.0  # -1: no drone observes the cell
         for i in range(lo.shape[1]):
@@ -455,8 +459,18 @@ def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs, level)
 
 
 @_jit
+def _mean_grids(e, flags, relevance, mask, peak, grids, base):
+    """With ``obs_sampling="mean"``: copy ``e``'s channel-0 grid (and, with ``base``, the
+    base map's) as window means over ``peak``, the observation's peak."""
+    wr, wc = flags[WINDOW_R], flags[WINDOW_C]
+    _mean_plane(relevance[e], mask[e], wr, wc, peak[e], grids[e, 0])
+    if base:
+        _mean_plane(relevance[e], mask[e], wr, wc, peak[e], grids[e, 2])
+
+
+@_jit
 def _load_copy(
-    e, par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids, max_rel,
+    e, par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids, obs_peak,
     xy, idx, lo, hi, corners, values, states, obs, bases, lost, charging, level,
 ):  # fmt: skip
     """Start an episode in copy ``e`` from its map and states: mask 1, views, observations."""
@@ -464,9 +478,11 @@ def _load_copy(
     for r in range(rows):
         for c in range(cols):
             mask[e, r, c] = 1.0
-            grids[e, 0, r * cols + c] = relevance[e, r, c] * 1.0 / max_rel[e]
+            grids[e, 0, r * cols + c] = relevance[e, r, c] * 1.0 / obs_peak[e]
             if flags[BASE] != 0:
-                grids[e, 2, r * cols + c] = relevance[e, r, c] / max_rel[e]
+                grids[e, 2, r * cols + c] = relevance[e, r, c] / obs_peak[e]
+    if flags[WINDOW_R] * flags[WINDOW_C] > 1:
+        _mean_grids(e, flags, relevance, mask, obs_peak, grids, flags[BASE] != 0)
     edge = np.empty((3, 4))
     for i in range(xy.shape[1]):
         _views(e, i, par, lat, corner, xs, ys, xy, idx, edge, corners, values, states, lo, hi)
@@ -481,7 +497,7 @@ def _load_copy(
 @_jit
 def _step_copy(
     e, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
-    relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
+    relevance, obs_peak, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
     corners, values, states, blocked, score, obs, bases, lost, charging, level, costs,
 ):  # fmt: skip
     """One env step of copy ``e``: SwarmPatrolEnv.step of the reference, in one pass.
@@ -535,9 +551,11 @@ def _step_copy(
     # Temporal mask (eq. 21 / resolution rule), then the observations of M_{t+1}.
     if flags[DYNAMIC] != 0:
         score[e] = _temporal(
-            e, par, flags[PAPER_RULE] != 0, lo, hi, values, relevance, max_rel, sum_rel,
+            e, par, flags[PAPER_RULE] != 0, lo, hi, values, relevance, obs_peak, sum_rel,
             mask_in, mask_out, grids,
         )  # fmt: skip
+        if flags[WINDOW_R] * flags[WINDOW_C] > 1:
+            _mean_grids(e, flags, relevance, mask_out, obs_peak, grids, False)
     else:
         score[e] = 1.0
     _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs, level)
@@ -545,14 +563,15 @@ def _step_copy(
 
 @_jit
 def load_copies(
-    copies, par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids, max_rel,
+    copies, par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids, obs_peak,
     xy, idx, lo, hi, corners, values, states, obs, bases, lost, charging, level,
 ):  # fmt: skip
-    """Start new episodes in the given copies (their maps, states and max(R) already set)."""
+    """Start new episodes in the given copies (their maps, states and the peaks that
+    channel 0 divides by already set)."""
     for j in range(copies.shape[0]):
         _load_copy(
             copies[j], par, flags, lat, corner, xs, ys, fwd, right, relevance, mask, grids,
-            max_rel, xy, idx, lo, hi, corners, values, states, obs, bases, lost, charging,
+            obs_peak, xy, idx, lo, hi, corners, values, states, obs, bases, lost, charging,
             level,
         )  # fmt: skip
 
@@ -560,7 +579,7 @@ def load_copies(
 @_jit
 def step_copies(
     first, last, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
-    relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
+    relevance, obs_peak, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
     corners, values, states, blocked, score, obs, action_mask, bases, lost, charging, level,
     costs,
 ):  # fmt: skip
@@ -569,7 +588,7 @@ def step_copies(
     for e in range(first, last):
         _step_copy(
             e, actions, par, flags, lat, directions, steps, air, corner, xs, ys, fwd, right,
-            relevance, max_rel, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
+            relevance, obs_peak, sum_rel, mask_in, mask_out, grids, xy, idx, lo, hi,
             corners, values, states, blocked, score, obs, bases, lost, charging, level, costs,
         )  # fmt: skip
         _masks_copy(e, par, directions, steps, air, xy, idx, action_mask)

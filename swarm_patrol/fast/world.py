@@ -21,7 +21,12 @@ from swarm_patrol.core.battery import home_distances
 from swarm_patrol.core.camera import CORNER_SIGNS
 from swarm_patrol.core.coverage import TIE_TOLERANCE, cell_centres
 from swarm_patrol.core.kinematics import EDGE_TOLERANCE, INDEX_STEPS, DroneStates, Lattice
-from swarm_patrol.core.observation import BORDER_NUDGE, camera_values, crop_offsets
+from swarm_patrol.core.observation import (
+    BORDER_NUDGE,
+    camera_values,
+    crop_offsets,
+    observation_peak,
+)
 from swarm_patrol.fast import kernels as kn
 from swarm_patrol.fast.airspace import packed
 from swarm_patrol.fast.rewards import coverage_rewards
@@ -60,6 +65,7 @@ def _parameters(config: EnvConfig, lattice: Lattice) -> tuple[np.ndarray, np.nda
     flags[kn.ZONES] = config.observe_zones
     flags[kn.BATTERY] = battery is not None
     flags[kn.BATTERY_OBS] = config.battery_channel or 0
+    flags[kn.WINDOW_R], flags[kn.WINDOW_C] = config.obs_window
     return par, flags
 
 
@@ -132,11 +138,11 @@ class FastWorld:
         self.relevance = np.zeros((e, rows, cols))
         self.mask = np.ones((e, rows, cols))
         self._spare_mask = np.ones((e, rows, cols))  # the temporal update writes here, then swaps
-        # Per copy: the flat map M / max(R) of channel 0, a footprint scratch grid, (with
-        # observe_base) the flat R / max(R), (with observe_battery) the home plane and (with
-        # observe_zones, last) the forbidden cells, each with one more cell that the samples
-        # outside the map read: 0, or 1 for the home plane and the forbidden cells, since no
-        # drone flies beyond the area either.
+        # Per copy: the flat map of channel 0 (M / max(R) or its window mean), a footprint
+        # scratch grid, (with observe_base) the flat R / max(R) (or its window mean), (with
+        # observe_battery) the home plane and (with observe_zones, last) the forbidden
+        # cells, each with one more cell that the samples outside the map read: 0, or 1 for
+        # the home plane and the forbidden cells, since no drone flies beyond the area either.
         home = int(config.observe_battery)
         planes = 2 + int(config.observe_base) + home + int(config.observe_zones)
         self.grids = np.zeros((e, planes, rows * cols + 1), dtype=np.float32)
@@ -146,6 +152,8 @@ class FastWorld:
             self.grids[:, plane, :-1] = cells.ravel()
             self.grids[:, plane, -1] = 1.0
         self.max_rel = np.ones(e)
+        #: ``(E,)``: what channel 0 divides by (max(R), or the peak of its window mean).
+        self.obs_peak = np.ones(e)
         self.sum_rel = np.ones(e)
         self.xy = np.zeros((e, n, 2))
         self.idx = np.zeros((e, n, 4), dtype=np.int64)
@@ -210,6 +218,7 @@ class FastWorld:
         for e, r, p, i in zip(copies, relevance, xy, index, strict=True):
             self.relevance[e] = r
             self.max_rel[e] = float(r.max())
+            self.obs_peak[e] = observation_peak(r, self.config.obs_window)
             self.sum_rel[e] = np.sum(r)
             self.xy[e] = p
             self.idx[e] = i
@@ -218,7 +227,7 @@ class FastWorld:
         kn.load_copies(
             np.asarray(copies, dtype=np.int64), self.par, self.flags, self.lat, self.corner,
             self.xs, self.ys, self.fwd, self.right, self.relevance, self.mask, self.grids,
-            self.max_rel, self.xy, self.idx, self.lo, self.hi, self.corners, self.values,
+            self.obs_peak, self.xy, self.idx, self.lo, self.hi, self.corners, self.values,
             self.states, obs, self.bases, self.lost, self.charging, self.level,
         )  # fmt: skip
         copies = np.asarray(copies, dtype=np.int64)
@@ -269,7 +278,7 @@ class FastWorld:
         args = (
             actions, self.par, self.flags, self.lat, self.directions, self.steps, self.air,
             self.corner,
-            self.xs, self.ys, self.fwd, self.right, self.relevance, self.max_rel,
+            self.xs, self.ys, self.fwd, self.right, self.relevance, self.obs_peak,
             self.sum_rel, mask_in, mask_out, self.grids, self.xy, self.idx, self.lo,
             self.hi, self.corners, self.values, self.states, self.blocked, self.score, obs,
             self.action_mask, self.bases, self.lost, self.charging, self.level, self.costs,

@@ -46,6 +46,34 @@ def test_pixel_size_is_the_smaller_cell_side() -> None:
     """obs_pixel None: one map cell, the smaller side of a non-square cell."""
     assert EnvConfig(width=100.0, height=60.0, map_shape=(20, 50)).pixel_size == 2.0
     assert EnvConfig(obs_pixel=0.5).pixel_size == 0.5
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "window"),
+    [
+        (dict(), (1, 1)),  # nearest: one cell
+        (dict(obs_sampling="mean", obs_pixel=0.5), (1, 1)),  # h = floor(0.5 + 0.354)
+        (dict(obs_sampling="mean"), (3, 3)),  # 1 m pixels: h = floor(0.5 + 0.707) = 1
+        (dict(obs_sampling="mean", obs_pixel=2.0), (3, 3)),  # floor(0.5 + 1.414) = 1
+        (dict(obs_sampling="mean", obs_pixel=3.125), (5, 5)),  # floor(0.5 + 2.210) = 2
+        (dict(obs_sampling="mean", obs_pixel=5.0), (9, 9)),  # floor(0.5 + 3.536) = 4
+        (dict(obs_sampling="nearest", obs_pixel=5.0), (1, 1)),
+        # 3 m rows and 2 m columns, 6 m pixels: rows floor(0.5 + 1.414), columns 2.121
+        (
+            dict(obs_sampling="mean", width=100.0, height=60.0, map_shape=(20, 50), obs_pixel=6.0),
+            (3, 5),
+        ),
+        # 9 m pixels: rows floor(0.5 + 2.121) = 2, columns floor(0.5 + 3.182) = 3
+        (
+            dict(obs_sampling="mean", width=100.0, height=60.0, map_shape=(20, 50), obs_pixel=9.0),
+            (5, 7),
+        ),
+    ],
+)
+def test_obs_window_reaches_a_pixel_diagonal_from_each_cell(
+    kwargs: dict, window: tuple[int, int]
+) -> None:
+    assert EnvConfig(**kwargs).obs_window == window
     assert EnvConfig(observe_others=True).n_channels == 3
     assert EnvConfig(observe_camera=True).n_channels == 5
     assert EnvConfig(observe_others=True, observe_camera=True).camera_channel == 3
@@ -92,6 +120,7 @@ BAD_VALUES: list[tuple[dict[str, Any], type[Exception], list[str]]] = [
     ({"map_shape": (10.0, 10)}, TypeError, ["map_shape"]),
     ({"obs_size": 4}, ValueError, ["obs_size"]),
     ({"obs_pixel": 0.0}, ValueError, ["obs_pixel"]),
+    ({"obs_sampling": "max"}, ValueError, ["obs_sampling", "nearest", "mean"]),
     # counts
     ({"n_drones": 0}, ValueError, ["n_drones"]),
     ({"n_drones": -2}, ValueError, ["n_drones"]),
@@ -217,10 +246,10 @@ def test_from_dict_validates() -> None:
             f_max=15.0, sensor_width=7.0, sensor_height=5.0, lattice_size=16,
             k_corners=(10.0, 20.0, 300.0, 900.0), reward_scale=2.5, reward="difference",
             temporal_update="paper", mask_floor=0.2, mask_recovery=0.05, obs_size=32,
-            obs_pixel=1.5, observe_others=True, observe_base=True, observe_camera=True,
-            min_separation=3.0, map_family=("roads", "rasters"), observe_zones=True,
-            boundary=((0, 0), (120, 0), (60, 80)), no_fly=[[(50, 10), (70, 10), (60, 30)]],
-            random_no_fly=2,
+            obs_pixel=1.5, obs_sampling="mean", observe_others=True, observe_base=True,
+            observe_camera=True, min_separation=3.0, map_family=("roads", "rasters"),
+            observe_zones=True, boundary=((0, 0), (120, 0), (60, 80)),
+            no_fly=[[(50, 10), (70, 10), (60, 30)]], random_no_fly=2,
             battery={"bases": [(60, 50)], "endurance_steps": 300, "start_charge": (0.5, 1.0)},
             observe_battery=True,
         ),
@@ -254,8 +283,8 @@ def test_every_field_changed_case_covers_every_field() -> None:
                 "sensor_height": 5.0, "lattice_size": 16, "k_corners": [10, 20, 300, 900],
                 "reward_scale": 2.5, "reward": "difference", "temporal_update": "paper",
                 "mask_floor": 0.2, "mask_recovery": 0.05, "obs_size": 32, "obs_pixel": 1.5,
-                "observe_others": True, "observe_base": True, "observe_camera": True,
-                "min_separation": 3.0, "map_family": ["terrain"],
+                "obs_sampling": "mean", "observe_others": True, "observe_base": True,
+                "observe_camera": True, "min_separation": 3.0, "map_family": ["terrain"],
                 "backend": "numpy", "observe_zones": True,
                 "boundary": [[0, 0], [120, 0], [60, 80]],
                 "no_fly": [[[50, 10], [70, 10], [60, 30]]], "random_no_fly": 2,

@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from swarm_patrol.core.observation import crop_indices, crop_offsets, gather
+from swarm_patrol.config import EnvConfig
+from swarm_patrol.core.observation import (
+    crop_indices,
+    crop_offsets,
+    gather,
+    observation_peak,
+    observed_map,
+    window_mean,
+)
 
 # A non-square area of 1 m cells: W = 80 (columns), H = 50 (rows).
 W, H = 80.0, 50.0
@@ -188,3 +196,89 @@ def test_boolean_masks_can_be_cropped() -> None:
     )
     image = gather(mask, index, inside).reshape(4, 4)
     assert np.argwhere(image).tolist() == [[1, 1]]  # (40.5, 25.5): ahead 0.5, left 0.5
+
+
+def brute_window_mean(values: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Each cell's mean over the rows x cols cells centred on it, cells off the map 0."""
+    out = np.zeros_like(values, dtype=float)
+    m, n = values.shape
+    for r in range(m):
+        for c in range(n):
+            total = 0.0
+            for rr in range(r - rows // 2, r + rows // 2 + 1):
+                for cc in range(c - cols // 2, c + cols // 2 + 1):
+                    if 0 <= rr < m and 0 <= cc < n:
+                        total += values[rr, cc]
+            out[r, c] = total / (rows * cols)
+    return out
+
+
+@pytest.mark.parametrize("window", [(1, 1), (3, 3), (3, 5), (5, 1)])
+def test_window_mean_equals_a_brute_force_sum(window: tuple[int, int]) -> None:
+    values = np.random.default_rng(3).random((12, 17))
+    np.testing.assert_allclose(window_mean(values, window), brute_window_mean(values, *window))
+
+
+def test_window_mean_by_hand() -> None:
+    """One cell of 9 in a 3 x 3 window: a block of ones around it, less past the corner."""
+    values = np.zeros((5, 6))
+    values[2, 3] = 9.0
+    expected = np.zeros((5, 6))
+    expected[1:4, 2:5] = 1.0
+    np.testing.assert_array_equal(window_mean(values, (3, 3)), expected)
+    values[0, 0] = 9.0  # at the corner, four of the window's cells are on the map
+    assert window_mean(values, (3, 3))[0, 0] == 1.0 and window_mean(values, (3, 3))[1, 1] == 1.0
+
+
+def test_observed_map_over_its_peak() -> None:
+    values = np.zeros((6, 6))
+    values[3, 3] = 2.0
+    assert observation_peak(values, (1, 1)) == 2.0
+    assert observation_peak(values, (3, 3)) == pytest.approx(2.0 / 9.0)
+    np.testing.assert_array_equal(observed_map(values, (1, 1), 2.0), values / 2.0)
+    near = observed_map(values, (3, 3), observation_peak(values, (3, 3)))
+    assert near.max() == pytest.approx(1.0) and (near > 0).sum() == 9
+
+
+def test_a_point_narrower_than_a_pixel_shows_from_every_pose() -> None:
+    """3.125 m pixels over 1 m cells: nearest samples miss a one-cell point from most
+    positions and headings; the window mean (5 x 5 cells) shows it from every one."""
+    values = np.zeros(SHAPE)
+    values[25, 40] = 1.0
+    offsets = crop_offsets(16, 3.125)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform([30.0, 15.0], [50.0, 35.0], (400, 2))
+    psi = rng.integers(0, 16, 400) * (math.pi / 8)
+    index, inside = crop_indices(xy, psi, offsets, W, H, SHAPE)
+    nearest = gather(observed_map(values, (1, 1), 1.0), index, inside)
+    window = EnvConfig(obs_sampling="mean", obs_pixel=3.125).obs_window
+    mean = gather(observed_map(values, window, observation_peak(values, window)), index, inside)
+    assert (nearest.max(axis=1) == 0).mean() > 0.8
+    assert (mean.max(axis=1) > 0).all()
+
+
+@pytest.mark.parametrize("pixel", [1.0, 2.0, 3.125, 5.0, 7.5])
+@pytest.mark.parametrize("area", [(80.0, 50.0, (50, 80)), (90.0, 60.0, (40, 30))])
+def test_the_window_mean_shows_every_cell_at_any_heading(pixel: float, area: tuple) -> None:
+    """Any one cell away from the edges, drones within four pixels of it at any heading:
+    some pixel of the crop shows it (non-square cells of 3 m x 1.5 m in the second area)."""
+    width, height, shape = area
+    config = EnvConfig(
+        width=width, height=height, map_shape=shape, obs_pixel=pixel, obs_sampling="mean"
+    )
+    window = config.obs_window
+    offsets = crop_offsets(16, pixel)
+    rng = np.random.default_rng(int(pixel * 8))
+    for _ in range(20):
+        values = np.zeros(shape)
+        r, c = (
+            rng.integers(window[0], shape[0] - window[0]),
+            rng.integers(window[1], shape[1] - window[1]),
+        )
+        values[r, c] = 1.0
+        centre = np.array([(c + 0.5) * width / shape[1], (r + 0.5) * height / shape[0]])
+        xy = centre + rng.uniform(-4 * pixel, 4 * pixel, (200, 2))
+        psi = rng.uniform(0.0, 2 * math.pi, 200)
+        index, inside = crop_indices(xy, psi, offsets, width, height, shape)
+        seen = gather(observed_map(values, window, observation_peak(values, window)), index, inside)
+        assert (seen.max(axis=1) > 0).all()
