@@ -271,6 +271,15 @@ def test_unknown_family_is_refused_by_name(tmp_path: Path, capsys) -> None:
     assert "'lakes'" in capsys.readouterr().err
 
 
+def test_two_checkpoints_of_one_file_name_are_refused(tmp_path: Path, capsys) -> None:
+    """Two runs' best.pt would share one label and their rows merge: refused up front."""
+    first, second = "models/static_n1/policy.pt", "models/dynamic_n1/policy.pt"
+    argv = ["--quick", "--policy", first, "--compare", second, "--out", str(tmp_path / "o")]
+    assert static.main(argv) == 2
+    assert "would both be reported as 'policy (policy.pt)'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_unknown_policy_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert static.main(["--quick", "--policy", "no/such.pt", "--out", str(tmp_path / "x")]) == 2
     assert "neither a baseline" in capsys.readouterr().err

@@ -46,8 +46,23 @@ def policy_label(spec: str) -> str:
 
 
 def policy_list(main: str, compare: Sequence[str]) -> list[str]:
-    """``main`` and then the ``compare`` specs, each once, in order."""
-    return list(dict.fromkeys((main, *compare)))
+    """``main`` and then the ``compare`` specs, each once, in order.
+
+    Raises:
+        ValueError: If two of them would be reported under one name (two checkpoints of
+            the same file name, as two runs' ``best.pt``), whose rows would merge.
+    """
+    specs = list(dict.fromkeys((main, *compare)))
+    named: dict[str, str] = {}
+    for spec in specs:
+        label = policy_label(spec)
+        if label in named:
+            raise ValueError(
+                f"--policy/--compare: {named[label]!r} and {spec!r} would both be reported as "
+                f"{label!r}; give one of them another file name"
+            )
+        named[label] = spec
+    return specs
 
 
 def load_checkpoint_policy(path: str | os.PathLike[str]) -> Any:
