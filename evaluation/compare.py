@@ -175,8 +175,9 @@ def _static_families(results: Path) -> list[str]:
     text = [
         "## Static maps by map family and area\n",
         "The static policy file on 50 test maps per family x 10 random lattice starts, 200 "
-        "actions each, on three areas. It was trained on blob maps of the 100 m area only, so "
-        "every other family is held out for it. Targets: 0.95 of the K = 8 optimum on a "
+        "actions each, on three areas. It was trained on the four training families of the "
+        "100 m area (docs/maps.md), so the other four are held out for it, and it has never "
+        "flown the other areas. Targets: 0.95 of the K = 8 optimum on a "
         "training family and 0.90 on a held-out one (their mean 0.92) on the 100 m area, 0.90 "
         "on every family of the other areas, and under 5% of runs ending below greedy's run "
         "from the same start.\n",

@@ -38,7 +38,7 @@ def test_every_named_recipe_loads_and_records_its_name() -> None:
 @pytest.mark.parametrize(
     ("recipe", "flags", "model"),
     [
-        ("static_pqn", [], "static_n1"),
+        ("static_families", [], "static_n1"),
         ("patrol_families", [], "dynamic_n1"),
         ("swarm_families", [], "dynamic_n4_shared"),
         ("swarm_families", ["--weights", "independent"], "dynamic_n4_independent"),
