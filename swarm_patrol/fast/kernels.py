@@ -460,8 +460,7 @@ def _observe(e, par, flags, lat, fwd, right, xy, idx, lo, hi, grids, obs, level)
 
 @_jit
 def _mean_grids(e, flags, relevance, mask, peak, grids, base):
-    """With ``obs_sampling="mean"``: copy ``e``'s channel-0 grid (and, with ``base``, the
-    base map's) as window means over ``peak``, the observation's peak."""
+    """``obs_sampling="mean"``: copy ``e``'s channel-0 grid (and the base map's) as means."""
     wr, wc = flags[WINDOW_R], flags[WINDOW_C]
     _mean_plane(relevance[e], mask[e], wr, wc, peak[e], grids[e, 0])
     if base:
