@@ -71,7 +71,7 @@ def camera_values(index: np.ndarray, lattice_size: int) -> np.ndarray:
     return (chosen / float(lattice_size - 1)).astype(np.float32)
 
 
-def window_mean(values: np.ndarray, window: tuple[int, int]) -> np.ndarray:
+def box_mean(values: np.ndarray, window: tuple[int, int]) -> np.ndarray:
     """The mean of a map ``(m, n)`` over a centred window of ``(rows, cols)`` cells (odd
     counts), the cells beyond the map's edge reading 0: what a pixel shows with
     ``obs_sampling="mean"``. Summed along each row first, then down the columns, each in
@@ -94,7 +94,7 @@ def observation_peak(relevance: np.ndarray, window: tuple[int, int]) -> float:
     """The value that channel 0 divides by: max(R), or the peak of its window mean."""
     if window == (1, 1):
         return float(relevance.max())
-    return float(window_mean(relevance, window).max())
+    return float(box_mean(relevance, window).max())
 
 
 def observed_map(values: np.ndarray, window: tuple[int, int], peak: float) -> np.ndarray:
@@ -102,4 +102,4 @@ def observed_map(values: np.ndarray, window: tuple[int, int], peak: float) -> np
     else their window mean over ``peak``."""
     if window == (1, 1):
         return values / peak
-    return window_mean(values, window) / peak
+    return box_mean(values, window) / peak

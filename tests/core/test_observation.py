@@ -9,12 +9,12 @@ import pytest
 
 from swarm_patrol.config import EnvConfig
 from swarm_patrol.core.observation import (
+    box_mean,
     crop_indices,
     crop_offsets,
     gather,
     observation_peak,
     observed_map,
-    window_mean,
 )
 
 # A non-square area of 1 m cells: W = 80 (columns), H = 50 (rows).
@@ -198,7 +198,7 @@ def test_boolean_masks_can_be_cropped() -> None:
     assert np.argwhere(image).tolist() == [[1, 1]]  # (40.5, 25.5): ahead 0.5, left 0.5
 
 
-def brute_window_mean(values: np.ndarray, rows: int, cols: int) -> np.ndarray:
+def brute_box_mean(values: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """Each cell's mean over the rows x cols cells centred on it, cells off the map 0."""
     out = np.zeros_like(values, dtype=float)
     m, n = values.shape
@@ -214,20 +214,20 @@ def brute_window_mean(values: np.ndarray, rows: int, cols: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("window", [(1, 1), (3, 3), (3, 5), (5, 1)])
-def test_window_mean_equals_a_brute_force_sum(window: tuple[int, int]) -> None:
+def test_box_mean_equals_a_brute_force_sum(window: tuple[int, int]) -> None:
     values = np.random.default_rng(3).random((12, 17))
-    np.testing.assert_allclose(window_mean(values, window), brute_window_mean(values, *window))
+    np.testing.assert_allclose(box_mean(values, window), brute_box_mean(values, *window))
 
 
-def test_window_mean_by_hand() -> None:
+def test_box_mean_by_hand() -> None:
     """One cell of 9 in a 3 x 3 window: a block of ones around it, less past the corner."""
     values = np.zeros((5, 6))
     values[2, 3] = 9.0
     expected = np.zeros((5, 6))
     expected[1:4, 2:5] = 1.0
-    np.testing.assert_array_equal(window_mean(values, (3, 3)), expected)
+    np.testing.assert_array_equal(box_mean(values, (3, 3)), expected)
     values[0, 0] = 9.0  # at the corner, four of the window's cells are on the map
-    assert window_mean(values, (3, 3))[0, 0] == 1.0 and window_mean(values, (3, 3))[1, 1] == 1.0
+    assert box_mean(values, (3, 3))[0, 0] == 1.0 and box_mean(values, (3, 3))[1, 1] == 1.0
 
 
 def test_observed_map_over_its_peak() -> None:
