@@ -54,6 +54,12 @@ class DDQNConfig:
         eps_start: Epsilon at t = 0, in [0, 1].
         eps_end: Asymptotic epsilon, in [0, eps_start].
         eps_decay: e-folding time of epsilon in environment steps, > 0.
+        eps_ladder: Spread of exploration over the env copies, >= 0 (Horgan et al. 2018,
+            "Distributed Prioritized Experience Replay"): copy i of E acts with
+            epsilon(t) ** (1 + eps_ladder i / (E - 1)) (``exploration.epsilon_ladder``),
+            so that the last copies fly nearly greedily, as a policy is judged, and meet
+            the loops a greedy flight can fall into; 0 (the default): every copy
+            epsilon(t).
         replay_capacity: Transitions per replay memory, >= 1.
         learning_starts: Environment steps before the first gradient step, >= 0.
         actions_per_epoch: Environment steps per epoch (paper: 20), >= 1.
@@ -76,6 +82,7 @@ class DDQNConfig:
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_decay: float = 10_000.0
+    eps_ladder: float = 0.0
     replay_capacity: int = 100_000
     learning_starts: int = 1_000
     actions_per_epoch: int = 20
@@ -96,6 +103,7 @@ class DDQNConfig:
         check_number("DDQNConfig.eps_start", self.eps_start, 0.0, 1.0)
         check_number("DDQNConfig.eps_end", self.eps_end, 0.0, self.eps_start)
         check_number("DDQNConfig.eps_decay", self.eps_decay, 0.0, low_open=True)
+        check_number("DDQNConfig.eps_ladder", self.eps_ladder, 0.0)
         check_int("DDQNConfig.replay_capacity", self.replay_capacity, 1)
         check_int("DDQNConfig.learning_starts", self.learning_starts, 0)
         check_int("DDQNConfig.actions_per_epoch", self.actions_per_epoch, 1)

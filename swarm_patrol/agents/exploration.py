@@ -54,15 +54,24 @@ def random_actions(
     return (np.cumsum(allowed, axis=-1) > k[..., None]).argmax(axis=-1)
 
 
+def epsilon_ladder(epsilon: float, n_copies: int, spread: float) -> np.ndarray:
+    """Each of ``n_copies`` env copies' exploration rate, shape ``(n_copies, 1)``:
+    ``epsilon ** (1 + spread i / (n_copies - 1))`` for copy i, so copy 0 explores at
+    ``epsilon`` and, with ``spread`` 7 and ``epsilon`` 0.05, the last at 0.05^8 (greedy)."""
+    position = np.arange(n_copies, dtype=np.float64) / max(n_copies - 1, 1)
+    return (epsilon ** (1.0 + spread * position))[:, None]
+
+
 def epsilon_greedy(
     greedy: np.ndarray,
-    epsilon: float,
+    epsilon: float | np.ndarray,
     rng: np.random.Generator,
     n_actions: int,
     allowed: np.ndarray | None = None,
 ) -> np.ndarray:
     """``greedy`` actions with each replaced, with probability ``epsilon``, by a uniform one
-    (:func:`random_actions`). The draws are the same whatever ``epsilon`` is."""
+    (:func:`random_actions`); ``epsilon`` may be an array that broadcasts to
+    ``greedy``'s shape (a rate per env copy). The draws are the same whatever it is."""
     lead = np.shape(greedy)
     explore = rng.random(lead) < epsilon
     return np.where(explore, random_actions(rng, lead, n_actions, allowed), greedy).astype(np.int64)

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from swarm_patrol.agents.ddqn import DDQNConfig, make_adam
-from swarm_patrol.agents.exploration import allowed_mask, epsilon_greedy
+from swarm_patrol.agents.exploration import allowed_mask, epsilon_greedy, epsilon_ladder
 from swarm_patrol.agents.networks import OBS_SIZE, QNetworkStack
 from swarm_patrol.agents.replay import Transitions, check_transitions, mask_bits
 from swarm_patrol.checks import check_choice, check_int, check_number
@@ -177,7 +177,8 @@ class DroneQLearner:
         Args:
             obs: ``(N, C, 64, 64)`` or ``(E, N, C, 64, 64)`` observations.
             epsilon: Probability of a uniformly random action, per drone; None uses
-                the schedule (:attr:`epsilon`). 0 is greedy (ties go to the lowest id).
+                the schedule (:attr:`epsilon`), spread over the env copies by
+                ``eps_ladder``. 0 is greedy (ties go to the lowest id).
             action_mask: ``(N, A)`` or ``(E, N, A)`` 0/1, the actions each drone may
                 take (the env's ``infos["action_mask"]``): the random action is uniform
                 over them and the greedy one the best of them. None: every action.
@@ -188,6 +189,9 @@ class DroneQLearner:
         eps = self.epsilon if epsilon is None else float(epsilon)
         check_number("epsilon", eps, 0.0, 1.0)
         lead = np.asarray(obs).shape[:-3]
+        rates = eps
+        if epsilon is None and self.config.eps_ladder > 0 and len(lead) == 2:
+            rates = epsilon_ladder(eps, lead[0], self.config.eps_ladder)
         allowed = None
         if action_mask is not None:
             allowed = allowed_mask(action_mask, (*lead, self.n_actions))
@@ -198,7 +202,7 @@ class DroneQLearner:
             q = self.q_values(obs)
             greedy = (q if allowed is None else masked_q(q, allowed)).argmax(axis=-1)
         # The same random numbers whatever epsilon is, so runs stay comparable.
-        return epsilon_greedy(greedy, eps, self.rng, self.n_actions, allowed)
+        return epsilon_greedy(greedy, rates, self.rng, self.n_actions, allowed)
 
     # ------------------------------------------------------------ transitions
 

@@ -21,6 +21,7 @@ from swarm_patrol.agents.ddqn import (
     soft_update_,
     td_loss,
 )
+from swarm_patrol.agents.exploration import epsilon_ladder
 from swarm_patrol.agents.replay import ReplaySample
 
 
@@ -138,6 +139,13 @@ def test_epsilon_schedule_values() -> None:
     assert config.epsilon(10) == pytest.approx(0.5 / math.e)
 
 
+def test_epsilon_ladder_values_by_hand() -> None:
+    # Copy i of 3 at 0.25 ** (1 + 2 i / 2): 0.25, 0.0625, 0.015625.
+    assert epsilon_ladder(0.25, 3, 2.0)[:, 0].tolist() == [0.25, 0.0625, 0.015625]
+    assert epsilon_ladder(0.25, 1, 2.0).tolist() == [[0.25]]  # one copy: the schedule's
+    assert epsilon_ladder(1.0, 4, 7.0)[:, 0].tolist() == [1.0] * 4  # the first steps: random
+
+
 @pytest.mark.parametrize(
     ("field", "value", "match"),
     [
@@ -151,6 +159,7 @@ def test_epsilon_schedule_values() -> None:
         ("grad_clip", -1.0, r"DDQNConfig.grad_clip"),
         ("eps_end", 2.0, r"DDQNConfig.eps_end must be a number in \[0.0, 1.0\]"),
         ("eps_decay", 0, r"DDQNConfig.eps_decay"),
+        ("eps_ladder", -1.0, r"DDQNConfig.eps_ladder must be a number in \[0.0"),
         ("actions_per_epoch", 0, r"DDQNConfig.actions_per_epoch must be an int >= 1"),
         ("learning_starts", -1, r"DDQNConfig.learning_starts"),
         ("advantage_alpha", -0.1, r"DDQNConfig.advantage_alpha must be a number in \[0.0"),

@@ -94,6 +94,20 @@ def test_pqn_learns_the_best_action_of_each_state() -> None:
     assert q[0, 3] == pytest.approx(2.0, abs=0.5) and q[1, 8] == pytest.approx(2.0, abs=0.5)
 
 
+def test_the_exploration_ladder_leaves_the_last_copies_greedy() -> None:
+    # A constant epsilon of 0.5: without the ladder every copy takes a random action half
+    # the time; with a spread of 40 the last copy's rate is 0.5 ** 41, so it never does.
+    flat = dataclasses.replace(QUICK, eps_start=0.5, eps_end=0.5)
+    obs = bandit_obs(np.zeros(8))
+    for spread, first, last in ((0.0, 0.5, 0.5), (40.0, 0.5, 0.0)):
+        learner = MultiDronePQN(1, 2, dataclasses.replace(flat, eps_ladder=spread), seed=0)
+        greedy = learner.act(obs, epsilon=0.0)
+        off = np.mean([learner.act(obs) != greedy for _ in range(400)], axis=0)[:, 0]
+        # A random action is greedy's own one time in twelve: off-greedy 11/12 of the rate.
+        assert off[0] == pytest.approx(first * 11 / 12, abs=0.08)
+        assert off[-1] == pytest.approx(last * 11 / 12, abs=0.08)
+
+
 def test_same_seed_same_weights_and_the_state_resumes_exactly() -> None:
     config = PQNConfig(rollout_steps=4, epochs=2)
     a, b = (MultiDronePQN(1, 2, QUICK, config, seed=3) for _ in range(2))
