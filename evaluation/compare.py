@@ -486,7 +486,8 @@ four map families), flown alone over the actions its mask allows. The four-drone
 are the `swarm_families` recipe: the same learner, each drone seeing the others'
 footprints, with shared or independent weights. The zone policies are the `patrol_zones`
 and `swarm_zones` recipes: those two with three random no-fly zones per episode and the
-zones channel. What was tried on the way is in
+zones channel, `patrol_zones` with one drone in each env copy and a ladder of exploration
+rates over the copies. What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """
