@@ -255,6 +255,9 @@ class SwarmPatrolEnv(ParallelEnv):
         self._relevance = episode_map(cfg, self._fixed_map, self.np_random, options)
         self._max_relevance = float(self._relevance.max())
         self._obs_peak = observation_peak(self._relevance, cfg.obs_window)
+        self._observed_base = None  # the base channel's map: R is constant, so sampled once
+        if cfg.base_channel is not None:
+            self._observed_base = observed_map(self._relevance, cfg.obs_window, self._obs_peak)
         states = episode_states(cfg, self.lattice, self.np_random, options.get("states"))
         levels = episode_levels(cfg, self.np_random, options.get("battery"))
         self.agents = list(self.possible_agents)
@@ -486,8 +489,7 @@ class SwarmPatrolEnv(ParallelEnv):
             others = (self._masks.sum(axis=0)[None] - self._masks) > 0
             obs[:, 2] = gather(others, index, inside)
         if cfg.base_channel is not None:
-            base = observed_map(self._relevance, window, peak)
-            obs[:, cfg.base_channel] = gather(base, index, inside)
+            obs[:, cfg.base_channel] = gather(self._observed_base, index, inside)
         if cfg.zones_channel is not None:  # 1 beyond the area's edge, where no drone flies
             allowed = 1.0 - forbidden_cells(cfg)
             obs[:, cfg.zones_channel] = 1.0 - gather(allowed, index, inside)
