@@ -292,7 +292,8 @@ def _families_epsilon(results: Path) -> list[str]:
     greedily, _ = _worse_than_zigzag(_rows(results / "patrol_families" / "families.csv"))
     return [
         "The same flights with flight-time exploration, epsilon 0.05 (chosen on the "
-        "validation maps; docs/agents.md), which frees a drone caught in a loop of turns. "
+        "validation maps for the patrol policy before this one; docs/agents.md), which frees "
+        "a drone caught in a loop of turns. "
         f"Means over the families, {_side_means(by_side)}. Episodes worse than zig-zag: "
         f"{worse} of {episodes}, against {greedily} flown greedily (round thirty-three in "
         "docs/research/training_rounds.md). The pages above fly greedily.\n",
@@ -478,16 +479,18 @@ GIF_NAME = "patrol_4_drones_shared.gif"
 #: The recipes behind the targets, and where the record of how they were reached is.
 HOW = """## How the targets were reached
 
-The static policy is one network of the `static_pqn` recipe (PQN on the optimum
-teacher's roll-in, a 200 m view, the best-so-far reward, advantage learning, action
-masks), trained for an hour alone on the two-core machine. The patrol policy is a
-four-drone network of the `patrol_families` recipe (PQN on the coverage-score reward, on
-four map families), flown alone over the actions its mask allows. The four-drone policies
-are the `swarm_families` recipe: the same learner, each drone seeing the others'
-footprints, with shared or independent weights. The zone policies are the `patrol_zones`
-and `swarm_zones` recipes: those two with three random no-fly zones per episode and the
-zones channel, `patrol_zones` with one drone in each env copy and a ladder of exploration
-rates over the copies. What was tried on the way is in
+The static policy is one network of the `static_families` recipe (PQN on the optimum
+teacher's roll-in, a 200 m view, the best-so-far reward, advantage learning, action masks,
+on the four training map families with 256 env copies and pixels that show the mean of
+the cells under them), trained for an hour alone on the two-core machine. The patrol
+policy is two seeds of the `patrol_families` recipe (PQN, one drone in each of 256 env
+copies on the coverage-score reward, four map families, a ladder of exploration rates
+over the copies) acting as one ensemble, over the actions its mask allows. The four-drone
+policies are the `swarm_families` recipe: the same learner with four drones in each copy,
+each seeing the others' footprints, with shared or independent weights. The zone policies
+are the `patrol_zones` and `swarm_zones` recipes: `patrol_families` and `swarm_families`
+with three random no-fly zones per episode and the zones channel (`patrol_zones` one
+seed). What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """

@@ -7,9 +7,9 @@ compares the output byte for byte: a training run's ``metrics.csv`` (static, wit
 teacher, best-so-far reward, advantage learning and action masks; dynamic, two drones
 on the coverage reward with the base map and other drones' footprints), and the static
 and patrol suites' CSV files for two shipped policies. The patrol suite's files were
-recorded again when `models/dynamic_n1` was replaced by the map-family policy, and the
-static suite's when `models/static_n1` was replaced by the PQN policy and again by the
-map-family one.
+recorded again each time `models/dynamic_n1` was replaced (by the map-family policy,
+then by the ensemble of two one-drone runs), and the static suite's when
+`models/static_n1` was replaced by the PQN policy and again by the map-family one.
 """
 
 from __future__ import annotations

@@ -17,8 +17,7 @@ from swarm_patrol.seeds import map_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Setting -> (drones it flies, mode, weights) of each shipped policy. A shared-weights
-#: network serves any number of drones: dynamic_n1 is the four-drone run's network, the
-#: best one-drone policy on validation (models/README.md).
+#: network serves any number of drones; dynamic_n1 is an ensemble of two such networks.
 SHIPPED = {
     "static_n1": (1, "static", "shared"),
     "dynamic_n1": (1, "dynamic", "shared"),

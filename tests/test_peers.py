@@ -26,12 +26,14 @@ def _differences(peer: Peer, task: str) -> dict[str, tuple]:
 
 @pytest.mark.parametrize("name", [n for n, p in PEERS.items() if p.library == "ours"])
 def test_our_peers_train_on_the_tasks_env(name: str) -> None:
-    """Our recipes see the task's observation, reward and maps; for one drone they train
-    four drones with shared weights and fly one, as the shipped patrol recipe does."""
+    """Our recipes see the task's observation, reward and maps; for one drone the shipped
+    PQN recipe trains one drone in each env copy, and the Double DQN one trains four drones
+    with shared weights and flies one."""
     peer = PEERS[name]
     assert peer.recipes
     for task in peer.recipes:
-        expected = {} if task == "n4" else {"n_drones": (4, 1)}
+        four_flown_alone = task == "n1" and peer.algorithm == "ddqn"
+        expected = {"n_drones": (4, 1)} if four_flown_alone else {}
         assert _differences(peer, task) == expected, (name, task)
 
 
