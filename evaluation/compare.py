@@ -489,8 +489,8 @@ over the copies) acting as one ensemble, over the actions its mask allows. The f
 policies are the `swarm_families` recipe: the same learner with four drones in each copy,
 each seeing the others' footprints, with shared or independent weights. The zone policies
 are the `patrol_zones` and `swarm_zones` recipes: `patrol_families` and `swarm_families`
-with three random no-fly zones per episode and the zones channel (`patrol_zones` one
-seed). What was tried on the way is in
+with three random no-fly zones per episode and the zones channel (`patrol_zones` two
+seeds as one ensemble, like `patrol_families`). What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """
