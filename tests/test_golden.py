@@ -9,7 +9,8 @@ on the coverage reward with the base map and other drones' footprints), and the 
 and patrol suites' CSV files for two shipped policies. The patrol suite's files were
 recorded again each time `models/dynamic_n1` was replaced (by the map-family policy,
 then by the ensemble of two one-drone runs), and the static suite's when
-`models/static_n1` was replaced by the PQN policy and again by the map-family one.
+`models/static_n1` was replaced (by the PQN policy, by the map-family one, then by the
+map-family recipe's one-core run with averaged weights).
 """
 
 from __future__ import annotations
