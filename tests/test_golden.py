@@ -10,7 +10,12 @@ and patrol suites' CSV files for two shipped policies. The patrol suite's files 
 recorded again each time `models/dynamic_n1` was replaced (by the map-family policy,
 then by the ensemble of two one-drone runs), and the static suite's when
 `models/static_n1` was replaced (by the PQN policy, by the map-family one, then by the
-map-family recipe's one-core run with averaged weights).
+map-family recipe's two-seed ensemble).
+
+The training runs' files hold the floats of torch's AVX2 kernels, as on the development
+and CI machines; on a CPU with AVX-512 (torch's ``get_cpu_capability()`` says
+``AVX512``) the losses differ from the first update on and those two tests fail there,
+whatever the code. The suites' files do not depend on the CPU.
 """
 
 from __future__ import annotations
