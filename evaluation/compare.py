@@ -479,11 +479,11 @@ GIF_NAME = "patrol_4_drones_shared.gif"
 #: The recipes behind the targets, and where the record of how they were reached is.
 HOW = """## How the targets were reached
 
-The static policy is one network of the `static_families` recipe (PQN on the optimum
+The static policy is two seeds of the `static_families` recipe (PQN on the optimum
 teacher's roll-in, a 200 m view, the best-so-far reward, advantage learning, action masks,
-on the four training map families with 256 env copies and pixels that show the mean of
-the cells under them and a ladder of exploration rates over the copies): two seeds
-trained side by side, one core each, acting as one ensemble. The patrol
+on the four training map families with 256 env copies, pixels that show the mean of the
+cells under them and a ladder of exploration rates over the copies), trained side by
+side on one core each, acting as one ensemble. The patrol
 policy is two seeds of the `patrol_families` recipe (PQN, one drone in each of 256 env
 copies on the coverage-score reward, four map families, a ladder of exploration rates
 over the copies) acting as one ensemble, over the actions its mask allows. The four-drone
