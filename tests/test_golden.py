@@ -12,10 +12,15 @@ then by the ensemble of two one-drone runs), and the static suite's when
 `models/static_n1` was replaced (by the PQN policy, by the map-family one, then by the
 map-family recipe's two-seed ensemble).
 
-The training runs' files hold the floats of torch's AVX2 kernels, as on the development
-and CI machines; on a CPU with AVX-512 (torch's ``get_cpu_capability()`` says
-``AVX512``) the losses differ from the first update on and those two tests fail there,
-whatever the code. The suites' files do not depend on the CPU.
+A training run's floats depend on the CPU: torch picks its kernels by the CPU's vector
+instructions (``torch.backends.cpu.get_cpu_capability()``), and from the first update on
+the losses of an AVX2 and an AVX-512 machine differ in the last digits, which in the
+static run changes later actions too. So the training runs have one recording per
+capability, in tests/data/golden/training/<capability>/: the AVX2 files are those of the
+code before the redesign; the AVX-512 ones were recorded by the same code as it passed
+the AVX2 files (no line of the packages changed in between). A machine of another
+capability fails with a message saying so rather than passing unchecked. The suites'
+files do not depend on the CPU.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
 
 from evaluation.patrol import main as patrol_main
 from evaluation.static import main as static_main
@@ -57,23 +63,35 @@ def _same(produced: Path, recorded: str) -> None:
     )
 
 
+def _training_recording() -> str:
+    """The folder, under tests/data/golden, of this CPU's training-run recordings."""
+    capability = torch.backends.cpu.get_cpu_capability().lower()
+    if not (GOLDEN / "training" / capability).is_dir():
+        pytest.fail(
+            f"no training run recorded for torch's CPU capability {capability!r}: "
+            "record one from a commit whose other recordings pass"
+        )
+    return f"training/{capability}"
+
+
 @pytest.mark.parametrize(
     ("name", "argv", "files"),
     [
         (
             "static",
             STATIC_RUN,
-            {"metrics.csv": "train_static_metrics.csv",
-             "validation.json": "train_static_validation.json"},
+            {"metrics.csv": "static_metrics.csv",
+             "validation.json": "static_validation.json"},
         ),
-        ("dynamic", DYNAMIC_RUN, {"metrics.csv": "train_dynamic_metrics.csv"}),
+        ("dynamic", DYNAMIC_RUN, {"metrics.csv": "dynamic_metrics.csv"}),
     ],
 )  # fmt: skip
 def test_training_run_is_unchanged(tmp_path, monkeypatch, name, argv, files):
     monkeypatch.chdir(ROOT)
+    recording = _training_recording()
     assert train_main([*argv, "--out", str(tmp_path), "--run-name", name]) == 0
     for produced, recorded in files.items():
-        _same(tmp_path / name / produced, recorded)
+        _same(tmp_path / name / produced, f"{recording}/{recorded}")
 
 
 def test_static_suite_is_unchanged(tmp_path, monkeypatch):
