@@ -28,9 +28,10 @@ import tyro
 
 from swarm_patrol.agents import average_policies, load_checkpoint
 from swarm_patrol.config import EnvConfig
-from swarm_patrol.eval.args import PatrolArgs, StaticArgs
+from swarm_patrol.eval.args import PatrolArgs, StaticArgs, SwarmArgs
 from swarm_patrol.eval.patrol import run_patrol
 from swarm_patrol.eval.static import run_static
+from swarm_patrol.eval.swarm import run_swarm
 from swarm_patrol.reporting import write_csv_atomic
 from swarm_patrol.train import TrainConfig, read_metrics, read_run_record, validation_column
 
@@ -44,7 +45,7 @@ class Args:
     maps: int = 100
     """Validation maps: the first M seeds of swarm_patrol.seeds.VALIDATION."""
     runs: int | None = None
-    """Runs per map: None = 1 (dynamic) or 10 (static)."""
+    """Runs per map: None = 1 (dynamic) or 10 (static); a swarm flies one per map."""
     best: int | None = None
     """Fly only the N kept networks with the best scores of the run's own validation
     (metrics.csv); None: every kept one."""
@@ -80,9 +81,10 @@ def candidates(run: Path, config: TrainConfig, best: int | None = None) -> list[
 def score(
     run: Path, name: str, config: TrainConfig, args: Args, scratch: Path, families: tuple[str, ...]
 ) -> float:
-    """The suite's figure for one checkpoint: mean S (dynamic) or mean fraction of the
-    K = 8 optimum (static), on blob maps or, for a run on several map families
-    (``families``, the ones it trained on), on an equal share of ``--maps`` in each."""
+    """The suite's figure for one checkpoint: mean S (dynamic: one drone, or the swarm the
+    run validates) or mean fraction of the K = 8 optimum (static), on blob maps or, for a
+    run on several map families (``families``, the ones it trained on), on an equal share
+    of ``--maps`` in each."""
     common = dict(
         policy=str(run / "checkpoints" / name),
         split="validation",
@@ -93,7 +95,10 @@ def score(
         overwrite=True,
         compare=(),
     )
-    if config.mode == "dynamic":
+    if config.mode == "dynamic" and config.validation_drones > 1:
+        out = run_swarm(SwarmArgs(**common, n_drones=(config.validation_drones,)))
+        column = "mean_S"
+    elif config.mode == "dynamic":
         out = run_patrol(PatrolArgs(**common, runs=args.runs or 1))
         column = "mean_S"
     else:
@@ -114,10 +119,10 @@ def _selection(args: Args) -> tuple[TrainConfig, tuple[str, ...], list[str]]:
     except FileNotFoundError as err:
         raise ValueError(str(err)) from err
     families = EnvConfig.from_dict(saved["env"]).map_families
-    if config.mode == "dynamic" and config.validation_drones != 1:
+    if config.mode == "dynamic" and config.validation_drones > 1 and args.runs not in (None, 1):
         raise ValueError(
-            f"the run validates {config.validation_drones} drones; this command "
-            "selects for one drone's patrol (--eval-drones 1) or the static task"
+            f"--runs {args.runs}: the run validates {config.validation_drones} drones, "
+            "and the swarm suite flies one episode per map"
         )
     if args.best is not None and args.best < 1:
         raise ValueError(f"--best must be at least 1, got {args.best}")

@@ -10,8 +10,9 @@ import pytest
 from tiny_runs import copy_run, resumed, rows, tiny
 
 from swarm_patrol.agents import load_checkpoint, load_policy
-from swarm_patrol.eval.args import StaticArgs
+from swarm_patrol.eval.args import StaticArgs, SwarmArgs
 from swarm_patrol.eval.static import run_static
+from swarm_patrol.eval.swarm import run_swarm
 from swarm_patrol.train import export_run, from_flags, train
 from training.ensemble import main as ensemble_main
 from training.select_top import main as select_main
@@ -119,3 +120,30 @@ def test_an_ensemble_of_the_kept_networks_exports_and_is_scored(
     args = {"maps": 1, "runs": 2, "steps": 10, "optimum_k": (8,), "out": tmp_path / "s"}
     out = run_static(StaticArgs(policy=str(ensemble), **args))
     assert (out / "summary.csv").is_file()
+
+
+def test_select_top_flies_a_swarm_run_on_as_many_drones_as_it_validates(
+    tmp_path: Path,
+) -> None:
+    config = tiny(
+        tmp_path, "swarm", mode="dynamic", n_drones=2, weights="independent",
+        total_steps=200, keep_top=2, eval_steps=20, eval_burn_in=5,
+    )  # fmt: skip
+    run = train(config)
+    assert select_main([str(run), "--maps", "1", "--runs", "2"]) == 2  # one episode a map
+    assert select_main([str(run), "--maps", "1"]) == 0
+    ranked = rows(run / "selection.csv")
+    assert {r["checkpoint"] for r in ranked} == {
+        f"top/{p.name}" for p in (run / "checkpoints" / "top").iterdir()
+    }
+    # Each score is the swarm suite's mean S of two drones on the first validation map.
+    first = ranked[0]["checkpoint"]
+    out = run_swarm(
+        SwarmArgs(policy=str(run / "checkpoints" / first), split="validation", maps=1,
+                  n_drones=(2,), compare=(), out=tmp_path / "suite")
+    )  # fmt: skip
+    summary = rows(out / "summary.csv")
+    assert [r["n_drones"] for r in summary] == ["2"]
+    assert float(ranked[0]["score"]) == pytest.approx(float(summary[0]["mean_S"]), abs=1e-12)
+    values = [float(r["score"]) for r in ranked]
+    assert values == sorted(values)  # lower S is better
