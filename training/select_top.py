@@ -78,6 +78,11 @@ def candidates(run: Path, config: TrainConfig, best: int | None = None) -> list[
     return names
 
 
+def flies_a_swarm(config: TrainConfig) -> bool:
+    """Whether the run validates several drones on one dynamic map (the swarm suite's task)."""
+    return config.mode == "dynamic" and config.validation_drones > 1
+
+
 def score(
     run: Path, name: str, config: TrainConfig, args: Args, scratch: Path, families: tuple[str, ...]
 ) -> float:
@@ -95,7 +100,7 @@ def score(
         overwrite=True,
         compare=(),
     )
-    if config.mode == "dynamic" and config.validation_drones > 1:
+    if flies_a_swarm(config):
         out = run_swarm(SwarmArgs(**common, n_drones=(config.validation_drones,)))
         column = "mean_S"
     elif config.mode == "dynamic":
@@ -119,7 +124,7 @@ def _selection(args: Args) -> tuple[TrainConfig, tuple[str, ...], list[str]]:
     except FileNotFoundError as err:
         raise ValueError(str(err)) from err
     families = EnvConfig.from_dict(saved["env"]).map_families
-    if config.mode == "dynamic" and config.validation_drones > 1 and args.runs not in (None, 1):
+    if flies_a_swarm(config) and args.runs not in (None, 1):
         raise ValueError(
             f"--runs {args.runs}: the run validates {config.validation_drones} drones, "
             "and the swarm suite flies one episode per map"
