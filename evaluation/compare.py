@@ -292,7 +292,7 @@ def _families_epsilon(results: Path) -> list[str]:
     greedily, _ = _worse_than_zigzag(_rows(results / "patrol_families" / "families.csv"))
     return [
         "The same flights with flight-time exploration, epsilon 0.05 (chosen on the "
-        "validation maps for the patrol policy before this one; docs/agents.md), which frees "
+        "validation maps for an earlier patrol policy; docs/agents.md), which frees "
         "a drone caught in a loop of turns. "
         f"Means over the families, {_side_means(by_side)}. Episodes worse than zig-zag: "
         f"{worse} of {episodes}, against {greedily} flown greedily (round thirty-three in "
@@ -485,13 +485,14 @@ on the four training map families with 256 env copies, pixels that show the mean
 cells under them and a ladder of exploration rates over the copies), trained side by
 side on one core each, acting as one ensemble. The patrol
 policy is two seeds of the `patrol_families` recipe (PQN, one drone in each of 256 env
-copies on the coverage-score reward, four map families, a ladder of exploration rates
-over the copies) acting as one ensemble, over the actions its mask allows. The four-drone
+copies on the coverage-score reward, four map families, a 200 m view that shows the whole
+area, a ladder of exploration rates over the copies) acting as one ensemble, over the
+actions its mask allows. The four-drone
 policies are the `swarm_families` recipe: the same learner with four drones in each copy,
 each seeing the others' footprints, with shared or independent weights. The zone policies
-are the `patrol_zones` and `swarm_zones` recipes: `patrol_families` and `swarm_families`
-with three random no-fly zones per episode and the zones channel (`patrol_zones` two
-seeds as one ensemble, like `patrol_families`). What was tried on the way is in
+are the `patrol_zones` and `swarm_zones` recipes: `patrol_families` (with a 128 m view)
+and `swarm_families` with three random no-fly zones per episode and the zones channel
+(`patrol_zones` two seeds as one ensemble, like `patrol_families`). What was tried on the way is in
 [docs/research/history.md](../docs/research/history.md); the runs and their figures are
 in [docs/research/training_rounds.md](../docs/research/training_rounds.md).
 """

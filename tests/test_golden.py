@@ -8,9 +8,9 @@ teacher, best-so-far reward, advantage learning and action masks; dynamic, two d
 on the coverage reward with the base map and other drones' footprints), and the static
 and patrol suites' CSV files for two shipped policies. The patrol suite's files were
 recorded again each time `models/dynamic_n1` was replaced (by the map-family policy,
-then by the ensemble of two one-drone runs), and the static suite's when
-`models/static_n1` was replaced (by the PQN policy, by the map-family one, then by the
-map-family recipe's two-seed ensemble).
+by the ensemble of two one-drone runs, then by that ensemble with a 200 m view), and
+the static suite's when `models/static_n1` was replaced (by the PQN policy, by the
+map-family one, then by the map-family recipe's two-seed ensemble).
 
 A training run's floats depend on the CPU: torch picks its kernels by the CPU's vector
 instructions (``torch.backends.cpu.get_cpu_capability()``), and from the first update on
