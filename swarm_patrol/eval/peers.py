@@ -116,8 +116,11 @@ _FITTED = "; a replay of what fits in a quarter of memory"
 PEERS: dict[str, Peer] = {
     p.name: p
     for p in (
+        # The task's 128 m view: patrol_families' own 200 m view would show our drone
+        # more than the other peers see.
         Peer("ours_pqn_shared", "ours", "pqn", "the shipped recipe (PQN, shared weights)",
-             {"n4": "swarm_families", "n1": "patrol_families"}),
+             {"n4": "swarm_families", "n1": "patrol_families"},
+             {"env_config": _FAMILIES_ENV["env_config"]}),
         Peer("ours_pqn_independent", "ours", "pqn", "swarm_families with independent weights",
              {"n4": "swarm_families"}, {"weights": "independent"}),
         Peer("ours_ddqn_shared", "ours", "ddqn", "the Double DQN recipe on the task's maps",
