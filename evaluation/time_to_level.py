@@ -40,8 +40,10 @@ from swarm_patrol.train import Callback, TrainConfig, read_metrics, read_recipe,
 from swarm_patrol.train.curves import reached, time_to_levels
 from swarm_patrol.train.logs import validation_column
 
-#: The paper's learner, then each task's Double DQN recipe beside its PQN one.
-RECIPES = ("paper", "static", "static_pqn", "patrol", "patrol_pqn", "swarm", "swarm_pqn")
+#: The paper's learner, then each task's Double DQN recipe beside its PQN ones.
+RECIPES = (
+    "paper", "static", "static_pqn", "static_quick", "patrol", "patrol_pqn", "swarm", "swarm_pqn",
+)  # fmt: skip
 
 
 @dataclasses.dataclass

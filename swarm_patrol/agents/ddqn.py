@@ -46,6 +46,10 @@ class DDQNConfig:
         network: Q-network architecture, ``"paper"``, ``"cpu"`` or ``"cpu_ln"`` (networks.py).
         gamma: Discount factor in [0, 1].
         lr: Adam learning rate, > 0.
+        lr_decay_steps: None (the default, the paper): the rate stays ``lr``. Else it falls
+            linearly from ``lr`` to 0 over this many environment steps, >= 1
+            (:meth:`learning_rate`), as Gallici et al. 2024 anneal PQN's; a run plans it
+            to its ``total_steps``, so that its last networks settle.
         batch_size: Mini-batch size per network and gradient step, >= 1.
         tau: Soft-update factor alpha of eq. 13, in (0, 1] (1 = hard copy).
         loss: ``"mse"`` (eq. 9, the paper) or ``"huber"``.
@@ -74,6 +78,7 @@ class DDQNConfig:
     network: Literal["paper", "cpu", "cpu_ln"] = "paper"
     gamma: float = 0.9
     lr: float = 3e-4
+    lr_decay_steps: int | None = None
     batch_size: int = 32
     tau: float = 0.005
     loss: Literal["mse", "huber"] = "mse"
@@ -94,6 +99,8 @@ class DDQNConfig:
         check_choice("DDQNConfig.network", self.network, tuple(sorted(NETWORKS)))
         check_number("DDQNConfig.gamma", self.gamma, 0.0, 1.0)
         check_number("DDQNConfig.lr", self.lr, 0.0, 1.0, low_open=True)
+        if self.lr_decay_steps is not None:
+            check_int("DDQNConfig.lr_decay_steps", self.lr_decay_steps, 1)
         check_int("DDQNConfig.batch_size", self.batch_size, 1)
         check_number("DDQNConfig.tau", self.tau, 0.0, 1.0, low_open=True)
         check_choice("DDQNConfig.loss", self.loss, LOSSES)
@@ -116,6 +123,13 @@ class DDQNConfig:
     def epsilon(self, step: int) -> float:
         """Exploration rate after ``step`` environment steps (see :func:`epsilon_at`)."""
         return epsilon_at(step, self.eps_start, self.eps_end, self.eps_decay)
+
+    def learning_rate(self, step: int) -> float:
+        """Adam's rate after ``step`` environment steps: ``lr``, or with ``lr_decay_steps``
+        ``lr (1 - step / lr_decay_steps)``, 0 from then on."""
+        if self.lr_decay_steps is None:
+            return self.lr
+        return self.lr * max(0.0, 1.0 - step / self.lr_decay_steps)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-compatible dict of every field."""

@@ -191,6 +191,7 @@ class MultiDroneDDQN(DroneQLearner):
         )
         if due <= 0 or not ready:
             return None
+        self.schedule_learning_rate()
         infos = [self.update() for _ in range(due * cfg.updates_per_epoch)]
         out = {k: float(np.mean([i[k] for i in infos])) for k in infos[0]}
         out["updates"] = float(len(infos))

@@ -260,6 +260,7 @@ class MultiDronePQN(DroneQLearner):
         if len(self._rollout) < self.pqn.rollout_steps:
             return None
         rollout, self._rollout = self._rollout, _Rollout()
+        self.schedule_learning_rate()
         returns = q_lambda_returns(
             rollout.stacked("rewards"),
             rollout.stacked("next_values"),

@@ -120,6 +120,15 @@ class DroneQLearner:
         """The live online Q-network of drone ``drone`` (the same object for all if shared)."""
         return self.online.networks[self.network_index(drone)]
 
+    def schedule_learning_rate(self) -> None:
+        """Set every optimiser's rate to the schedule's at the current ``env_steps``
+        (:meth:`DDQNConfig.learning_rate`); the learners call it before their updates, so
+        that a resumed run recomputes it from its counters."""
+        rate = self.config.learning_rate(self.env_steps)
+        for optimizer in self.optimizers:
+            for group in optimizer.param_groups:
+                group["lr"] = rate
+
     @property
     def epsilon(self) -> float:
         """Scheduled exploration rate at the current ``env_steps`` (eq. 8)."""

@@ -151,6 +151,7 @@ def test_epsilon_ladder_values_by_hand() -> None:
     [
         ("gamma", 1.5, r"DDQNConfig.gamma must be a number in \[0.0, 1.0\], got 1.5"),
         ("lr", 0.0, r"DDQNConfig.lr must be a number in \(0.0"),
+        ("lr_decay_steps", 0, r"DDQNConfig.lr_decay_steps must be an int >= 1, got 0"),
         ("batch_size", 0, r"DDQNConfig.batch_size must be an int >= 1, got 0"),
         ("batch_size", 32.0, r"batch_size must be an int"),
         ("tau", 0.0, r"DDQNConfig.tau must be a number in \(0.0, 1.0\]"),
@@ -184,12 +185,19 @@ def test_config_is_frozen_and_round_trips_through_json() -> None:
     # Missing fields take their defaults; retired ones are unknown fields, not ignored.
     assert DDQNConfig.from_dict({"gamma": 0.5}) == DDQNConfig(gamma=0.5)
     retired = (
-        "target", "n_step", "teacher_weight", "teacher_margin", "lr_end", "lr_decay_steps",
+        "target", "n_step", "teacher_weight", "teacher_margin", "lr_end",
         "fold_constant_channels", "replay_binary_channels", "replay_constant_channels",
     )  # fmt: skip
     for name in retired:
         with pytest.raises(ValueError, match=rf"no fields \['{name}'\]"):
             DDQNConfig.from_dict({**DDQNConfig().to_dict(), name: None})
+
+
+def test_learning_rate_falls_linearly_to_zero_by_hand() -> None:
+    assert DDQNConfig(lr=0.4).learning_rate(10**9) == 0.4  # no schedule: constant
+    decaying = DDQNConfig(lr=0.4, lr_decay_steps=1000)
+    rates = [decaying.learning_rate(t) for t in (0, 250, 500, 1000, 5000)]
+    assert rates == pytest.approx([0.4, 0.3, 0.2, 0.0, 0.0])
 
 
 def test_make_adam_fused_or_fallback() -> None:

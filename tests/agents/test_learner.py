@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import io
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -252,6 +253,16 @@ def test_state_dict_gives_an_exact_resume() -> None:
         MultiDroneDDQN(3, 2, _config_for_resume(), weights="independent").load_state_dict(
             learner.state_dict()
         )
+
+
+def test_updates_run_at_the_scheduled_learning_rate() -> None:
+    # Epochs of 2 steps from step 10 on; the rate falls from 1e-3 to 0 over 40 steps.
+    config = _config(actions_per_epoch=2, batch_size=8, learning_starts=10, lr=1e-3)
+    learner = MultiDroneDDQN(2, 2, replace(config, lr_decay_steps=40), seed=0)
+    _train(learner, 30, seed=1)  # the last update ran at env step 30: 1e-3 (1 - 30 / 40)
+    assert [g["lr"] for o in learner.optimizers for g in o.param_groups] == pytest.approx([2.5e-4])
+    _train(learner, 12, seed=2)  # past step 40: 0
+    assert learner.optimizers[0].param_groups[0]["lr"] == 0.0
 
 
 def _band_obs(k: np.ndarray) -> np.ndarray:

@@ -125,6 +125,25 @@ def test_same_seed_same_weights_and_the_state_resumes_exactly() -> None:
         assert torch.equal(v, c.online.stacked_state()[k]), k
 
 
+def test_the_optimisers_follow_the_learning_rate_schedule_and_resume_on_it() -> None:
+    # 8 copies x 4 steps = 32 env steps a rollout; the rate falls from 1e-3 to 0 over 320.
+    config = dataclasses.replace(QUICK, lr_decay_steps=320)
+    a = MultiDronePQN(1, 2, config, PQNConfig(rollout_steps=4, epochs=1), seed=0)
+    play(a, rounds=3)  # the third update ran at env step 96: 1e-3 (1 - 96 / 320)
+    assert a.optimizers[0].param_groups[0]["lr"] == pytest.approx(7e-4)
+    b = MultiDronePQN(1, 2, config, PQNConfig(rollout_steps=4, epochs=1), seed=5)
+    b.load_state_dict(a.state_dict())
+    play(a, rounds=2, seed=1)
+    play(b, rounds=2, seed=1)
+    assert b.optimizers[0].param_groups[0]["lr"] == pytest.approx(5e-4)  # env step 160
+    for k, v in a.online.stacked_state().items():
+        assert torch.equal(v, b.online.stacked_state()[k]), k
+    play(a, rounds=10, seed=2)  # past step 320: the weights no longer move
+    before = {k: v.clone() for k, v in a.online.stacked_state().items()}
+    play(a, rounds=1, seed=3)
+    assert all(torch.equal(v, a.online.stacked_state()[k]) for k, v in before.items())
+
+
 def test_independent_weights_fit_each_drone_on_its_own_samples() -> None:
     learner = MultiDronePQN(
         2, 2, QUICK, PQNConfig(rollout_steps=2, epochs=1), weights="independent", seed=0

@@ -26,8 +26,8 @@ def _recorded(model: str) -> dict:
 def test_every_named_recipe_loads_and_records_its_name() -> None:
     assert recipe_names() == [
         "paper", "patrol", "patrol_families", "patrol_pqn", "patrol_zones", "static",
-        "static_families", "static_pqn", "swarm", "swarm_battery", "swarm_families", "swarm_pqn",
-        "swarm_zones",
+        "static_families", "static_pqn", "static_quick", "swarm", "swarm_battery",
+        "swarm_families", "swarm_pqn", "swarm_zones",
     ]  # fmt: skip
     for name in recipe_names():
         config = read_recipe(name)
