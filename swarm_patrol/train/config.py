@@ -260,6 +260,13 @@ class TrainConfig:
                 f"EvalConfig.burn_in ({self.eval.burn_in}) must be < the validation steps "
                 f"({self.validation_steps})"
             )
+        decay = self.ddqn.lr_decay_steps
+        if decay is not None and decay < self.planned_steps:
+            raise ValueError(
+                f"DDQNConfig.lr_decay_steps ({decay:,}) is below the run's total_steps "
+                f"({self.planned_steps:,}): the learning rate would be 0, and the weights "
+                "frozen, for the rest of the run; give --lr-decay-steps the new total too"
+            )
         if self.algo == "pqn":
             self._check_pqn()
         if self.env_config is None:  # a bad environment option fails before any work

@@ -105,6 +105,8 @@ def test_help_lists_the_options(capsys: pytest.CaptureFixture[str]) -> None:
         (["--mode", "patrol"], "mode"),
         (["--gamma", "1.5"], "gamma"),
         (["--device", "tpu"], "device"),
+        # Steps past the schedule's end would train at a rate of 0.
+        (["--recipe", "static_quick", "--total-steps", "600000"], "lr_decay_steps (557,056)"),
     ],
 )
 def test_bad_options_give_clear_errors(

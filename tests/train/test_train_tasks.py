@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from tiny_runs import ROOT, resumed, rows, tiny
 
-from swarm_patrol.agents import load_checkpoint, load_policy
+from swarm_patrol.agents import DDQNConfig, load_checkpoint, load_policy
 from swarm_patrol.env import parallel_env
 from swarm_patrol.train import (
     TrainConfig,
@@ -68,6 +68,15 @@ def test_camera_channels_train_end_to_end(tmp_path: Path) -> None:
     state = load_checkpoint(run / "checkpoints" / "latest.pt")["learner"]
     assert state["counters"]["env_steps"] == 200
     assert state["replays"][0]["size"] == 2 * 4 * 25
+
+
+def test_a_learning_rate_schedule_must_last_the_whole_run() -> None:
+    with pytest.raises(
+        ValueError, match=r"lr_decay_steps \(999\) is below the run's total_steps \(1,000\)"
+    ):
+        TrainConfig(total_steps=1000, ddqn=DDQNConfig(lr_decay_steps=999))
+    for decay in (1000, 5000):  # reaching 0 at the end, or not at all
+        assert TrainConfig(total_steps=1000, ddqn=DDQNConfig(lr_decay_steps=decay))
 
 
 def test_best_reward_trains_end_to_end(tmp_path: Path) -> None:
