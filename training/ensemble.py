@@ -6,7 +6,8 @@ ensemble_policies``), and it acts greedily on them like any policy: the suites,
 ``training.values`` and ``training.export`` take the file as they take one network.
 It suits networks of separate runs (other seeds, the same recipe), whose weights cannot
 be averaged into one network as ``training.select_top --average`` does for networks of one
-run. Every member must have the same structure and environment config. Each costs one
+run. A source that is itself an ensemble (a shipped ``policy.pt``, say) brings all its
+members. Every member must have the same structure and environment config. Each costs one
 forward pass, so an ensemble of K networks acts K times slower.
 
 Example (two seeds trained side by side, one core each, then each run's selection):
@@ -31,7 +32,8 @@ class Args:
     """Options of the ensemble."""
 
     sources: tyro.conf.Positional[tuple[Path, ...]]
-    """Two or more checkpoints (policy-only or full) of one structure."""
+    """Two or more checkpoints (policy-only or full) of one structure; an ensemble among
+    them brings all its members."""
     out: Path
     """The ensemble's policy-only checkpoint (written atomically)."""
     overwrite: bool = False

@@ -32,10 +32,13 @@ _AGENT_NAME = re.compile(r"drone_(\d+)")
 _STRUCTURE = ("n_drones", "in_channels", "n_actions", "weights")
 
 
-def _load_compatible(sources: list[str | os.PathLike[str]], verb: str) -> list[tuple[Path, dict]]:
+def _load_compatible(
+    sources: list[str | os.PathLike[str]], verb: str, ensembles: bool = False
+) -> list[tuple[Path, dict]]:
     """Load ``sources`` and check that they share one structure (drones, channels,
     actions, weights mode, network, parameter names and shapes) and environment config,
-    none of them an ensemble; ``verb`` names the operation in the errors."""
+    none of them an ensemble unless ``ensembles``; ``verb`` names the operation in the
+    errors."""
     if not sources:
         raise ValueError(f"{verb} needs at least one source checkpoint")
     loaded = [(Path(s), load_checkpoint(s)) for s in sources]
@@ -49,7 +52,7 @@ def _load_compatible(sources: list[str | os.PathLike[str]], verb: str) -> list[t
     names = (*_STRUCTURE, "network")
     online = first["learner"]["online"]
     for path, data in loaded:
-        if "ensemble" in data["learner"]:
+        if "ensemble" in data["learner"] and not ensembles:
             raise ValueError(
                 f"cannot {verb} {str(path)!r}: it is already an ensemble; name its members"
             )
@@ -119,6 +122,27 @@ def average_policies(
     return write_state(destination, learner, first["env_config"], own)
 
 
+def _members(path: Path, data: dict) -> tuple[list[dict], list[dict]]:
+    """The networks a source brings to an ensemble and their records: an ensemble's
+    members with the records it keeps, or the one network of a run's checkpoint."""
+    if "ensemble" in data["learner"]:
+        weights = data["learner"]["ensemble"]
+        records = data["extra"].get("ensemble_of") or []
+        if len(records) != len(weights):  # written without records: name members by place
+            records = [{"file": f"{path} (member {i})"} for i in range(len(weights))]
+        return list(weights), [dict(r) for r in records]
+    trained = data["extra"].get("train_config") or {}
+    member = {
+        "file": str(path),
+        "env_steps": _env_steps(data),
+        "seed": trained.get("seed", data["learner"].get("seed")),
+        "run_name": data["extra"].get("run_name"),
+    }
+    if "averaged_from" in data["extra"]:
+        member["averaged_from"] = data["extra"]["averaged_from"]
+    return [data["learner"]["online"]], [member]
+
+
 def ensemble_policies(
     sources: list[str | os.PathLike[str]],
     destination: str | os.PathLike[str],
@@ -134,38 +158,27 @@ def ensemble_policies(
     ``learner["ensemble"]``; ``"online"`` is the first member's), the first source's
     counters and metadata, and the sources (file, environment steps, training seed, run
     name and, for a mean of weights, what it was averaged from) in ``extra["ensemble_of"]``;
-    ``extra`` is merged in last.
-    :func:`load_policy` reads it like any other policy; it costs one forward pass per
-    member.
+    ``extra`` is merged in last. A source that is itself an ensemble brings all its
+    members with their records, so a shipped ensemble grows by naming it beside new
+    networks. :func:`load_policy` reads the file like any other policy; it costs one
+    forward pass per member.
 
     Raises:
-        ValueError: If there are fewer than two sources, a source is itself an
-            ensemble, or the sources differ in structure, parameter names or shapes, or
-            environment config.
+        ValueError: If there are fewer than two sources, or the sources differ in
+            structure, parameter names or shapes, or environment config.
         FileNotFoundError, CheckpointError: If a source is missing or unreadable.
     """
     if len(sources) < 2:
         raise ValueError(f"an ensemble needs at least two source checkpoints, got {len(sources)}")
-    loaded = _load_compatible(sources, "ensemble")
+    loaded = _load_compatible(sources, "ensemble", ensembles=True)
     first = loaded[0][1]
-    members = [d["learner"]["online"] for _, d in loaded]
-    learner = policy_state(first["learner"]) | {
-        "online": members[0],
-        "ensemble": members,
-    }
-    record = []
+    members, record = [], []
     for path, data in loaded:
-        trained = data["extra"].get("train_config") or {}
-        member = {
-            "file": str(path),
-            "env_steps": _env_steps(data),
-            "seed": trained.get("seed", data["learner"].get("seed")),
-            "run_name": data["extra"].get("run_name"),
-        }
-        if "averaged_from" in data["extra"]:
-            member["averaged_from"] = data["extra"]["averaged_from"]
-        record.append(member)
-    own = {k: v for k, v in first["extra"].items() if k != "averaged_from"}
+        weights, records = _members(path, data)
+        members += weights
+        record += records
+    learner = policy_state(first["learner"]) | {"online": members[0], "ensemble": members}
+    own = {k: v for k, v in first["extra"].items() if k not in ("averaged_from", "ensemble_of")}
     return write_state(
         destination, learner, first["env_config"], {**own, "ensemble_of": record, **(extra or {})}
     )

@@ -312,6 +312,17 @@ def test_an_ensemble_acts_on_the_mean_of_its_members_q_values(tmp_path: Path, we
     assert "averaged_from" not in mixed
     assert len(mixed["ensemble_of"][0]["averaged_from"]) == 2
     assert "averaged_from" not in mixed["ensemble_of"][1]
+    # An ensemble named as a source brings its members: the same policy as naming them.
+    grown = load_policy(ensemble_policies([tmp_path / "mixed.pt", paths[1]], tmp_path / "g.pt"))
+    flat = load_policy(ensemble_policies([avg, paths[2], paths[1]], tmp_path / "flat.pt"))
+    assert grown.members == 3 and grown.extra["ensemble_of"] == flat.extra["ensemble_of"]
+    assert [r["file"] for r in grown.extra["ensemble_of"]] == [
+        str(avg),
+        str(paths[2]),
+        str(paths[1]),
+    ]
+    for name, values in grown.q_values(obs).items():
+        np.testing.assert_array_equal(values, flat.q_values(obs)[name])
     # Copies of one network make that network, to rounding.
     same = load_policy(ensemble_policies([paths[0]] * 2, tmp_path / "same.pt"))
     for name, values in same.q_values(obs).items():
@@ -327,8 +338,6 @@ def test_ensembles_refuse_what_cannot_be_combined(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="at least two"):
         ensemble_policies([a], tmp_path / "out.pt")
     ens = ensemble_policies([a, c], tmp_path / "ens.pt")
-    with pytest.raises(ValueError, match="already an ensemble"):
-        ensemble_policies([ens, a], tmp_path / "out.pt")
     with pytest.raises(ValueError, match="already an ensemble"):
         average_policies([ens, a], tmp_path / "out.pt")
     assert not (tmp_path / "out.pt").exists()

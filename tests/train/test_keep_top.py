@@ -111,9 +111,11 @@ def test_an_ensemble_of_the_kept_networks_exports_and_is_scored(
     assert ensemble_main([*tops, "--out", str(ensemble)]) == 2  # exists: not replaced
     assert ensemble_main([*tops, "--out", str(ensemble), "--overwrite"]) == 0
     assert ensemble_main([tops[0], "--out", str(tmp_path / "one.pt")]) == 2  # one source
-    assert ensemble_main([tops[0], str(ensemble), "--out", str(tmp_path / "x.pt")]) == 2
     assert ensemble_main([*tops, "--out", tops[0]]) == 2  # would overwrite a member
-    assert not (tmp_path / "one.pt").exists() and not (tmp_path / "x.pt").exists()
+    assert not (tmp_path / "one.pt").exists()
+    # An ensemble among the sources brings its members: the shipped file grows.
+    assert ensemble_main([str(ensemble), tops[0], "--out", str(tmp_path / "x.pt")]) == 0
+    assert load_policy(tmp_path / "x.pt").members == 3
     readme = (export_run(run, tmp_path / "ens", "ensemble.pt") / "README.md").read_text()
     assert "`ensemble.pt`, an ensemble of 2 networks acting on the mean of" in readme
     assert load_policy(tmp_path / "ens" / "policy.pt").members == 2
