@@ -42,7 +42,11 @@ def test_every_named_recipe_loads_and_records_its_name() -> None:
         ("patrol_families", [], "dynamic_n1"),
         ("swarm_families", [], "dynamic_n4_shared"),
         ("swarm_families", ["--weights", "independent"], "dynamic_n4_independent"),
-        ("patrol_zones", [], "zones_n1"),
+        (
+            "patrol_zones",
+            ["--total-steps", "1769472", "--lr-decay-steps", "1769472", "--time-limit", "None"],
+            "zones_n1",
+        ),
         ("swarm_zones", [], "zones_n4"),
     ],
 )
