@@ -128,8 +128,11 @@ def _members(path: Path, data: dict) -> tuple[list[dict], list[dict]]:
     if "ensemble" in data["learner"]:
         weights = data["learner"]["ensemble"]
         records = data["extra"].get("ensemble_of") or []
-        if len(records) != len(weights):  # written without records: name members by place
-            records = [{"file": f"{path} (member {i})"} for i in range(len(weights))]
+        if len(records) != len(weights):
+            raise ValueError(
+                f"cannot ensemble {str(path)!r}: it holds {len(weights)} networks but records "
+                f"of {len(records)} (extra['ensemble_of'])"
+            )
         return list(weights), [dict(r) for r in records]
     trained = data["extra"].get("train_config") or {}
     member = {
@@ -164,8 +167,9 @@ def ensemble_policies(
     forward pass per member.
 
     Raises:
-        ValueError: If there are fewer than two sources, or the sources differ in
-            structure, parameter names or shapes, or environment config.
+        ValueError: If there are fewer than two sources, the sources differ in structure,
+            parameter names or shapes, or environment config, or an ensemble among them
+            lacks the records of its members.
         FileNotFoundError, CheckpointError: If a source is missing or unreadable.
     """
     if len(sources) < 2:

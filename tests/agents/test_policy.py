@@ -344,8 +344,15 @@ def test_ensembles_refuse_what_cannot_be_combined(tmp_path: Path) -> None:
     learner = _learner("shared", seed=7)
     with pytest.raises(ValueError, match="ensemble of 2 networks"):
         learner.init_weights(load_checkpoint(ens)["learner"])
-    # A well-checksummed file whose ensemble is malformed, or that claims version 2.
+    # A well-checksummed ensemble without its members' records is no source of another.
     data = load_checkpoint(ens)
+    bare = {**data, "extra": {k: v for k, v in data["extra"].items() if k != "ensemble_of"}}
+    bare["sha256"] = _digest(bare)
+    torch.save(bare, tmp_path / "bare.pt")
+    with pytest.raises(ValueError, match="holds 2 networks but records of 0"):
+        ensemble_policies([tmp_path / "bare.pt", a], tmp_path / "out.pt")
+    assert not (tmp_path / "out.pt").exists()
+    # A well-checksummed file whose ensemble is malformed, or that claims version 2.
     for version, members in (
         (3, data["learner"]["ensemble"][:1]),
         (2, data["learner"]["ensemble"]),
