@@ -32,13 +32,11 @@ _AGENT_NAME = re.compile(r"drone_(\d+)")
 _STRUCTURE = ("n_drones", "in_channels", "n_actions", "weights")
 
 
-def _load_compatible(
-    sources: list[str | os.PathLike[str]], verb: str, ensembles: bool = False
-) -> list[tuple[Path, dict]]:
+def _load_compatible(sources: list[str | os.PathLike[str]], verb: str) -> list[tuple[Path, dict]]:
     """Load ``sources`` and check that they share one structure (drones, channels,
-    actions, weights mode, network, parameter names and shapes) and environment config,
-    none of them an ensemble unless ``ensembles``; ``verb`` names the operation in the
-    errors."""
+    actions, weights mode, network, parameter names and shapes) and environment config;
+    ``verb`` names the operation in the errors. An ensemble source is checked by its
+    first member (its others were checked when it was made)."""
     if not sources:
         raise ValueError(f"{verb} needs at least one source checkpoint")
     loaded = [(Path(s), load_checkpoint(s)) for s in sources]
@@ -51,11 +49,6 @@ def _load_compatible(
 
     names = (*_STRUCTURE, "network")
     online = first["learner"]["online"]
-    for path, data in loaded:
-        if "ensemble" in data["learner"] and not ensembles:
-            raise ValueError(
-                f"cannot {verb} {str(path)!r}: it is already an ensemble; name its members"
-            )
     for path, data in loaded[1:]:
         for name, mine, theirs in zip(names, structure(first), structure(data), strict=True):
             if mine != theirs:
@@ -102,11 +95,16 @@ def average_policies(
     last. Tensors are summed in float64 and cast back to their own dtype.
 
     Raises:
-        ValueError: If ``sources`` is empty or the sources differ in structure,
-            parameter names or shapes, or environment config.
+        ValueError: If ``sources`` is empty, a source is an ensemble, or the sources
+            differ in structure, parameter names or shapes, or environment config.
         FileNotFoundError, CheckpointError: If a source is missing or unreadable.
     """
     loaded = _load_compatible(sources, "average")
+    for path, data in loaded:
+        if "ensemble" in data["learner"]:
+            raise ValueError(
+                f"cannot average {str(path)!r}: it is already an ensemble; name its members"
+            )
     first = loaded[0][1]
     online = first["learner"]["online"]
     mean = {
@@ -174,7 +172,7 @@ def ensemble_policies(
     """
     if len(sources) < 2:
         raise ValueError(f"an ensemble needs at least two source checkpoints, got {len(sources)}")
-    loaded = _load_compatible(sources, "ensemble", ensembles=True)
+    loaded = _load_compatible(sources, "ensemble")
     first = loaded[0][1]
     members, record = [], []
     for path, data in loaded:
