@@ -214,7 +214,7 @@ def test_patrol_on_a_folder_of_maps(tmp_path: Path) -> None:
 
     folder = tmp_path / "my_maps"
     _write_maps(folder)
-    specs = suite_maps("test", 1, (), folder)
+    specs = suite_maps("test", 1, (), folder)  # one path, not a list
     assert [(m.family, m.seed, Path(m.path).name) for m in specs] == [
         ("my_maps", 0, "a_site.png"), ("my_maps", 1, "b_field.npy")
     ]  # fmt: skip
@@ -234,6 +234,43 @@ def test_patrol_on_a_folder_of_maps(tmp_path: Path) -> None:
     assert float(row["improvement_vs_zigzag"]) == pytest.approx(
         1 - mean_s / np.mean(list(zigzag.values()))
     )
+
+
+def test_several_folders_are_several_families(tmp_path: Path) -> None:
+    """--map-dir A B: each folder's maps as a family of its own, after --families."""
+    from swarm_patrol.eval.mapsets import suite_maps
+
+    sites, fields = tmp_path / "sites", tmp_path / "fields"
+    _write_maps(sites)
+    fields.mkdir()
+    np.save(fields / "only.npy", np.ones((20, 20)))
+    specs = suite_maps("test", 2, ("roads",), [sites, str(fields)])
+    assert [(m.family, m.seed, m.path and Path(m.path).name) for m in specs] == [
+        ("roads", 2_000_000, None), ("roads", 2_000_001, None),
+        ("sites", 0, "a_site.png"), ("sites", 1, "b_field.npy"), ("fields", 0, "only.npy"),
+    ]  # fmt: skip
+    out = tmp_path / "patrol"
+    argv = ["--maps", "1", "--steps", "20", "--burn-in", "5", "--compare", "zigzag"]
+    assert patrol.main([*argv, "--map-dir", str(sites), str(fields), "--out", str(out)]) == 0
+    table = _rows(out / "families.csv")
+    assert {(r["family"], r["policy"], r["runs"]) for r in table} == {
+        ("sites", "greedy", "2"), ("sites", "zigzag", "2"),
+        ("fields", "greedy", "1"), ("fields", "zigzag", "1"),
+    }  # fmt: skip
+
+
+def test_two_folders_of_one_name_are_refused(tmp_path: Path, capsys) -> None:
+    """Two folders named alike would merge into one family: refused, naming both."""
+    first, second = tmp_path / "a" / "maps", tmp_path / "b" / "maps"
+    for folder in (first, second):
+        folder.parent.mkdir()
+        _write_maps(folder)
+    argv = ["--maps", "1", "--runs", "1", "--steps", "5", "--optimum-k", "4"]
+    out = tmp_path / "o"
+    assert static.main([*argv, "--map-dir", str(first), str(second), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(first) in err and str(second) in err and "rename one" in err
+    assert not out.exists()
 
 
 def test_swarm_by_family(tmp_path: Path) -> None:

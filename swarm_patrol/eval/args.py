@@ -41,9 +41,9 @@ class CommonArgs:
     families: tuple[str, ...] = ()
     """Map families (docs/maps.md) to fly, each on the same --maps seeds of --split, and
     report by family (families.csv); none: blob maps, as before."""
-    map_dir: Path | None = None
-    """A folder of your own maps (.npy, .png, .jpg, .jpeg, .tif, .tiff; sorted), flown as
-    one more family named after the folder (resampled to the config's map_shape)."""
+    map_dir: tuple[Path, ...] = ()
+    """Folders of your own maps (.npy, .png, .jpg, .jpeg, .tif, .tiff; sorted), each flown
+    as one more family named after its folder (resampled to the config's map_shape)."""
 
 
 @dataclasses.dataclass

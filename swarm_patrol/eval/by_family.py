@@ -23,7 +23,7 @@ TIE = 1e-12
 def requested(args: Any) -> bool:
     """Whether a suite's args ask for maps by family (``--families`` or ``--map-dir``);
     without either it writes the files it always wrote."""
-    return bool(args.families) or args.map_dir is not None
+    return bool(args.families) or bool(args.map_dir)
 
 
 def _start(row: Mapping[str, Any], groups: Sequence[str]) -> tuple:

@@ -1,12 +1,12 @@
-"""The maps a suite flies: seeds of a split in one or more map families, or a folder of
+"""The maps a suite flies: seeds of a split in one or more map families, or folders of
 the user's own maps (``--families``, ``--map-dir``; docs/maps.md).
 
 A map is a :class:`MapSpec`, cheap to send to a worker, which builds the map itself. Without
 either option every map is ``random_relevance_map(shape, seed)`` of the split's first
 seeds, as the suites always flew. With ``--families`` each family flies the same seeds
 (a family's seed is mixed with its name, so the families share no structure and the
-splits stay disjoint per family). ``--map-dir`` adds one family named after the folder:
-its ``.npy``/``.png``/``.jpg``/``.jpeg``/``.tif``/``.tiff`` files in sorted order, each
+splits stay disjoint per family). ``--map-dir`` adds one family per folder, named after
+it: its ``.npy``/``.png``/``.jpg``/``.jpeg``/``.tif``/``.tiff`` files in sorted order, each
 read with :func:`~swarm_patrol.core.maps.load_relevance_map` and, if its shape is not the
 suite's ``map_shape``, resampled to it (so each is flown over the suite's area).
 """
@@ -14,6 +14,8 @@ suite's ``map_shape``, resampled to it (so each is flown over the suite's area).
 from __future__ import annotations
 
 import dataclasses
+import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -75,25 +77,50 @@ def map_files(directory: str | Path) -> list[Path]:
 
 
 def suite_maps(
-    split: str, count: int, families: tuple[str, ...] = (), map_dir: str | Path | None = None
+    split: str,
+    count: int,
+    families: tuple[str, ...] = (),
+    map_dirs: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] = (),
 ) -> list[MapSpec]:
     """The maps of a suite: ``count`` seeds of ``split`` per family (blobs if no family and
-    no folder), then every file of ``map_dir``.
+    no folder), then every file of each folder of ``map_dirs`` (one path or several), each
+    folder a family named after it.
 
     Raises:
-        ValueError: an unknown family, a family named twice, or a bad ``map_dir``.
+        ValueError: an unknown family, a family or folder name given twice, or a bad folder.
     """
     for family in families:
         check_family(family, "--families")
     if len(set(families)) != len(families):
         raise ValueError(f"--families names a family twice: {list(families)}")
-    chosen = families or (() if map_dir is not None else ("blobs",))
+    folders = _folders_by_name(map_dirs)
+    for name in folders:
+        if name in families:
+            raise ValueError(f"--map-dir's folder name {name!r} is also a family of --families")
+    chosen = families or (() if folders else ("blobs",))
     seeds = map_seeds(split, count)
     specs = [MapSpec(family, seed) for family in chosen for seed in seeds]
-    if map_dir is not None:
-        files = map_files(map_dir)
-        name = Path(map_dir).resolve().name
-        if name in chosen:
-            raise ValueError(f"--map-dir's folder name {name!r} is also a family of --families")
-        specs += [MapSpec(name, i, str(path)) for i, path in enumerate(files)]
+    for name, folder in folders.items():
+        specs += [MapSpec(name, i, str(path)) for i, path in enumerate(map_files(folder))]
     return specs
+
+
+def _folders_by_name(
+    map_dirs: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+) -> dict[str, Path]:
+    """The ``--map-dir`` folders by the family name each gives its maps (its own name).
+
+    Raises:
+        ValueError: two folders of one name (their maps would merge into one family).
+    """
+    paths = [map_dirs] if isinstance(map_dirs, (str, os.PathLike)) else list(map_dirs)
+    folders: dict[str, Path] = {}
+    for path in map(Path, paths):
+        name = path.resolve().name
+        if name in folders:
+            raise ValueError(
+                f"--map-dir: {str(folders[name])!r} and {str(path)!r} are both named "
+                f"{name!r}, and a folder's name is its family's; rename one"
+            )
+        folders[name] = path
+    return folders
