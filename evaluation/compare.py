@@ -21,6 +21,10 @@ import tyro
 
 from swarm_patrol.reporting import markdown_table, write_text_atomic
 
+#: The flight-time exploration of the static suite's second flight of every area (the
+#: ``*_epsilon`` folders of :data:`COMMANDS`).
+STATIC_EPSILON = 0.3
+
 #: The commands that make every report the page reads (run from the repository root).
 COMMANDS = {
     "static": "python -m evaluation.static --policy models/static_n1/policy.pt --maps 100 "
@@ -36,6 +40,20 @@ COMMANDS = {
     "--env-config evaluation/configs/area_200x150.json --maps 50 --runs 10 --optimum-k 8 "
     "--compare greedy --families blobs roads parcels points outlines terrain mixture rasters "
     "--workers 2 --out results/static_area_200x150",
+    "static_families_epsilon": "python -m evaluation.static --policy "
+    "models/static_n1/policy.pt --maps 50 --runs 10 --optimum-k 8 --compare greedy --families "
+    "blobs roads parcels points outlines terrain mixture rasters --workers 2 "
+    f"--epsilon {STATIC_EPSILON:g} --out results/static_families_epsilon",
+    "static_area_60x60_epsilon": "python -m evaluation.static --policy "
+    "models/static_n1/policy.pt --env-config evaluation/configs/area_60x60.json --maps 50 "
+    "--runs 10 --optimum-k 8 --compare greedy --families blobs roads parcels points outlines "
+    f"terrain mixture rasters --workers 2 --epsilon {STATIC_EPSILON:g} "
+    "--out results/static_area_60x60_epsilon",
+    "static_area_200x150_epsilon": "python -m evaluation.static --policy "
+    "models/static_n1/policy.pt --env-config evaluation/configs/area_200x150.json --maps 50 "
+    "--runs 10 --optimum-k 8 --compare greedy --families blobs roads parcels points outlines "
+    f"terrain mixture rasters --workers 2 --epsilon {STATIC_EPSILON:g} "
+    "--out results/static_area_200x150_epsilon",
     "patrol": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt --maps 100 "
     "--workers 2 --out results/patrol",
     "patrol_paper": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt "
@@ -169,9 +187,25 @@ def _static_family_row(
     return [family, side, k8, float(greedy["ratio_k8"]), f"{below:.1%}", target, verdict]
 
 
-def _static_families(results: Path) -> list[str]:
+def _static_area_table(results: Path, folder: str, target: float | None) -> list[str]:
+    """One area's table by family from ``folder``'s families.csv, its means per side and
+    the command that makes it."""
     headers = ["family", "side", "policy / K=8", "greedy / K=8", "runs below greedy's",
                "target", "targets hold (CTOR / below greedy)"]  # fmt: skip
+    table = _rows(results / folder / "families.csv")
+    rows, means = _family_table(
+        table, lambda t, f, target=target: _static_family_row(t, f, target), (2,)
+    )
+    return [
+        markdown_table(headers, rows),
+        "\nMeans over the families: "
+        + "; ".join(f"{side} {m:.4f}" for side, (m,) in means.items())
+        + ".\n",
+        f"[{folder}/report.md]({folder}/report.md) · `{COMMANDS[folder]}`\n",
+    ]
+
+
+def _static_families(results: Path) -> list[str]:
     text = [
         "## Static maps by map family and area\n",
         "The static policy file on 50 test maps per family x 10 random lattice starts, 200 "
@@ -180,21 +214,15 @@ def _static_families(results: Path) -> list[str]:
         "flown the other areas. Targets: 0.95 of the K = 8 optimum on a "
         "training family and 0.90 on a held-out one (their mean 0.92) on the 100 m area, 0.90 "
         "on every family of the other areas, and under 5% of runs ending below greedy's run "
-        "from the same start.\n",
+        "from the same start. Each area is flown twice from the same starts: greedily, and "
+        f"with flight-time exploration at epsilon {STATIC_EPSILON:g} (chosen on the "
+        "validation maps of the training families, 100 m area; docs/evaluation.md).\n",
     ]
     for folder, (area, target) in STATIC_AREAS.items():
-        table = _rows(results / folder / "families.csv")
-        rows, means = _family_table(
-            table, lambda t, f, target=target: _static_family_row(t, f, target), (2,)
-        )
-        text += [
-            f"### {area}\n",
-            markdown_table(headers, rows),
-            "\nMeans over the families: "
-            + "; ".join(f"{side} {m:.4f}" for side, (m,) in means.items())
-            + ".\n",
-            f"[{folder}/report.md]({folder}/report.md) · `{COMMANDS[folder]}`\n",
-        ]
+        text += [f"### {area}\n", "Flown greedily:\n"]
+        text += _static_area_table(results, folder, target)
+        text += [f"Flown with epsilon {STATIC_EPSILON:g}:\n"]
+        text += _static_area_table(results, f"{folder}_epsilon", target)
     return text
 
 
@@ -506,11 +534,11 @@ def main(args: Args) -> Path:
         "# Results: the shipped policies against the paper and the baselines\n",
         "Every figure is read from the suites' summary.csv files as measured, on held-out "
         "test maps (seeds 2,000,000 on) never used in training or tuning; policies act "
-        "greedily on their own observations, over the actions their drone's action mask "
-        "allows (those no range blocks). The policies are in `models/` (each with its "
-        "training command); the exact optimum and the greedy baseline read the whole map "
-        "and are references, not policies. The static suite's per-run table is kept "
-        "gzipped (`static/runs.csv.gz`).\n",
+        "greedily on their own observations (unless a table says it explores), over the "
+        "actions their drone's action mask allows (those no range blocks). The policies are "
+        "in `models/` (each with its training command); the exact optimum and the greedy "
+        "baseline read the whole map and are references, not policies. The static suite's "
+        "per-run table is kept gzipped (`static/runs.csv.gz`).\n",
         *_static(results),
         *_static_families(results),
         *_patrol(results, "patrol", PATROL_TITLE),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 from pathlib import Path
 
 import pytest
@@ -27,12 +28,15 @@ def _results(tmp_path: Path, patrol_s: float, shared_s: float) -> Path:
     root = tmp_path / "results"
     _write(root / "static" / "summary.csv", [_static_row("policy (policy.pt)", 0.96, 1.6),
            _static_row("greedy", 0.80, 1.2), _static_row("random", 0.3, 3.5)])  # fmt: skip
-    for name in ("static_families", "static_area_60x60", "static_area_200x150"):
-        _write(root / name / "families.csv", [
+    for name, flown in itertools.product(
+        ("static_families", "static_area_60x60", "static_area_200x150"), ("", "_epsilon")
+    ):
+        blobs, points = ((0.96, 0.04), (0.85, 0.2)) if not flown else ((0.97, 0.03), (0.91, 0.1))
+        _write(root / f"{name}{flown}" / "families.csv", [
             {"family": f, "policy": p, "runs": 500, "best_ctor": 0.1, "ratio_k8": k8,
              "worse_than_greedy": below, "protocol": side}
-            for f, side, mine, below in (("blobs", "training", 0.96, 0.04),
-                                         ("points", "held-out", 0.85, 0.2))
+            for f, side, (mine, below) in (("blobs", "training", blobs),
+                                           ("points", "held-out", points))
             for p, k8 in (("policy (policy.pt)", mine), ("greedy", 0.7))
         ])  # fmt: skip
     for name in ("patrol", "patrol_paper"):
@@ -98,6 +102,14 @@ def test_targets_are_judged_from_the_summaries(tmp_path: Path) -> None:
     assert text.count("| blobs | training | 0.9600 | 0.7000 | 4.0% | 0.9000 | met / met |") == 2
     assert text.count("Means over the families: training 0.9600; held-out 0.8500.") == 3
     assert "--env-config evaluation/configs/area_200x150.json" in text
+    # The second flight of each area, with exploration: its own table under each area.
+    assert text.count("Flown with epsilon 0.3:") == 3
+    assert "| blobs | training | 0.9700 | 0.7000 | 3.0% | 0.9500 | met / met |" in text
+    assert text.count("| blobs | training | 0.9700 | 0.7000 | 3.0% | 0.9000 | met / met |") == 2
+    assert text.count("| points | held-out | 0.9100 | 0.7000 | 10.0% | 0.9000 | met / " \
+                      "missed by 0.050 |") == 3  # fmt: skip
+    assert text.count("Means over the families: training 0.9700; held-out 0.9100.") == 3
+    assert "--epsilon 0.3 --out results/static_area_60x60_epsilon" in text
     # Patrol: 1 - 0.6/0.8 = 25% vs zig-zag (met), 1 - 0.6/0.7 = 14.3% vs greedy (met).
     assert "| improvement vs zig-zag | ~20% | >= 25% | 0.2500 | 0.1250 | - | met |" in text
     assert "| improvement vs greedy | - | >= 10% | 0.1429 | - | - | met |" in text

@@ -438,3 +438,37 @@ def test_training_and_held_out_families_are_told_apart(tmp_path: Path) -> None:
     untouched = [{"family": "roads", "policy": "greedy", "ratio": 0.5}]
     by_family.mark_protocol(untouched, ())
     assert "protocol" not in untouched[0]
+
+
+def test_static_flies_the_policy_with_epsilon_and_the_baselines_as_they_are(
+    tmp_path: Path,
+) -> None:
+    """--epsilon changes the learned policy's runs to run_episodes' exploring ones from the
+    same starts; greedy's runs are those of the greedy flight; the report says so."""
+    from swarm_patrol.agents import DDQNConfig, MultiDroneDDQN, save_checkpoint
+    from swarm_patrol.config import EnvConfig
+    from swarm_patrol.core.maps import random_relevance_map
+    from swarm_patrol.eval.rollout import run_episodes, start_states
+    from swarm_patrol.eval.static import best_along
+
+    learner = MultiDroneDDQN(1, 2, DDQNConfig(), seed=5)
+    spec = str(save_checkpoint(tmp_path / "s.pt", learner, env_config=EnvConfig().to_dict()))
+    argv = ["--quick", "--maps", "1", "--policy", spec, "--compare", "greedy"]
+    flights = {}
+    for epsilon in ("0", "0.5"):
+        out = tmp_path / f"e{epsilon}"
+        assert static.main([*argv, "--epsilon", epsilon, "--out", str(out)]) == 0
+        flights[epsilon] = {(r["policy"], r["run"]): r for r in _rows(out / "runs.csv")}
+    greedy = {k: v["best_ctor"] for k, v in flights["0"].items() if k[0] == "greedy"}
+    assert greedy == {k: v["best_ctor"] for k, v in flights["0.5"].items() if k[0] == "greedy"}
+    mine = sorted((k, v) for k, v in flights["0.5"].items() if k[0] == spec)
+    cfg = EnvConfig(mode="static", max_cycles=60)
+    seed = int(mine[0][1]["map_seed"])
+    relevance = random_relevance_map(cfg.map_shape, seed)
+    starts = [start_states(0, seed, run, cfg) for run in range(4)]
+    episodes = run_episodes(cfg, spec, [relevance] * 4, starts, [0, 1, 2, 3], epsilon=0.5)
+    for (_, row), episode in zip(mine, episodes, strict=True):
+        assert float(row["best_ctor"]) == pytest.approx(best_along(episode, cfg)["best_ctor"])
+    assert [r["best_step"] for _, r in mine] != [flights["0"][k]["best_step"] for k, _ in mine]
+    assert "exploration epsilon = 0.5" in (tmp_path / "e0.5" / "report.md").read_text()
+    assert "exploration epsilon" not in (tmp_path / "e0" / "report.md").read_text()

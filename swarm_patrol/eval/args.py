@@ -44,6 +44,10 @@ class CommonArgs:
     map_dir: tuple[Path, ...] = ()
     """Folders of your own maps (.npy, .png, .jpg, .jpeg, .tif, .tiff; sorted), each flown
     as one more family named after its folder (resampled to the config's map_shape)."""
+    epsilon: float = 0.0
+    """Flight-time exploration of the learned policies (not the baselines): each step a
+    drone takes a uniform action among those its mask allows with this probability
+    (docs/agents.md); 0 flies them greedily."""
 
 
 @dataclasses.dataclass
@@ -65,17 +69,7 @@ class StaticArgs(CommonArgs):
 
 
 @dataclasses.dataclass
-class DynamicArgs(CommonArgs):
-    """What the two dynamic suites share."""
-
-    epsilon: float = 0.0
-    """Flight-time exploration of the learned policies (not the baselines): each step a
-    drone takes a uniform action among those its mask allows with this probability
-    (docs/agents.md); 0 flies them greedily."""
-
-
-@dataclasses.dataclass
-class PatrolArgs(DynamicArgs):
+class PatrolArgs(CommonArgs):
     """Dynamic maps, paper Fig. 7."""
 
     out: Path = Path("runs/evaluation/patrol")
@@ -100,7 +94,7 @@ class PatrolArgs(DynamicArgs):
 
 
 @dataclasses.dataclass
-class SwarmArgs(DynamicArgs):
+class SwarmArgs(CommonArgs):
     """N drones on one dynamic map."""
 
     out: Path = Path("runs/evaluation/swarm")

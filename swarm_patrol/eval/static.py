@@ -30,6 +30,7 @@ from swarm_patrol.eval.mapsets import MapSpec, suite_maps
 from swarm_patrol.eval.policies import (
     base_config,
     check_policy_spec,
+    is_baseline,
     policy_label,
     policy_list,
     training_families,
@@ -69,6 +70,7 @@ class _StaticTask:
     optimum_threads: int | None
     action_mask: bool = True
     known_optima: dict[int, dict[str, Any]] | None = None  # K -> {"ctor", "state"} to reuse
+    epsilon: float = 0.0  # the learned policies' (run_episodes); baselines fly as they are
 
 
 def best_along(episode: Episode, config: EnvConfig) -> dict[str, Any]:
@@ -184,8 +186,9 @@ def static_map_task(task: _StaticTask) -> dict[str, Any]:
     runs = []
     for spec in task.policies:
         episodes = run_episodes(
-            cfg, spec, [relevance] * task.runs, starts, run_seeds, action_mask=task.action_mask
-        )
+            cfg, spec, [relevance] * task.runs, starts, run_seeds, action_mask=task.action_mask,
+            epsilon=0.0 if is_baseline(spec) else task.epsilon,
+        )  # fmt: skip
         for run, (start, episode) in enumerate(zip(starts, episodes, strict=True)):
             row = best_along(episode, cfg)
             row.update(policy=spec, run=run, map_seed=map_seed, start_state=start[0])
@@ -259,7 +262,7 @@ def _tasks(args: StaticArgs, cfg: EnvConfig, maps: list[MapSpec]) -> list[_Stati
     ks = tuple(args.optimum_k)
     return [
         _StaticTask(m, args.seed, cfg, policies, args.runs, ks, threads, args.action_mask,
-                    known.get(m.seed))
+                    known.get(m.seed), args.epsilon)
         for m in maps
     ]  # fmt: skip
 
@@ -440,7 +443,8 @@ def _report(
     return [
         t["title"],
         t["intro"].format(policy=policy_label(main), maps=n_maps, runs=args.runs,
-                          lattice=cfg.lattice_size, steps=args.steps),
+                          lattice=cfg.lattice_size, steps=args.steps)
+        + texts.exploration_line(args.epsilon),
         t["table1"],
         _table1(results, main, ks, by_family.requested(args)),
         t["policies"],
