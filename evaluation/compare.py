@@ -25,10 +25,8 @@ from swarm_patrol.reporting import markdown_table, write_text_atomic
 #: ``*_epsilon`` folders of :data:`COMMANDS`).
 STATIC_EPSILON = 0.3
 
-#: The commands that make every report the page reads (run from the repository root).
-COMMANDS = {
-    "static": "python -m evaluation.static --policy models/static_n1/policy.pt --maps 100 "
-    "--workers 2 --out results/static",
+#: The static suite's by-family flights of the shipped policy, one per area, flown greedily.
+_STATIC_AREA_COMMANDS = {
     "static_families": "python -m evaluation.static --policy models/static_n1/policy.pt "
     "--maps 50 --runs 10 --optimum-k 8 --compare greedy --families blobs roads parcels points "
     "outlines terrain mixture rasters --workers 2 --out results/static_families",
@@ -40,20 +38,23 @@ COMMANDS = {
     "--env-config evaluation/configs/area_200x150.json --maps 50 --runs 10 --optimum-k 8 "
     "--compare greedy --families blobs roads parcels points outlines terrain mixture rasters "
     "--workers 2 --out results/static_area_200x150",
-    "static_families_epsilon": "python -m evaluation.static --policy "
-    "models/static_n1/policy.pt --maps 50 --runs 10 --optimum-k 8 --compare greedy --families "
-    "blobs roads parcels points outlines terrain mixture rasters --workers 2 "
-    f"--epsilon {STATIC_EPSILON:g} --out results/static_families_epsilon",
-    "static_area_60x60_epsilon": "python -m evaluation.static --policy "
-    "models/static_n1/policy.pt --env-config evaluation/configs/area_60x60.json --maps 50 "
-    "--runs 10 --optimum-k 8 --compare greedy --families blobs roads parcels points outlines "
-    f"terrain mixture rasters --workers 2 --epsilon {STATIC_EPSILON:g} "
-    "--out results/static_area_60x60_epsilon",
-    "static_area_200x150_epsilon": "python -m evaluation.static --policy "
-    "models/static_n1/policy.pt --env-config evaluation/configs/area_200x150.json --maps 50 "
-    "--runs 10 --optimum-k 8 --compare greedy --families blobs roads parcels points outlines "
-    f"terrain mixture rasters --workers 2 --epsilon {STATIC_EPSILON:g} "
-    "--out results/static_area_200x150_epsilon",
+}
+
+
+def _exploring(folder: str, command: str) -> str:
+    """``command`` (writing ``results/folder``) flown at :data:`STATIC_EPSILON` into
+    ``results/folder_epsilon``: the same maps and starts."""
+    return command.replace(
+        f"--out results/{folder}", f"--epsilon {STATIC_EPSILON:g} --out results/{folder}_epsilon"
+    )
+
+
+#: The commands that make every report the page reads (run from the repository root).
+COMMANDS = {
+    "static": "python -m evaluation.static --policy models/static_n1/policy.pt --maps 100 "
+    "--workers 2 --out results/static",
+    **_STATIC_AREA_COMMANDS,
+    **{f"{k}_epsilon": _exploring(k, v) for k, v in _STATIC_AREA_COMMANDS.items()},
     "patrol": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt --maps 100 "
     "--workers 2 --out results/patrol",
     "patrol_paper": "python -m evaluation.patrol --policy models/dynamic_n1/policy.pt "
