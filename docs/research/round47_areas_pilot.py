@@ -4,7 +4,9 @@ Runs ``training.train`` with the arguments given after ``--areas WxH ...``, but 
 round of episodes (every copy flies one) is flown on the next area of the list in turn:
 the run's own 100 m area first, then one copy set per extra area, each with its own
 optimum teacher. Validation, checkpoints and the rest of the run are the recipe's (on the
-run's own area):
+run's own area). With ``--reward-by-area`` (round forty-eight) each extra area's reward
+scale is the run's times its area over the run's, so that a view of the same landscape
+pays the same on every area:
 
     python docs/research/round47_areas_pilot.py --areas 160x120 75x75 -- \
         --recipe static_quick --seed 1 --threads 1 --out runs/r47 --run-name areas_s1
@@ -22,12 +24,18 @@ from swarm_patrol.vector import BatchedSwarmPatrol
 from training import train
 
 
-def _area(text: str, config):
+def _area(text: str, config, reward_by_area: bool):
     width, height = (float(v) for v in text.split("x"))
-    return config.replace(width=width, height=height, map_shape=(int(height), int(width)))
+    area = config.replace(width=width, height=height, map_shape=(int(height), int(width)))
+    if not reward_by_area:
+        return area
+    # CTOR is a share of all the map's relevance: the same view of the same landscape
+    # scores in inverse proportion to the area.
+    ratio = width * height / (config.width * config.height)
+    return area.replace(reward_scale=config.reward_scale * ratio)
 
 
-def main(areas: list[str], argv: list[str]) -> int:
+def main(areas: list[str], argv: list[str], reward_by_area: bool = False) -> int:
     reset_round = loop._reset_round
 
     def taking_turns(run):
@@ -35,7 +43,7 @@ def main(areas: list[str], argv: list[str]) -> int:
             teacher_type = type(run.teacher)
             run.areas = [(run.envs, run.teacher)]
             for text in areas:
-                config = _area(text, run.env_config)
+                config = _area(text, run.env_config, reward_by_area)
                 envs = BatchedSwarmPatrol(run.config.num_envs, config=config, threads=1)
                 run.areas.append((envs, teacher_type(config, run.config.teacher.lattice)))
         run.envs, run.teacher = run.areas[run.state.rounds % len(run.areas)]
@@ -47,4 +55,6 @@ def main(areas: list[str], argv: list[str]) -> int:
 
 if __name__ == "__main__":
     split = sys.argv.index("--")
-    sys.exit(main(sys.argv[2:split], sys.argv[split + 1 :]))
+    options = sys.argv[1:split]
+    areas = [a for a in options if a not in ("--areas", "--reward-by-area")]
+    sys.exit(main(areas, sys.argv[split + 1 :], "--reward-by-area" in options))
