@@ -8,12 +8,15 @@ It suits networks of separate runs (other seeds, the same recipe), whose weights
 be averaged into one network as ``training.select_top --average`` does for networks of one
 run. A source that is itself an ensemble (a shipped ``policy.pt``, say) brings all its
 members. Every member must have the same structure and environment config. Each costs one
-forward pass, so an ensemble of K networks acts K times slower.
+forward pass, so an ensemble of K networks acts K times slower. ``--member K`` does the
+reverse: it writes the K-th network of one ensemble (1 for the first), to fly it alone or
+to warm-start a run (``training.train --init-from`` takes one network).
 
 Example (two seeds trained side by side, one core each, then each run's selection):
 
     python -m training.ensemble runs/A/checkpoints/avg_best5.pt \\
         runs/B/checkpoints/avg_best5.pt --out runs/A/checkpoints/ensemble.pt
+    python -m training.ensemble models/static_n1/policy.pt --member 2 --out member2.pt
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from pathlib import Path
 
 import tyro
 
-from swarm_patrol.agents import CheckpointError, ensemble_policies, load_policy
+from swarm_patrol.agents import CheckpointError, ensemble_member, ensemble_policies, load_policy
 
 
 @dataclasses.dataclass
@@ -33,9 +36,11 @@ class Args:
 
     sources: tyro.conf.Positional[tuple[Path, ...]]
     """Two or more checkpoints (policy-only or full) of one structure; an ensemble among
-    them brings all its members."""
+    them brings all its members. With ``--member``, one ensemble."""
     out: Path
     """The ensemble's policy-only checkpoint (written atomically)."""
+    member: int | None = None
+    """Write this member of the one source (1 for the first) instead of an ensemble."""
     overwrite: bool = False
     """Replace ``out`` if it exists."""
 
@@ -48,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.resolve() in {s.resolve() for s in args.sources}:
         print(f"error: --out {str(args.out)!r} is one of the sources", file=sys.stderr)
         return 2
+    if args.member is not None:
+        return _write_member(args)
     try:
         out = ensemble_policies(list(args.sources), args.out)
     except (FileNotFoundError, CheckpointError, ValueError) as exc:
@@ -57,6 +64,23 @@ def main(argv: list[str] | None = None) -> int:
     print(f"ensemble of {policy.members} networks written to {out}")
     for record in policy.extra["ensemble_of"]:
         print(f"  {record['file']}: seed {record['seed']}, {record['env_steps']:,} env steps")
+    return 0
+
+
+def _write_member(args: Args) -> int:
+    if len(args.sources) != 1:
+        print(
+            f"error: --member takes one ensemble, got {len(args.sources)} sources", file=sys.stderr
+        )
+        return 2
+    try:
+        out = ensemble_member(args.sources[0], args.member, args.out)
+    except (FileNotFoundError, CheckpointError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    record = load_policy(out).extra["member_of"]
+    print(f"member {args.member} of {str(args.sources[0])!r} written to {out}")
+    print(f"  {record['file']}: seed {record['seed']}, {record['env_steps']:,} env steps")
     return 0
 
 

@@ -32,7 +32,13 @@ from swarm_patrol.agents.networks import (
     count_parameters,
     make_q_network,
 )
-from swarm_patrol.agents.policy import Policy, average_policies, ensemble_policies, load_policy
+from swarm_patrol.agents.policy import (
+    Policy,
+    average_policies,
+    ensemble_member,
+    ensemble_policies,
+    load_policy,
+)
 from swarm_patrol.agents.pqn import MultiDronePQN, PQNConfig, q_lambda_returns
 from swarm_patrol.agents.q_learner import WEIGHTS, DroneQLearner, masked_q
 from swarm_patrol.agents.replay import ReplayMemory, ReplaySample
@@ -59,6 +65,7 @@ __all__ = [
     "average_policies",
     "count_parameters",
     "double_dqn_target",
+    "ensemble_member",
     "ensemble_policies",
     "epsilon_at",
     "export_policy",

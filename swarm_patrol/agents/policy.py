@@ -122,7 +122,8 @@ def average_policies(
 
 def _members(path: Path, data: dict) -> tuple[list[dict], list[dict]]:
     """The networks a source brings to an ensemble and their records: an ensemble's
-    members with the records it keeps, or the one network of a run's checkpoint."""
+    members with the records it keeps, a member written out of one with its record, or
+    the one network of a run's checkpoint."""
     if "ensemble" in data["learner"]:
         weights = data["learner"]["ensemble"]
         records = data["extra"].get("ensemble_of") or []
@@ -132,6 +133,8 @@ def _members(path: Path, data: dict) -> tuple[list[dict], list[dict]]:
                 f"of {len(records)} (extra['ensemble_of'])"
             )
         return list(weights), [dict(r) for r in records]
+    if "member_of" in data["extra"]:
+        return [data["learner"]["online"]], [dict(data["extra"]["member_of"])]
     trained = data["extra"].get("train_config") or {}
     member = {
         "file": str(path),
@@ -184,6 +187,38 @@ def ensemble_policies(
     return write_state(
         destination, learner, first["env_config"], {**own, "ensemble_of": record, **(extra or {})}
     )
+
+
+def ensemble_member(
+    source: str | os.PathLike[str], index: int, destination: str | os.PathLike[str]
+) -> Path:
+    """Write the policy-only checkpoint of member ``index`` (1 for the first) of the
+    ensemble ``source``: one network, flown alone or warm-starting a run (``--init-from``
+    takes one network). Its counters' environment steps are the member's record's, and
+    its ``extra`` holds only ``member_of``: the ensemble's file, ``index`` and the member's
+    own record (its file, seed, steps), which an ensemble made of it records again; the
+    ensemble's other extras describe its first member's run, not this one's.
+
+    Raises:
+        ValueError: If ``source`` is one network, not an ensemble, lacks its members'
+            records, or has no member ``index``.
+        FileNotFoundError, CheckpointError: If ``source`` is missing or unreadable.
+    """
+    path = Path(source)
+    data = load_checkpoint(path)
+    if "ensemble" not in data["learner"]:
+        raise ValueError(f"{str(path)!r} is one network, not an ensemble: use it as it is")
+    weights, records = _members(path, data)
+    if not 1 <= index <= len(weights):
+        raise ValueError(
+            f"{str(path)!r} is an ensemble of {len(weights)} networks: member {index} "
+            f"is not one of 1 to {len(weights)}"
+        )
+    record = records[index - 1]
+    counters = dict(data["learner"].get("counters", {})) | {"env_steps": record["env_steps"]}
+    learner = policy_state(data["learner"]) | {"online": weights[index - 1], "counters": counters}
+    member_of = {"ensemble": str(path), "index": index, **record}
+    return write_state(destination, learner, data["env_config"], {"member_of": member_of})
 
 
 def _frozen_stack(

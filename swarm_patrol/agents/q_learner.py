@@ -285,7 +285,8 @@ class DroneQLearner:
         if "ensemble" in state:
             raise ValueError(
                 f"weights are an ensemble of {len(state['ensemble'])} networks; a warm start "
-                "takes one network (start from one of its members)"
+                "takes one network (write one of its members with `python -m training.ensemble "
+                "FILE --member K --out ONE.pt`)"
             )
         mine = (self.in_channels, self.n_actions, self.config.network)
         theirs = (

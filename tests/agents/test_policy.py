@@ -18,7 +18,13 @@ from swarm_patrol.agents.checkpoint import (
 )
 from swarm_patrol.agents.ddqn import DDQNConfig
 from swarm_patrol.agents.learner import MultiDroneDDQN
-from swarm_patrol.agents.policy import Policy, average_policies, ensemble_policies, load_policy
+from swarm_patrol.agents.policy import (
+    Policy,
+    average_policies,
+    ensemble_member,
+    ensemble_policies,
+    load_policy,
+)
 
 ENV_CONFIG = {"n_drones": 2, "map_size": [100, 100], "temporal_update": "resolution"}
 
@@ -362,6 +368,48 @@ def test_ensembles_refuse_what_cannot_be_combined(tmp_path: Path) -> None:
         torch.save(bad, tmp_path / "bad.pt")
         with pytest.raises(CheckpointError, match="malformed ensemble"):
             load_policy(tmp_path / "bad.pt")
+
+
+def test_an_ensembles_member_is_the_network_it_was_made_from(tmp_path: Path) -> None:
+    """Each member written back out of an ensemble (of an ensemble and a network) has
+    its source's weights bit for bit, acts as that source, warm-starts a learner, and
+    records where it came from; what is not a member is refused, nothing written."""
+    learners = [_learner("shared", seed=s) for s in (0, 1, 2)]
+    paths = [save_checkpoint(tmp_path / f"s{i}.pt", n, ENV_CONFIG) for i, n in enumerate(learners)]
+    pair = ensemble_policies(paths[:2], tmp_path / "pair.pt")
+    three = ensemble_policies([pair, paths[2]], tmp_path / "three.pt")
+    obs = _as_dict(_obs(np.random.default_rng(3), 2))
+    for index, source in enumerate(paths, start=1):
+        out = ensemble_member(three, index, tmp_path / f"m{index}.pt")
+        mine, theirs = load_checkpoint(out), load_checkpoint(source)
+        for key, value in theirs["learner"]["online"].items():
+            assert torch.equal(mine["learner"]["online"][key], value), (index, key)
+        assert "ensemble" not in mine["learner"] and mine["env_config"] == ENV_CONFIG
+        assert (
+            mine["learner"]["counters"]["env_steps"] == theirs["learner"]["counters"]["env_steps"]
+        )
+        member = load_policy(out)
+        assert member.members == 1 and member(obs) == load_policy(source)(obs)
+        assert member.extra["member_of"]["ensemble"] == str(three)
+        assert member.extra["member_of"]["file"] == str(source)
+        assert member.extra["member_of"]["index"] == index
+        assert member.extra["member_of"]["seed"] == index - 1
+        assert set(member.extra) == {"member_of"}
+        warm = _learner("shared", seed=9)
+        warm.init_weights(mine["learner"])
+        assert Policy.from_learner(warm)(obs) == member(obs)
+    # Members joined again keep their own records, not the first member's run's.
+    again = load_policy(
+        ensemble_policies([tmp_path / "m3.pt", tmp_path / "m1.pt"], tmp_path / "a.pt")
+    )
+    assert [r["seed"] for r in again.extra["ensemble_of"]] == [2, 0]
+    assert [r["file"] for r in again.extra["ensemble_of"]] == [str(paths[2]), str(paths[0])]
+    for index in (0, 4):
+        with pytest.raises(ValueError, match="ensemble of 3 networks: member"):
+            ensemble_member(three, index, tmp_path / "out.pt")
+    with pytest.raises(ValueError, match="one network, not an ensemble"):
+        ensemble_member(paths[0], 1, tmp_path / "out.pt")
+    assert not (tmp_path / "out.pt").exists()
 
 
 @pytest.mark.parametrize("weights", ["shared", "independent"])

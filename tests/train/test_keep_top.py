@@ -116,6 +116,13 @@ def test_an_ensemble_of_the_kept_networks_exports_and_is_scored(
     # An ensemble among the sources brings its members: the shipped file grows.
     assert ensemble_main([str(ensemble), tops[0], "--out", str(tmp_path / "x.pt")]) == 0
     assert load_policy(tmp_path / "x.pt").members == 3
+    # --member writes one network of one ensemble back out, and refuses anything else.
+    member = tmp_path / "m2.pt"
+    assert ensemble_main([str(ensemble), "--member", "2", "--out", str(member)]) == 0
+    assert load_policy(member).extra["member_of"]["file"] == tops[1]
+    assert ensemble_main([str(ensemble), "--member", "3", "--out", str(tmp_path / "m3.pt")]) == 2
+    assert ensemble_main([*tops, "--member", "1", "--out", str(tmp_path / "m3.pt")]) == 2
+    assert not (tmp_path / "m3.pt").exists()
     readme = (export_run(run, tmp_path / "ens", "ensemble.pt") / "README.md").read_text()
     assert "`ensemble.pt`, an ensemble of 2 networks acting on the mean of" in readme
     assert load_policy(tmp_path / "ens" / "policy.pt").members == 2
