@@ -7,8 +7,10 @@ al. 2018), where a sample is labelled when its state is the best view of its epi
 far, at least ``TOP`` times the K = 8 optimum CTOR the optimum teacher found for the
 copy's map, and some action reaches a larger CTOR on that map: a_G is the action that
 reaches the largest (ties to the lowest id), greedy's one-step lookahead; ``--top 0``
-labels every best view so far. The recipe needs the optimum teacher (the static recipes
-have it). Behaviour, returns, validation and checkpoints are the recipe's.
+labels every best view so far, and ``--dense-below X`` (round forty-nine) labels only
+the copies whose map's K = 8 optimum CTOR is below X, maps whose relevance is spread. The
+recipe needs the optimum teacher (the static recipes have it). Behaviour, returns,
+validation and checkpoints are the recipe's.
 
     python docs/research/round48_top_margin.py --weight 1 --margin 0.1 --top 0.9 -- \
         --recipe static_quick --seed 1 --threads 1 --out runs/r48 --run-name top0.9_s1
@@ -63,7 +65,7 @@ def greedy_labels(
     return labels.reshape(e, n)
 
 
-def patch(weight: float, margin: float, top: float) -> None:
+def patch(weight: float, margin: float, top: float, dense_below: float = np.inf) -> None:
     reset_round, behaviour = loop._reset_round, loop._behaviour
     maybe_update, labelled = MultiDronePQN.maybe_update, []
 
@@ -77,6 +79,7 @@ def patch(weight: float, margin: float, top: float) -> None:
 
     def labelling(run, obs, infos):
         floor = top * run.teacher.optimum_ctor
+        floor = np.where(run.teacher.optimum_ctor < dense_below, floor, np.inf)
         maps = run.envs.relevance_maps
         labels = greedy_labels(
             infos["state"], infos["ctor"], maps, run.top_best, floor, run.env_config
@@ -127,8 +130,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--weight", type=float, required=True)
     parser.add_argument("--margin", type=float, required=True)
     parser.add_argument("--top", type=float, default=0.0)
+    parser.add_argument("--dense-below", type=float, default=np.inf)
     args = parser.parse_args(argv[:split])
-    patch(args.weight, args.margin, args.top)
+    patch(args.weight, args.margin, args.top, args.dense_below)
     return train.main(argv[split + 1 :])
 
 
