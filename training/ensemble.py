@@ -38,7 +38,7 @@ class Args:
     """Two or more checkpoints (policy-only or full) of one structure; an ensemble among
     them brings all its members. With ``--member``, one ensemble."""
     out: Path
-    """The ensemble's policy-only checkpoint (written atomically)."""
+    """The policy-only checkpoint to write (atomically): the ensemble, or the member."""
     member: int | None = None
     """Write this member of the one source (1 for the first) instead of an ensemble."""
     overwrite: bool = False
