@@ -78,8 +78,8 @@ def patch(weight: float, margin: float, top: float, dense_below: float = np.inf)
         return obs, infos
 
     def labelling(run, obs, infos):
-        floor = top * run.teacher.optimum_ctor
-        floor = np.where(run.teacher.optimum_ctor < dense_below, floor, np.inf)
+        optimum = run.teacher.optimum_ctor
+        floor = np.where(optimum < dense_below, top * optimum, np.inf)
         maps = run.envs.relevance_maps
         labels = greedy_labels(
             infos["state"], infos["ctor"], maps, run.top_best, floor, run.env_config
